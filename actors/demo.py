@@ -1,0 +1,116 @@
+"""Demo actors that prove the runtime before the robot exists.
+
+``counter`` ticks; ``worker`` answers each tick and publishes a cumulative metric that the demo
+stage machine uses to advance; ``echo`` serves the transport benchmark.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from pydantic import Field
+
+from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.registry import register
+from schemas.demo import COUNT_KEY, IMAGE_ACK_KEY, IMAGE_KEY, PING_KEY, PONG_KEY, PROCESSED_KEY, Count, Image, Ping, Processed
+from schemas.metrics import Metric, metric_key
+
+
+class CounterConfig(ActorConfig):
+    period_s: float = Field(0.05, gt=0.0, description="seconds between ticks (wall clock)")
+    sim_dt: float = Field(0.05, gt=0.0, description="simulated seconds per tick")
+
+
+@register
+class Counter(Actor):
+    """Source: one :class:`Count` per tick; its count is checkpointed so a restart continues it."""
+
+    name = "counter"
+    outputs = (COUNT_KEY,)
+    Config = CounterConfig
+
+    def __init__(self, config: CounterConfig | None = None) -> None:
+        super().__init__(config)
+        self.value = 0
+        self.period_s = self.config.period_s  # instance attribute read by the host
+
+    def on_tick(self, sim_time: float) -> Outputs:
+        self.value += 1
+        return [(COUNT_KEY, Count(value=self.value))]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"value": self.value}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.value = int(state["value"])
+
+
+class WorkerConfig(ActorConfig):
+    crash_at: int | None = Field(None, description="exit the process when this many inputs are handled (tests)")
+    fail_on: int | None = Field(None, description="raise in the handler for this input value (tests)")
+
+
+class _Worker(Actor):
+    """Handles each :class:`Count`; ``handled`` is learned state that must survive crash and swap."""
+
+    name = "worker"
+    inputs = {COUNT_KEY: "on_count"}
+    outputs = (PROCESSED_KEY, metric_key("worker", "handled"))
+    Config = WorkerConfig
+
+    def __init__(self, config: WorkerConfig | None = None) -> None:
+        super().__init__(config)
+        self.handled = 0
+
+    def transform(self, value: int) -> float:
+        raise TypeError(f"{type(self).__name__} must define transform")
+
+    def on_count(self, msg: Count) -> Outputs:
+        if self.config.fail_on is not None and msg.value == self.config.fail_on:
+            raise ValueError(f"configured to fail on {msg.value}")
+        self.handled += 1
+        if self.config.crash_at is not None and self.handled >= self.config.crash_at:
+            os._exit(3)  # a hard crash, as a segfault in a learner would be
+        return [
+            (PROCESSED_KEY, Processed(input_seq=msg.header.seq, input_source=msg.header.source,
+                                      value=self.transform(msg.value), impl=self.impl)),
+            (metric_key("worker", "handled"), Metric(name="handled", value=self.handled, unit="messages")),
+        ]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"handled": self.handled}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.handled = int(state["handled"])
+
+
+@register
+class DoubleWorker(_Worker):
+    impl = "double"
+
+    def transform(self, value: int) -> float:
+        return 2.0 * value
+
+
+@register
+class SquareWorker(_Worker):
+    impl = "square"
+
+    def transform(self, value: int) -> float:
+        return float(value) ** 2
+
+
+@register
+class Echo(Actor):
+    """Benchmark peer: returns every ping and acknowledges every image with its sequence number."""
+
+    name = "echo"
+    inputs = {PING_KEY: "on_ping", IMAGE_KEY: "on_image"}
+    outputs = (PONG_KEY, IMAGE_ACK_KEY)
+
+    def on_ping(self, msg: Ping) -> Outputs:
+        return [(PONG_KEY, Ping(t_ns=msg.t_ns, payload=msg.payload))]
+
+    def on_image(self, msg: Image) -> Outputs:
+        return [(IMAGE_ACK_KEY, Count(value=msg.header.seq))]

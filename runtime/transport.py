@@ -1,0 +1,35 @@
+"""The transport interface a host needs; Zenoh in the product, in-memory in unit tests."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+Payload = bytes | memoryview
+OnSample = Callable[[str, Payload], None]
+OnQuery = Callable[[str, Payload | None], bytes]
+OnAlive = Callable[[str, bool], None]
+
+
+class Handle(Protocol):
+    def undeclare(self) -> None: ...
+
+
+class Transport(Protocol):
+    def publish(self, key: str, payload: bytes) -> None: ...
+
+    def subscribe(self, key: str, on_sample: OnSample) -> Handle: ...
+
+    def serve(self, key: str, on_query: OnQuery) -> Handle:
+        """Answer queries on ``key``; ``on_query`` may run on a transport thread and may block briefly."""
+        ...
+
+    def query(self, key: str, payload: bytes | None = None, timeout_s: float = 2.0) -> list[tuple[str, bytes]]: ...
+
+    def declare_token(self, key: str) -> Handle: ...
+
+    def alive(self, pattern: str) -> list[str]: ...
+
+    def watch_alive(self, pattern: str, on_alive: OnAlive) -> Handle: ...
+
+    def close(self) -> None: ...

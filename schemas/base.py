@@ -1,0 +1,98 @@
+"""Base message model, header and the raw-bytes array type."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+
+class Frozen(BaseModel):
+    """Immutable, strict model: unknown fields are an error, not silently dropped."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=False)
+
+
+class Header(Frozen):
+    """Stamped by the actor host on publish; actors leave the default.
+
+    sim_time: simulation time in seconds (lockstep clock); seq: per (source, key) counter from 1;
+    source: actor id of the publisher.
+    """
+
+    sim_time: float = Field(0.0, ge=0.0, allow_inf_nan=False)
+    seq: int = Field(0, ge=0)
+    source: str = ""
+
+
+_ALLOWED_DTYPES = frozenset(
+    np.dtype(t).str
+    for t in ("u1", "i1", "u2", "i2", "u4", "i4", "u8", "i8", "f2", "f4", "f8", "?")
+)
+
+
+class NDArray(Frozen):
+    """A numpy array as raw bytes: ``dtype`` is numpy's type string (e.g. ``'<f8'``), C order.
+
+    On the wire ``data`` is carried out of band, in the binary tail of the envelope, never as JSON.
+    """
+
+    dtype: str
+    shape: tuple[int, ...]
+    data: bytes
+
+    @field_validator("dtype")
+    @classmethod
+    def _known_dtype(cls, v: str) -> str:
+        if v not in _ALLOWED_DTYPES:
+            raise ValueError(f"unsupported dtype {v!r}")
+        return v
+
+    @field_validator("shape")
+    @classmethod
+    def _non_negative(cls, v: tuple[int, ...]) -> tuple[int, ...]:
+        if any(d < 0 for d in v):
+            raise ValueError(f"negative dimension in shape {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _size_matches(self) -> NDArray:
+        expected = int(np.prod(self.shape, dtype=np.int64)) * np.dtype(self.dtype).itemsize
+        if expected != len(self.data):
+            raise ValueError(f"{len(self.data)} bytes do not fit dtype {self.dtype} shape {self.shape}")
+        return self
+
+    @classmethod
+    def from_numpy(cls, a: np.ndarray) -> NDArray:
+        a = np.ascontiguousarray(a)
+        return cls(dtype=a.dtype.str, shape=a.shape, data=a.tobytes())
+
+    def to_numpy(self) -> np.ndarray:
+        """A read-only view on the bytes (no copy)."""
+        return np.frombuffer(self.data, dtype=np.dtype(self.dtype)).reshape(self.shape)
+
+
+class Message(Frozen):
+    """Base of every message. Subclasses set ``schema_version`` and may not drop the header."""
+
+    schema_version: ClassVar[int] = 1
+    header: Header = Header()
+
+    @classmethod
+    def schema_name(cls) -> str:
+        return f"{cls.__module__}.{cls.__qualname__}"
+
+    def stamped(self, header: Header) -> Message:
+        # model_copy skips validation: the header is already a valid Header.
+        return self.model_copy(update={"header": header})
+
+    def scalars(self) -> dict[str, float]:
+        """Numeric fields for time-series logging (the recorder plots these)."""
+        out: dict[str, Any] = {}
+        for name, value in self:
+            if isinstance(value, bool):
+                out[name] = float(value)
+            elif isinstance(value, int | float) and name != "header":
+                out[name] = float(value)
+        return out

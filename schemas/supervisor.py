@@ -1,0 +1,61 @@
+"""Supervisor domain: stage transitions, lifecycle events, swap requests and the run status."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from schemas.base import Frozen, Message
+from schemas.registry import KEYS
+
+
+class StageTransition(Message):
+    """The developmental stage changed from ``previous`` (None at start) to ``stage``."""
+
+    previous: str | None
+    stage: str
+    reason: str
+    metrics: dict[str, float] = {}
+
+
+class LifecycleEvent(Message):
+    """An actor process was started, crashed, restarted, given up on, swapped or stopped."""
+
+    actor: str
+    kind: Literal["started", "exited", "crashed", "restarting", "gave_up", "swapped", "stopped", "timeout"]
+    detail: str = ""
+
+
+class SwapRequest(Message):
+    actor: str
+    impl: str
+
+
+class ActorSummary(Frozen):
+    name: str
+    impl: str
+    instance: str
+    pid: int | None
+    alive: bool
+    restarts: int
+    state: str
+
+
+class RunStatus(Message):
+    """Reply to ``supervisor/status``: the run, its stage and its actors."""
+
+    run_id: str
+    stage: str
+    uptime_s: float
+    actors: list[ActorSummary]
+
+
+class SwapResult(Message):
+    ok: bool
+    detail: str
+
+
+STAGE_KEY = KEYS.declare("supervisor/stage", StageTransition)
+EVENT_KEY = KEYS.declare("supervisor/events", LifecycleEvent)
+SWAP_KEY = KEYS.declare("supervisor/swap", SwapRequest)
+KEYS.declare("supervisor/swap/result", SwapResult)
+STATUS_QUERY_KEY = KEYS.declare("supervisor/status", RunStatus)
