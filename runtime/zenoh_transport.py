@@ -11,8 +11,10 @@ from runtime.transport import OnAlive, OnQuery, OnSample, Payload
 
 
 class ZenohTransport:
-    def __init__(self, config: zenoh.Config) -> None:
-        self.session = zenoh.open(config)
+    def __init__(self, config: zenoh.Config | None = None, *, session: zenoh.Session | None = None) -> None:
+        """Open a session from ``config``, or wrap an open one (the supervisor's router session)."""
+        self.session = session if session is not None else zenoh.open(config)
+        self._owns_session = session is None
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._handles: list[Any] = []
         self._lock = threading.Lock()
@@ -87,4 +89,5 @@ class ZenohTransport:
             except Exception:  # noqa: BLE001, S110
                 pass
         self._pubs.clear()
-        self.session.close()
+        if self._owns_session:
+            self.session.close()

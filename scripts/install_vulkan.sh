@@ -2,8 +2,7 @@
 # Make sure SAPIEN has a Vulkan driver to render with.
 # - NVIDIA GPU present: use its driver, do nothing.
 # - Otherwise: Mesa lavapipe (software Vulkan, mesa-vulkan-drivers) >= 24.3 plus the loader (libvulkan1).
-#   Older lavapipe (e.g. bookworm's 22.3) is not good enough for SAPIEN, so on Debian 12 it comes from
-#   bookworm-backports.
+#   That is newer than bookworm's 22.3, so on Debian 12 it comes from bookworm-backports.
 # Then check that SAPIEN really renders offscreen (skipped if the venv's python is missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,7 +19,9 @@ if command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi >/dev/null 2>&1; then
 fi
 
 # Installed version of a Debian package, empty if not installed.
-pkg_version() { dpkg-query -W -f='${db:Status-Status} ${Version}\n' "$1" 2>/dev/null | awk '$1=="installed"{print $2}'; }
+pkg_version() {
+    { dpkg-query -W -f='${db:Status-Status} ${Version}\n' "$1" 2>/dev/null || true; } | awk '$1=="installed"{print $2}'
+}
 
 have_driver() {
     local mesa loader
@@ -46,8 +47,8 @@ else
         fi
         "${SUDO[@]}" apt-get update -q
         "${SUDO[@]}" apt-get install -y -q -t bookworm-backports mesa-vulkan-drivers libvulkan1
-    elif [[ "${ID:-}" == debian && "${VERSION_ID:-0}" -ge 13 ]] 2>/dev/null; then
-        # trixie and newer: the regular package is new enough.
+    elif [[ "${ID:-}" == debian && "${VERSION_ID:-99}" -ge 13 ]] 2>/dev/null; then
+        # trixie and newer (testing/sid have no VERSION_ID): the regular package is new enough.
         "${SUDO[@]}" apt-get update -q
         "${SUDO[@]}" apt-get install -y -q mesa-vulkan-drivers libvulkan1
     elif ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
@@ -63,9 +64,9 @@ else
     fi
 fi
 
-icd=$(ls /usr/share/vulkan/icd.d/lvp_icd*.json 2>/dev/null | head -n1) ||
-    { say "lavapipe ICD json missing in /usr/share/vulkan/icd.d"; exit 1; }
-say "lavapipe ICD: $icd (mesa-vulkan-drivers $(pkg_version mesa-vulkan-drivers))"
+icds=(/usr/share/vulkan/icd.d/lvp_icd*.json)
+[[ -e ${icds[0]} ]] || { say "lavapipe ICD json missing in /usr/share/vulkan/icd.d"; exit 1; }
+say "lavapipe ICD: ${icds[*]} (mesa-vulkan-drivers $(pkg_version mesa-vulkan-drivers))"
 
 # Offscreen render check. It takes a few seconds on lavapipe, so it is remembered in a stamp
 # per (mesa, sapien) version pair. No env var is needed: with no GPU the Vulkan loader only

@@ -1,0 +1,1 @@
+"""The SAPIEN simulation of the robot Baltazar (the body actor builds on it)."""

@@ -1,0 +1,1 @@
+"""The developmental supervisor: router, actor processes, stage machine, swaps, and the CLI."""

@@ -1,0 +1,115 @@
+"""Run configuration: actors, restart policy and the developmental stages, from a TOML file.
+
+Example (``supervisor/configs/demo.toml``)::
+
+    [actors.worker]
+    impl = "double"
+    [[stages]]
+    name = "warm-up"
+    actors = ["counter", "worker"]
+    advance = [{ metric = "metrics/worker/handled", op = ">=", threshold = 40 }]
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from runtime import registry
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+
+
+class ConfigError(ValueError):
+    """A bad config, explained in one line."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class ActorSpec(_Strict):
+    impl: str | None = None
+    config: dict[str, Any] = Field(default_factory=dict)
+
+
+class Condition(_Strict):
+    """``metric`` is a metric key such as ``metrics/worker/handled``; its latest value is compared."""
+
+    metric: str
+    op: Literal[">=", ">", "<=", "<"] = ">="
+    threshold: float
+
+
+class StageSpec(_Strict):
+    name: str
+    actors: list[str]
+    advance: list[Condition] = Field(default_factory=list, description="all must hold to advance")
+
+
+class RestartPolicy(_Strict):
+    max_failures: int = Field(3, ge=1, description="give up after this many crashes within window_s")
+    window_s: float = Field(60.0, gt=0)
+    backoff_initial_s: float = Field(0.5, ge=0)
+    backoff_max_s: float = Field(8.0, ge=0)
+
+
+class RunSpec(_Strict):
+    duration_s: float = Field(0.0, ge=0, description="0 runs until Ctrl-C")
+    port: int = Field(7447, ge=1, le=65535)
+    out_dir: Path = Path("recordings")
+    record: bool = True
+
+
+class SupervisorConfig(_Strict):
+    run: RunSpec = RunSpec()
+    restart: RestartPolicy = RestartPolicy()
+    actors: dict[str, ActorSpec]
+    stages: list[StageSpec] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SupervisorConfig:
+        names = [s.name for s in self.stages]
+        if len(set(names)) != len(names):
+            raise ValueError(f"stage names repeat: {names}")
+        for stage in self.stages:
+            for actor in stage.actors:
+                if actor not in self.actors:
+                    raise ValueError(f"stage {stage.name!r} runs actor {actor!r}, which [actors] does not declare")
+        return self
+
+
+def parse_config(data: dict[str, Any], source: str = "config") -> SupervisorConfig:
+    try:
+        config = SupervisorConfig.model_validate(data)
+    except ValidationError as e:
+        err = e.errors()[0]
+        where = ".".join(str(p) for p in err["loc"])
+        raise ConfigError(f"{source}: {where + ': ' if where else ''}{err['msg']}") from None
+    for name, spec in config.actors.items():
+        try:
+            cls = registry.lookup(name, spec.impl)
+            cls.Config.model_validate(spec.config)
+        except registry.UnknownActor as e:
+            raise ConfigError(f"{source}: {e}") from None
+        except ValidationError as e:
+            err = e.errors()[0]
+            where = ".".join(str(p) for p in err["loc"])
+            raise ConfigError(f"{source}: actors.{name}.config.{where}: {err['msg']}") from None
+    return config
+
+
+def load_config(path: Path) -> SupervisorConfig:
+    """Read a TOML config; a name without a folder is looked up among the shipped configs."""
+    if not path.exists() and path.parent == Path(".") and (CONFIG_DIR / f"{path.stem}.toml").exists():
+        path = CONFIG_DIR / f"{path.stem}.toml"
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    return parse_config(data, str(path))

@@ -1,0 +1,46 @@
+"""The developmental stage machine as pure functions: ``observe(stages, state, key, value)``.
+
+A stage advances to the next one in the config when every one of its conditions holds on the
+latest value of its metric. The last stage never advances.
+"""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+from supervisor.config import Condition, StageSpec
+
+_OPS = {">=": operator.ge, ">": operator.gt, "<=": operator.le, "<": operator.lt}
+
+
+@dataclass(frozen=True)
+class StageState:
+    index: int = 0
+    latest: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Transition:
+    previous: str
+    stage: str
+    reason: str
+    metrics: Mapping[str, float]
+
+
+def holds(condition: Condition, latest: Mapping[str, float]) -> bool:
+    value = latest.get(condition.metric)
+    return value is not None and _OPS[condition.op](value, condition.threshold)
+
+
+def observe(
+    stages: Sequence[StageSpec], state: StageState, key: str, value: float
+) -> tuple[StageState, Transition | None]:
+    latest = {**state.latest, key: value}
+    current = stages[state.index]
+    if state.index + 1 < len(stages) and current.advance and all(holds(c, latest) for c in current.advance):
+        reason = " and ".join(f"{c.metric} = {latest[c.metric]:g} {c.op} {c.threshold:g}" for c in current.advance)
+        shown = {c.metric: latest[c.metric] for c in current.advance}
+        return StageState(state.index + 1, latest), Transition(current.name, stages[state.index + 1].name, reason, shown)
+    return StageState(state.index, latest), None

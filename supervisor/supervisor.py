@@ -1,0 +1,400 @@
+"""The supervisor: embedded Zenoh router, actor processes, stage machine, swaps, status.
+
+Threads: Zenoh callbacks only enqueue; the main loop owns all state (processes, stages), so no
+locks are needed and every decision happens in one place.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import secrets
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import zenoh
+
+import schemas.all  # noqa: F401 - declares every key
+from runtime.transport import Payload
+from runtime.zenoh_config import router_config
+from runtime.zenoh_transport import ZenohTransport
+from schemas.base import Header, Message
+from schemas.metrics import Metric
+from schemas.runtime import ActorStatus, Handover, Rejected, alive_key, control_key
+from schemas.supervisor import (
+    EVENT_KEY,
+    STAGE_KEY,
+    ActorSummary,
+    LifecycleEvent,
+    RunStatus,
+    StageTransition,
+    SwapRequest,
+    SwapResult,
+)
+from schemas.wire import WireError, decode, encode
+from supervisor import processes
+from supervisor.config import SupervisorConfig
+from supervisor.processes import LaunchSpec, ManagedActor, RestartTracker
+from supervisor.stages import StageState, Transition, observe
+
+log = logging.getLogger("baltazar.supervisor")
+
+RECORDER = "recorder"
+
+
+class SupervisorError(RuntimeError):
+    """A failure to start, explained in one line."""
+
+
+def new_run_id() -> str:
+    return time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(2)
+
+
+@dataclass
+class Options:
+    listen: str | None = None  # default tcp/127.0.0.1:<config port>
+    zenoh_file: Path | None = None  # router config layered under ours (TLS, auth, ACL)
+    actor_zenoh_file: Path | None = None
+    serve: bool = False
+    run_id: str | None = None
+    duration_s: float | None = None
+
+
+class Supervisor:
+    def __init__(self, config: SupervisorConfig, options: Options, on_event: Callable[[str, str], None]) -> None:
+        self.config, self.options = config, options
+        self.say = on_event  # (level, text) for the user: progress display or log lines
+        self.run_id = options.run_id or new_run_id()
+        self.out_dir = Path(config.run.out_dir)
+        self.run_dir = self.out_dir / self.run_id
+        self.listen = options.listen or f"tcp/127.0.0.1:{config.run.port}"
+        self.connect = self.listen.replace("0.0.0.0", "127.0.0.1")
+        self.actors: dict[str, ManagedActor] = {}
+        self.order: list[str] = []  # start order; shutdown goes in reverse
+        self.stage = StageState()
+        self.metrics: dict[str, float] = {}
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.stop_requested = threading.Event()
+        self.started_at = time.monotonic()
+        self.seq = 0
+        self.session: zenoh.Session | None = None
+        self.bus: ZenohTransport | None = None
+
+    # ---------------------------------------------------------------- messaging
+
+    def publish(self, key: str, msg: Message) -> None:
+        self.seq += 1
+        self.bus.publish(key, encode(msg.stamped(Header(seq=self.seq, source="supervisor"))))
+
+    def event(self, actor: str, kind: str, detail: str = "", level: str = "info") -> None:
+        self.say(level, f"{actor}: {kind}{' - ' + detail if detail else ''}")
+        self.publish(EVENT_KEY, LifecycleEvent(actor=actor, kind=kind, detail=detail))
+
+    @property
+    def stage_name(self) -> str:
+        return self.config.stages[self.stage.index].name
+
+    # ---------------------------------------------------------------- start
+
+    def open_router(self) -> None:
+        try:
+            self.session = zenoh.open(router_config([self.listen], self.options.zenoh_file))
+        except zenoh.ZError as e:
+            text = str(e)
+            if "Address already in use" in text:
+                raise SupervisorError(
+                    f"cannot listen on {self.listen}: the port is taken (another `baltazar run`?); "
+                    "choose another with --port"
+                ) from None
+            raise SupervisorError(f"cannot open the Zenoh router on {self.listen}: {text.split(' at ')[0]}") from None
+        self.bus = ZenohTransport(session=self.session)
+        self.bus.subscribe("metrics/**", self._enqueue("metric"))
+        self.bus.subscribe("rt/rejected/*", self._enqueue("rejected"))
+        self.bus.watch_alive("rt/alive/**", lambda key, alive: self.inbox.put(("alive", key, alive)))
+        self.bus.serve("supervisor/status", lambda key, payload: encode(self._stamp(self.run_status())))
+        self.bus.serve("supervisor/swap", self._on_swap_query)
+
+    def _enqueue(self, kind: str) -> Callable[[str, Payload], None]:
+        return lambda key, payload: self.inbox.put((kind, key, bytes(payload)))
+
+    def _stamp(self, msg: Message) -> Message:
+        return msg.stamped(Header(seq=1, source="supervisor"))
+
+    def _launch(self, name: str) -> ManagedActor:
+        spec = self.config.actors.get(name)
+        if name == RECORDER:
+            cfg = {"run_id": self.run_id, "out_dir": str(self.out_dir), "serve": self.options.serve}
+            impl = "default"
+        else:
+            cfg, impl = spec.config, spec.impl or self._default_impl(name)
+        launch = LaunchSpec(name, impl, self.connect, self.run_dir, cfg, self.options.actor_zenoh_file)
+        managed = ManagedActor(launch, RestartTracker(self.config.restart))
+        self.actors[name] = managed
+        self.order.append(name)
+        self._start(managed)
+        return managed
+
+    @staticmethod
+    def _default_impl(name: str) -> str:
+        from runtime import registry
+
+        return registry.lookup(name).impl
+
+    def _start(self, managed: ManagedActor, kind: str = "started") -> None:
+        managed.instance = managed.next_instance()
+        managed.proc = processes.spawn(managed.spec, managed.instance)
+        managed.state = "running"
+        managed.started_at = time.monotonic()
+        self.event(managed.spec.name, kind, f"impl {managed.spec.impl}, pid {managed.proc.pid}")
+
+    def wait_alive(self, name: str, instance: str, timeout_s: float = 20.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        key = alive_key(name, instance)
+        while time.monotonic() < deadline:
+            if key in self.bus.alive(key):
+                return True
+            managed = self.actors.get(name)
+            if managed and managed.proc and managed.proc.poll() is not None and managed.instance == instance:
+                return False
+            time.sleep(0.05)
+        return False
+
+    def start(self) -> None:
+        self.open_router()
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self.config.run.record:
+            rec = self._launch(RECORDER)
+            if not self.wait_alive(RECORDER, rec.instance):
+                raise SupervisorError(f"the recorder did not start; see {self.run_dir / 'logs'}")
+        self._enter_stage(None, "run started")
+
+    def _enter_stage(self, transition: Transition | None, reason: str) -> None:
+        stage = self.config.stages[self.stage.index]
+        for name in stage.actors:
+            if name not in self.actors or self.actors[name].state in ("stopped",):
+                self._launch(name) if name not in self.actors else self._start(self.actors[name])
+        for name in list(self.actors):
+            if name != RECORDER and name not in stage.actors and self.actors[name].state != "stopped":
+                self._stop_actor(name)
+        previous = transition.previous if transition else None
+        self.publish(STAGE_KEY, StageTransition(
+            previous=previous, stage=stage.name, reason=reason, metrics=dict(transition.metrics) if transition else {},
+        ))
+        self.say("stage", f"stage {previous + ' -> ' if previous else ''}{stage.name}: {reason}")
+
+    # ---------------------------------------------------------------- main loop
+
+    def run(self) -> int:
+        duration = self.options.duration_s if self.options.duration_s is not None else self.config.run.duration_s
+        deadline = self.started_at + duration if duration else None
+        while not self.stop_requested.is_set():
+            if deadline and time.monotonic() >= deadline:
+                self.say("info", f"duration of {duration:g} s reached")
+                break
+            try:
+                item = self.inbox.get(timeout=0.1)
+            except queue.Empty:
+                item = None
+            if item is not None:
+                self._handle(item)
+            self._watch_processes()
+        return 0
+
+    def _handle(self, item: tuple) -> None:
+        kind = item[0]
+        if kind == "metric":
+            self._on_metric(item[1], item[2])
+        elif kind == "rejected":
+            try:
+                r = decode(item[1], item[2])
+                assert isinstance(r, Rejected)
+                self.say("warn", f"{r.header.source} rejected a message on {r.key}: {r.reason}")
+            except WireError:
+                pass
+        elif kind == "call":
+            item[1]()
+
+    def _on_metric(self, key: str, payload: bytes) -> None:
+        try:
+            msg = decode(key, payload)
+        except WireError as e:
+            self.say("warn", f"supervisor rejected a metric on {key}: {e.reason}")
+            return
+        assert isinstance(msg, Metric)
+        self.metrics[key] = msg.value
+        self.stage, transition = observe(self.config.stages, self.stage, key, msg.value)
+        if transition:
+            self._enter_stage(transition, transition.reason)
+
+    def _watch_processes(self) -> None:
+        now = time.monotonic()
+        for name, managed in self.actors.items():
+            if managed.state == "running" and managed.proc.poll() is not None:
+                code = managed.proc.returncode
+                delay = managed.tracker.record_crash(now)
+                if delay is None:
+                    managed.state = "gave_up"
+                    self.event(name, "gave_up", f"exit code {code}; {self.config.restart.max_failures} crashes within "
+                               f"{self.config.restart.window_s:g} s; not restarting (see {self.run_dir}/logs)", "error")
+                else:
+                    managed.state = "backoff"
+                    managed.restart_at = now + delay
+                    self.event(name, "crashed", f"exit code {code}; restarting in {delay:.1f} s", "warn")
+            elif managed.state == "backoff" and now >= managed.restart_at:
+                managed.restarts += 1
+                self._start(managed, "restarting")
+
+    # ---------------------------------------------------------------- swap
+
+    def _on_swap_query(self, key: str, payload: Payload | None) -> bytes:
+        try:
+            request = decode("supervisor/swap", payload or b"")
+            assert isinstance(request, SwapRequest)
+        except WireError as e:
+            return encode(self._stamp(SwapResult(ok=False, detail=f"bad swap request: {e.reason}")))
+        done = threading.Event()
+        result: list[SwapResult] = []
+
+        def call() -> None:
+            try:
+                result.append(self.swap(request.actor, request.impl))
+            finally:
+                done.set()
+
+        self.inbox.put(("call", call))
+        done.wait(60.0)
+        return encode(self._stamp(result[0] if result else SwapResult(ok=False, detail="swap timed out")))
+
+    def swap(self, name: str, impl: str) -> SwapResult:
+        """Start ``impl`` in standby, hand over at a message boundary, then retire the old process."""
+        from runtime import registry
+
+        managed = self.actors.get(name)
+        if managed is None or managed.state != "running" or name == RECORDER:
+            return SwapResult(ok=False, detail=f"actor {name!r} is not running (running: {', '.join(self._running())})")
+        try:
+            registry.lookup(name, impl)
+        except registry.UnknownActor as e:
+            return SwapResult(ok=False, detail=str(e))
+        old_proc, old_instance, old_impl = managed.proc, managed.instance, managed.spec.impl
+        new_spec = LaunchSpec(name, impl, managed.spec.connect, managed.spec.run_dir,
+                              self._config_for(name, impl), managed.spec.zenoh_file)
+        managed.spec, managed.state = new_spec, "swapping"
+        new_instance = managed.next_instance()
+        new_proc = processes.spawn(new_spec, new_instance, standby=True)
+
+        def fail(detail: str) -> SwapResult:
+            processes.terminate(new_proc)
+            managed.spec.impl = old_impl
+            managed.state = "running"
+            self.event(name, "swapped", f"failed: {detail}", "error")
+            return SwapResult(ok=False, detail=detail)
+
+        if not self._wait_standby(name, new_instance, new_proc):
+            return fail(f"the {impl} replacement did not become ready")
+        replies = self.bus.query(control_key(name, old_instance, "handover"), timeout_s=10.0)
+        if not replies:
+            return fail("the running instance did not hand over")
+        try:
+            cut = decode(control_key(name, old_instance, "handover"), replies[0][1])
+            assert isinstance(cut, Handover)
+        except WireError as e:
+            return fail(f"bad handover: {e.reason}")
+        # From here the old instance handles nothing more; the new one must take over.
+        managed.proc, managed.instance, managed.state = new_proc, new_instance, "running"
+        replies = self.bus.query(control_key(name, new_instance, "activate"), encode(cut), timeout_s=10.0)
+        ack = decode(control_key(name, new_instance, "activate"), replies[0][1]) if replies else None
+        processes.terminate(old_proc)
+        if ack is None or not ack.ok:
+            detail = ack.detail if ack else "no answer"
+            self.event(name, "swapped", f"activation failed: {detail}", "error")
+            return SwapResult(ok=False, detail=f"activation failed: {detail}")
+        self.event(name, "swapped", f"{old_impl} -> {impl} ({ack.detail})")
+        return SwapResult(ok=True, detail=f"{name}: {old_impl} -> {impl}; {ack.detail}")
+
+    def _config_for(self, name: str, impl: str) -> dict:
+        """Keep the configured fields that the new implementation's config also has."""
+        from runtime import registry
+
+        fields = registry.lookup(name, impl).Config.model_fields
+        configured = self.config.actors[name].config if name in self.config.actors else {}
+        return {k: v for k, v in configured.items() if k in fields}
+
+    def _wait_standby(self, name: str, instance: str, proc, timeout_s: float = 20.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        key = control_key(name, instance, "status")
+        while time.monotonic() < deadline and proc.poll() is None:
+            for k, payload in self.bus.query(key, timeout_s=1.0):
+                try:
+                    status = decode(key, payload)
+                except WireError:
+                    continue
+                if isinstance(status, ActorStatus) and status.state == "standby":
+                    return True
+            time.sleep(0.05)
+        return False
+
+    # ---------------------------------------------------------------- status and stop
+
+    def _running(self) -> list[str]:
+        return [n for n, m in self.actors.items() if m.state == "running"]
+
+    def run_status(self) -> RunStatus:
+        alive = set(self.bus.alive("rt/alive/**")) if self.bus else set()
+        return RunStatus(
+            run_id=self.run_id,
+            stage=self.stage_name,
+            uptime_s=time.monotonic() - self.started_at,
+            actors=[
+                ActorSummary(
+                    name=n, impl=m.spec.impl, instance=m.instance, pid=m.proc.pid if m.proc else None,
+                    alive=alive_key(n, m.instance) in alive, restarts=m.restarts, state=m.state,
+                )
+                for n, m in self.actors.items()
+            ],
+        )
+
+    def _stop_actor(self, name: str) -> None:
+        managed = self.actors[name]
+        if managed.proc is not None:
+            code = processes.terminate(managed.proc)
+            self.event(name, "stopped", f"exit code {code}")
+        managed.state = "stopped"
+
+    def shutdown(self) -> None:
+        """Stop actors in reverse start order, the recorder last so it records every stop."""
+        for name in reversed(self.order):
+            if name != RECORDER and self.actors[name].state in ("running", "backoff", "swapping"):
+                self._stop_actor(name)
+        if RECORDER in self.actors and self.actors[RECORDER].state == "running":
+            time.sleep(0.2)  # let the last events reach the recorder before it closes the file
+            processes.terminate(self.actors[RECORDER].proc, timeout_s=15.0)
+            self.actors[RECORDER].state = "stopped"
+        if self.bus:
+            self.bus.close()
+        if self.session:
+            self.session.close()
+
+    def install_signal_handlers(self) -> None:
+        def handler(signum, frame):  # noqa: ARG001
+            self.say("info", f"{signal.Signals(signum).name}: shutting down")
+            self.stop_requested.set()
+
+        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGTERM, handler)
+
+
+def run_supervisor(config: SupervisorConfig, options: Options, on_event: Callable[[str, str], None]) -> Supervisor:
+    sup = Supervisor(config, options, on_event)
+    sup.install_signal_handlers()
+    try:
+        sup.start()
+        sup.run()
+    finally:
+        sup.shutdown()
+    return sup
+
