@@ -13,7 +13,18 @@ from pydantic import Field
 
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.registry import register
-from schemas.demo import COUNT_KEY, IMAGE_ACK_KEY, IMAGE_KEY, PING_KEY, PONG_KEY, PROCESSED_KEY, Count, Image, Ping, Processed
+from schemas.demo import (
+    COUNT_KEY,
+    IMAGE_ACK_KEY,
+    IMAGE_KEY,
+    PING_KEY,
+    PONG_KEY,
+    PROCESSED_KEY,
+    Count,
+    Image,
+    Ping,
+    Processed,
+)
 from schemas.metrics import Metric, metric_key
 
 
@@ -47,7 +58,8 @@ class Counter(Actor):
 
 
 class WorkerConfig(ActorConfig):
-    crash_at: int | None = Field(None, description="exit the process when this many inputs are handled (tests)")
+    crash_on: int | None = Field(None, description="exit the process on the input with this value (tests)")
+    crash_after: int | None = Field(None, description="exit on every input once this many are handled (tests)")
     fail_on: int | None = Field(None, description="raise in the handler for this input value (tests)")
 
 
@@ -69,9 +81,11 @@ class _Worker(Actor):
     def on_count(self, msg: Count) -> Outputs:
         if self.config.fail_on is not None and msg.value == self.config.fail_on:
             raise ValueError(f"configured to fail on {msg.value}")
+        if msg.value == self.config.crash_on or (
+            self.config.crash_after is not None and self.handled >= self.config.crash_after
+        ):
+            os._exit(3)  # a hard crash, as a segfault in a learner would be: nothing is flushed
         self.handled += 1
-        if self.config.crash_at is not None and self.handled >= self.config.crash_at:
-            os._exit(3)  # a hard crash, as a segfault in a learner would be
         return [
             (PROCESSED_KEY, Processed(input_seq=msg.header.seq, input_source=msg.header.source,
                                       value=self.transform(msg.value), impl=self.impl)),

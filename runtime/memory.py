@@ -74,7 +74,8 @@ class MemoryTransport:
         return self._keep(_Handle(self.bus.queryables, entry))
 
     def query(self, key: str, payload: Payload | None = None, timeout_s: float = 2.0) -> list[tuple[str, bytes]]:
-        return [(q, cb(key, payload)) for q, cb in list(self.bus.queryables) if key_matches(key, q) or key_matches(q, key)]
+        hits = [(q, cb) for q, cb in list(self.bus.queryables) if key_matches(key, q) or key_matches(q, key)]
+        return [(q, cb(q, payload)) for q, cb in hits]
 
     def declare_token(self, key: str) -> _Token:
         return self._keep(_Token(self.bus, key))

@@ -52,7 +52,7 @@ class ZenohTransport:
     def query(self, key: str, payload: Payload | None = None, timeout_s: float = 2.0) -> list[tuple[str, bytes]]:
         replies = self.session.get(
             key, payload=bytes(payload) if payload is not None else None, timeout=timeout_s,
-            target=zenoh.QueryTarget.ALL,
+            target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE,
         )
         out = []
         for reply in replies:

@@ -37,7 +37,9 @@ ROOT = Path(__file__).resolve().parents[1]
 IMAGE_SHAPE = (240, 320, 3)
 IMAGE_BYTES = IMAGE_SHAPE[0] * IMAGE_SHAPE[1] * IMAGE_SHAPE[2]
 PROBE_KEY = "bench/probe/shm"
-KEYS_OUT = ("latency_p50_us", "latency_p99_us", "raw_latency_p50_us", "image_msgs_per_s", "raw_image_msgs_per_s")
+KEYS_OUT = (
+    "latency_p50_us", "latency_p99_us", "raw_latency_p50_us", "image_msgs_per_s", "raw_image_msgs_per_s",
+)
 LATENCY_TARGET_RATIO = 2.0
 IMAGE_RATE_TARGET = 1000.0
 
@@ -96,10 +98,12 @@ class _Child:
         try:
             out, _ = self.proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
-            raise RuntimeError(f"benchmark child timed out after {timeout:.0f} s; stderr: {self.stderr()}") from None
+            msg = f"benchmark child timed out after {timeout:.0f} s; stderr: {self.stderr()}"
+            raise RuntimeError(msg) from None
         lines = [ln for ln in (out or "").splitlines() if ln.startswith("{")]
         if self.proc.returncode != 0 or not lines:
-            raise RuntimeError(f"benchmark child failed (exit {self.proc.returncode}); stderr: {self.stderr()}")
+            msg = f"benchmark child failed (exit {self.proc.returncode}); stderr: {self.stderr()}"
+            raise RuntimeError(msg)
         return json.loads(lines[-1])
 
     def stderr(self, tail: int = 2000) -> str:
@@ -228,29 +232,31 @@ def _driver_actor_class():
 
 
 def _shm_probe(transport, endpoint: str) -> bool | None:
-    """Send one image-sized payload through the router to a second client session of this process;
-    True if it arrived in shared memory, None if it did not arrive at all."""
+    """Send image-sized payloads through the router to a second client session of this process: True
+    if they arrive in shared memory once it is set up (the first one may not: the pool is made lazily),
+    None if none arrived."""
     import zenoh
 
     from runtime.zenoh_config import client_config
 
     got: list[bool] = []
-    arrived = threading.Event()
+    enough = threading.Event()
     other = zenoh.open(client_config([endpoint]))
     try:
         def cb(sample: zenoh.Sample) -> None:
             got.append(sample.payload.as_shm() is not None)
-            arrived.set()
+            if len(got) >= 3:
+                enough.set()
 
         sub = other.declare_subscriber(PROBE_KEY, cb)
-        for _ in range(20):  # the subscription takes a moment to reach the router
+        for _ in range(40):  # the subscription takes a moment to reach the router
             transport.session.put(PROBE_KEY, bytes(IMAGE_BYTES))
-            if arrived.wait(0.1):
+            if enough.wait(0.05):
                 break
         sub.undeclare()
     finally:
         other.close()
-    return got[0] if got else None
+    return got[-1] if got else None
 
 
 def _zenoh_driver(endpoint: str, n_ping: int, n_images: int, warmup_pings: int, warmup_images: int,
@@ -318,7 +324,8 @@ def _bench_zenoh(port: int, n_ping: int, n_images: int, warmup_pings: int, warmu
         except RuntimeError as e:
             echo = children[0]
             if echo.proc.poll() is not None:
-                raise RuntimeError(f"{e}; the echo actor exited ({echo.proc.returncode}): {echo.stderr()}") from None
+                msg = f"{e}; the echo actor exited ({echo.proc.returncode}): {echo.stderr()}"
+                raise RuntimeError(msg) from None
             raise
     finally:
         for child in reversed(children):
@@ -500,12 +507,14 @@ def _print_table(r: dict[str, Any]) -> None:
     table.add_row("one-way latency p99", f"{r['latency_p99_us']:.1f} µs", f"{r['raw_latency_p99_us']:.1f} µs",
                   f"{r['latency_p99_us'] / r['raw_latency_p99_us']:.2f}x", "")
     table.add_row("320x240x3 images / s", f"{r['image_msgs_per_s']:.0f}", f"{r['raw_image_msgs_per_s']:.0f}",
-                  f"{r['image_rate_ratio']:.2f}x", f">= {IMAGE_RATE_TARGET:g}/s: {ok(r['image_rate_target_met'])}")
+                  f"{r['image_rate_ratio']:.2f}x",
+                  f">= {IMAGE_RATE_TARGET:g}/s: {ok(r['image_rate_target_met'])}")
     console = Console()
     console.print(table)
     shm = {True: "yes", False: "no", None: "unknown"}
     console.print(
-        f"{r['n_ping']} pings, {r['n_images']} images ({r['image_acks']} acknowledged, {r['images_lost']} lost); "
+        f"{r['n_ping']} pings, {r['n_images']} images "
+        f"({r['image_acks']} acknowledged, {r['images_lost']} lost); "
         f"shared memory: link {shm[r['shared_memory_link']]}, image payload {shm[r['shared_memory_payload']]}"
     )
 

@@ -24,7 +24,7 @@ app = typer.Typer(
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that print figures and ratios against a baseline.")
 app.add_typer(bench_app, name="bench")
 
-console = Console(stderr=True)
+console = Console(stderr=True, soft_wrap=True)  # soft wrap: log lines stay whole when piped
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
 
@@ -41,7 +41,7 @@ def run(
     config: Annotated[Path, typer.Option(help="Run config (TOML); a bare name picks a shipped one.")] = Path("demo"),
     duration: Annotated[float | None, typer.Option(help="Seconds to run; 0 = until Ctrl-C. Default: config.")] = None,
     port: Annotated[int | None, typer.Option(help="Router port on 127.0.0.1 (default: config, 7447).")] = None,
-    listen: Annotated[str | None, typer.Option(help="Router endpoint instead of 127.0.0.1, e.g. tls/0.0.0.0:7447.")] = None,
+    listen: Annotated[str | None, typer.Option(help="Router endpoint, e.g. tls/0.0.0.0:7447.")] = None,
     zenoh_config: ZenohFileOpt = None,
     actor_zenoh_config: Annotated[Path | None, typer.Option(help="Zenoh JSON5 file for the actors' sessions.")] = None,
     serve: Annotated[bool, typer.Option(help="Also serve the recording over gRPC for a live viewer.")] = False,

@@ -40,7 +40,9 @@ def observe(
     latest = {**state.latest, key: value}
     current = stages[state.index]
     if state.index + 1 < len(stages) and current.advance and all(holds(c, latest) for c in current.advance):
-        reason = " and ".join(f"{c.metric} = {latest[c.metric]:g} {c.op} {c.threshold:g}" for c in current.advance)
+        reason = " and ".join(f"{c.metric} = {latest[c.metric]:g} {c.op} {c.threshold:g}"
+                              for c in current.advance)
         shown = {c.metric: latest[c.metric] for c in current.advance}
-        return StageState(state.index + 1, latest), Transition(current.name, stages[state.index + 1].name, reason, shown)
+        transition = Transition(current.name, stages[state.index + 1].name, reason, shown)
+        return StageState(state.index + 1, latest), transition
     return StageState(state.index, latest), None

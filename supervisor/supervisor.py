@@ -328,7 +328,7 @@ class Supervisor:
         deadline = time.monotonic() + timeout_s
         key = control_key(name, instance, "status")
         while time.monotonic() < deadline and proc.poll() is None:
-            for k, payload in self.bus.query(key, timeout_s=1.0):
+            for _, payload in self.bus.query(key, timeout_s=1.0):
                 try:
                     status = decode(key, payload)
                 except WireError:

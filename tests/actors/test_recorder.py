@@ -1,0 +1,328 @@
+"""The recorder: pure conversion of messages to Rerun entries, and a real .rrd written over the memory bus."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+from rerun.chunk import RrdReader
+from rerun.error_utils import RerunWarning
+
+import schemas.all  # noqa: F401
+from actors.recorder import (
+    Recorder,
+    RecorderConfig,
+    array_archetype,
+    entity_path,
+    recording_path,
+    scalar_entries,
+    series_style,
+    summary_text,
+    text_entries,
+    to_entries,
+)
+from runtime import registry
+from runtime.host import ActorHost
+from runtime.memory import MemoryBus
+from schemas.base import Header, NDArray
+from schemas.demo import IMAGE_KEY, Count, Image, Ping, Processed
+from schemas.metrics import Metric
+from schemas.runtime import HandlerFailed, Rejected
+from schemas.supervisor import LifecycleEvent, StageTransition, SwapRequest
+from schemas.wire import encode
+from supervisor import view
+
+RERUN = Path(sys.executable).parent / "rerun"
+
+
+def text_of(archetype) -> tuple[str, str]:
+    """(text, level) of a TextLog."""
+    return archetype.text.as_arrow_array()[0].as_py(), archetype.level.as_arrow_array()[0].as_py()
+
+
+def scalar_of(archetype) -> float:
+    return archetype.scalars.as_arrow_array()[0].as_py()
+
+
+def stamp(msg, seq: int = 1, source: str = "test", sim_time: float = 0.0):
+    return msg.stamped(Header(seq=seq, source=source, sim_time=sim_time))
+
+
+# ------------------------------------------------------------------------------------------ pure parts
+
+
+def test_entity_paths_mirror_the_key_tree():
+    assert entity_path("metrics/worker/handled") == "/metrics/worker/handled"
+    assert entity_path("demo/processed", "value") == "/demo/processed/value"
+    assert entity_path("/a//b/") == "/a/b"
+    assert entity_path("odd key/x:y") == r"/odd\ key/x\:y"
+
+
+def test_metric_value_is_logged_at_the_key_path_itself():
+    entries = scalar_entries("metrics/worker/handled", Metric(name="handled", value=42, unit="messages"))
+    assert [(p, type(a)) for p, a in entries] == [("/metrics/worker/handled", rr.Scalars)]
+    assert scalar_of(entries[0][1]) == 42.0
+    path, style = series_style("metrics/worker/handled", Metric(name="handled", value=1, unit="messages"))
+    assert path == "/metrics/worker/handled" and isinstance(style, rr.SeriesLines)
+    assert style.names.as_arrow_array()[0].as_py() == "handled [messages]"
+    assert series_style("demo/count", Count(value=1)) is None
+
+
+def test_numeric_fields_become_series_under_the_key():
+    msg = Processed(input_seq=3, input_source="counter", value=6.0, impl="double")
+    entries = dict(scalar_entries("demo/processed", msg))
+    assert set(entries) == {"/demo/processed/input_seq", "/demo/processed/value"}
+    assert scalar_of(entries["/demo/processed/value"]) == 6.0
+    rejected = Rejected(key="demo/count", reason="bad", offending_source="evil", total_rejected=7)
+    series = dict(scalar_entries("rt/rejected/worker", rejected))
+    assert scalar_of(series["/rt/rejected/worker/total_rejected"]) == 7
+
+
+def test_stage_transition_text():
+    [(path, log)] = text_entries("supervisor/stage", StageTransition(previous="warm-up", stage="practice",
+                                                                      reason="handled >= 100"))
+    assert path == "/supervisor/stage"
+    assert text_of(log) == ("stage warm-up -> practice: handled >= 100", "INFO")
+    start = StageTransition(previous=None, stage="warm-up", reason="start")
+    [(_, first)] = text_entries("supervisor/stage", start)
+    assert text_of(first)[0] == "stage (none) -> warm-up: start"
+
+
+@pytest.mark.parametrize(("kind", "level"), [("started", "INFO"), ("crashed", "WARN"), ("gave_up", "ERROR"),
+                                             ("timeout", "WARN"), ("swapped", "INFO")])
+def test_lifecycle_event_levels(kind, level):
+    event = LifecycleEvent(actor="worker", kind=kind, detail="exit 3")
+    [(path, log)] = text_entries("supervisor/events", event)
+    assert path == "/supervisor/events"
+    assert text_of(log) == (f"worker {kind}: exit 3", level)
+
+
+def test_rejected_and_failed_are_warn_and_error():
+    rejected = Rejected(key="demo/count", reason="wrong schema", offending_source="evil", total_rejected=1)
+    rejected = stamp(rejected, source="worker")
+    [(path, log)] = text_entries("rt/rejected/worker", rejected)
+    text, level = text_of(log)
+    assert path == "/rt/rejected/worker" and level == "WARN"
+    assert "demo/count" in text and "wrong schema" in text and "evil" in text and "worker" in text
+    [(path, log)] = text_entries("rt/failed/worker", HandlerFailed(key="demo/count", error="ValueError(2)",
+                                                                   total_errors=1))
+    assert path == "/rt/failed/worker"
+    assert text_of(log)[1] == "ERROR" and "ValueError(2)" in text_of(log)[0]
+    assert text_entries("demo/count", Count(value=1)) == []
+
+
+@pytest.mark.parametrize("shape", [(4, 5, 3), (4, 5), (4, 5, 4), (4, 5, 1)])
+def test_uint8_pictures_are_images(shape):
+    assert isinstance(array_archetype(NDArray.from_numpy(np.zeros(shape, np.uint8))), rr.Image)
+
+
+@pytest.mark.parametrize("a", [np.zeros((4, 5, 3), np.float32), np.zeros((4, 5, 7), np.uint8),
+                               np.arange(6, dtype=np.int64), np.zeros((2, 3), bool),
+                               np.zeros((0, 3), np.uint8)])
+def test_other_arrays_are_tensors(a):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RerunWarning)  # rerun warns, not raises, on data it cannot take
+        assert isinstance(array_archetype(NDArray.from_numpy(a)), rr.Tensor)
+
+
+def test_image_message_gives_an_image_at_the_field_path():
+    msg = Image(frame=NDArray.from_numpy(np.zeros((8, 6, 3), np.uint8)))
+    [(path, archetype)] = to_entries(IMAGE_KEY, msg)
+    assert path == "/bench/image/frame" and isinstance(archetype, rr.Image)
+    ping = Ping(t_ns=5, payload=NDArray.from_numpy(np.zeros(16, np.float64)))
+    assert {p: type(a) for p, a in to_entries("bench/ping", ping)} == {
+        "/bench/ping/t_ns": rr.Scalars, "/bench/ping/payload": rr.Tensor}
+
+
+def test_message_with_nothing_numeric_is_a_debug_line():
+    [(path, log)] = to_entries("supervisor/swap", SwapRequest(actor="worker", impl="square"))
+    assert path == "/supervisor/swap"
+    assert text_of(log) == ("SwapRequest: actor='worker', impl='square'", "DEBUG")
+    assert len(summary_text(SwapRequest(actor="x" * 1000, impl="y"))) == 300
+
+
+def test_recording_path_never_overwrites(tmp_path):
+    assert recording_path(tmp_path, "run1") == tmp_path / "run1.rrd"
+    (tmp_path / "run1.rrd").write_bytes(b"")
+    assert recording_path(tmp_path, "run1") == tmp_path / "run1.part2.rrd"
+    (tmp_path / "run1.part2.rrd").write_bytes(b"")
+    assert recording_path(tmp_path, "run1") == tmp_path / "run1.part3.rrd"
+
+
+def test_config_requires_a_safe_run_id():
+    with pytest.raises(ValueError):
+        RecorderConfig()
+    with pytest.raises(ValueError):
+        RecorderConfig(run_id="../evil")
+    assert RecorderConfig(run_id="20260101-120000-ab12").out_dir == "recordings"
+
+
+def test_recorder_is_registered():
+    assert registry.lookup("recorder") is Recorder
+    assert Recorder.inputs == {"**": "on_any"} and Recorder.outputs == ()
+
+
+# ------------------------------------------------------------------------------------- a real recording
+
+
+def verify(*paths: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([str(RERUN), "rrd", "verify", *map(str, paths)], capture_output=True, text=True,
+                          timeout=60)
+
+
+def record(tmp_path: Path, run_id: str = "run-test", **config) -> tuple[Recorder, Path]:
+    bus = MemoryBus()
+    recorder = Recorder(RecorderConfig(run_id=run_id, out_dir=str(tmp_path), **config))
+    host = ActorHost(recorder, bus.transport())
+    host.start()
+    t = bus.transport()
+    frame = np.random.default_rng(0).integers(0, 255, (12, 16, 3), dtype=np.uint8)
+    messages = [
+        ("supervisor/stage", StageTransition(previous=None, stage="warm-up", reason="run started")),
+        ("supervisor/events", LifecycleEvent(actor="worker", kind="started", detail="impl double")),
+        ("metrics/worker/handled", Metric(name="handled", value=1, unit="messages")),
+        ("metrics/worker/handled", Metric(name="handled", value=2, unit="messages")),
+        ("rt/rejected/worker", Rejected(key="demo/count", reason="wrong schema", offending_source="evil",
+                                        total_rejected=1)),
+        ("supervisor/events", LifecycleEvent(actor="worker", kind="crashed", detail="exit 3")),
+        (IMAGE_KEY, Image(frame=NDArray.from_numpy(frame))),
+    ]
+    for seq, (key, msg) in enumerate(messages, start=1):
+        t.publish(key, encode(msg.stamped(Header(seq=seq, source="test", sim_time=0.5 * seq))))
+    t.publish("demo/count", b"garbage")  # rejected by the recorder's own host: recorded as well
+    host.drain()  # handles the garbage's Rejected too (the memory bus delivers it at once)
+    assert host.counters["handler_errors"] == 0
+    host.stop()
+    return recorder, recorder.path
+
+
+def test_recording_is_a_valid_rrd_with_the_expected_entities(tmp_path):
+    recorder, path = record(tmp_path)
+    assert path == tmp_path / "run-test.rrd" and recorder.stream is None
+    result = verify(path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "1 file verified" in result.stdout + result.stderr
+
+    reader = RrdReader(path)
+    [store] = reader.recordings()
+    assert (store.application_id, store.recording_id) == ("baltazar", "run-test")
+    chunks = reader.stream().to_chunks()
+    paths = {c.entity_path for c in chunks}
+    assert {"/supervisor/stage", "/supervisor/events", "/metrics/worker/handled", "/rt/rejected/worker",
+            "/rt/rejected/worker/total_rejected", "/bench/image/frame", "/rt/rejected/recorder"} <= paths
+    timelines = {name for c in chunks if c.entity_path == "/metrics/worker/handled" and not c.is_static
+                 for name in c.timeline_names}
+    assert {"sim_time", "wall_time"} <= timelines
+    image_rows = sum(c.num_rows for c in chunks if c.entity_path == "/bench/image/frame")
+    metric_rows = sum(c.num_rows for c in chunks
+                      if c.entity_path == "/metrics/worker/handled" and not c.is_static)
+    assert (image_rows, metric_rows) == (1, 2)
+
+
+def test_restart_in_the_same_run_writes_a_second_part(tmp_path):
+    _, first = record(tmp_path, run_id="run-x")
+    _, second = record(tmp_path, run_id="run-x")
+    assert (first.name, second.name) == ("run-x.rrd", "run-x.part2.rrd")
+    result = verify(first, second)
+    assert result.returncode == 0 and "2 files verified" in result.stdout + result.stderr
+    assert view.run_files(second) == [first, second] == view.run_files(first)
+
+
+def test_an_empty_run_still_leaves_a_valid_file(tmp_path):
+    recorder = Recorder(RecorderConfig(run_id="empty", out_dir=str(tmp_path / "new" / "dir")))
+    host = ActorHost(recorder, MemoryBus().transport())
+    host.start()
+    host.stop()
+    result = verify(recorder.path)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+# ----------------------------------------------------------------------------------------------- view
+
+
+def test_newest_recording(tmp_path):
+    assert view.newest_recording(tmp_path / "missing") is None
+    assert view.newest_recording(tmp_path) is None
+    (tmp_path / "notes.txt").write_text("x")
+    old, new = tmp_path / "a.rrd", tmp_path / "b.rrd"
+    old.write_bytes(b"")
+    new.write_bytes(b"")
+    os.utime(old, (2_000_000_000, 2_000_000_000))
+    os.utime(new, (1_000_000_000, 1_000_000_000))
+    assert view.newest_recording(tmp_path) == old
+
+
+def test_open_viewer_errors_are_one_readable_line(tmp_path):
+    with pytest.raises(ValueError, match="no recordings in") as e:
+        view.open_viewer(None, tmp_path)
+    assert "\n" not in str(e.value)
+    with pytest.raises(ValueError, match="recording not found: .*nope.rrd"):
+        view.open_viewer(tmp_path / "nope.rrd", tmp_path)
+    with pytest.raises(ValueError, match="not a recording file"):
+        view.open_viewer(tmp_path, tmp_path)
+
+
+def test_viewer_command_uses_the_rerun_beside_python(tmp_path):
+    path = tmp_path / "r.rrd"
+    assert view.viewer_command(path) == [str(RERUN), str(path)]
+    part = tmp_path / "r.part2.rrd"
+    assert view.viewer_command([path, part])[1:] == [str(path), str(part)]
+
+
+def test_open_viewer_runs_the_viewer_on_the_whole_run(tmp_path, monkeypatch):
+    for name in ("r1.rrd", "r1.part2.rrd", "other.rrd"):
+        (tmp_path / name).write_bytes(b"")
+    calls = []
+    monkeypatch.setattr(view.subprocess, "call", lambda cmd: calls.append(cmd) or 0)
+    assert view.open_viewer(tmp_path / "r1.part2.rrd", tmp_path) == 0
+    assert calls == [[str(RERUN), str(tmp_path / "r1.rrd"), str(tmp_path / "r1.part2.rrd")]]
+
+
+KILLED_CHILD = """
+import sys
+import schemas.all
+from actors.recorder import Recorder, RecorderConfig
+from runtime.host import ActorHost
+from runtime.memory import MemoryBus
+from schemas.base import Header
+from schemas.metrics import Metric
+from schemas.wire import encode
+
+bus = MemoryBus()
+recorder = Recorder(RecorderConfig(run_id="killed", out_dir=sys.argv[1]))
+host = ActorHost(recorder, bus.transport())
+host.start()
+for seq in range(1, 21):
+    msg = Metric(name="handled", value=seq).stamped(Header(seq=seq, source="test", sim_time=0.1 * seq))
+    bus.transport().publish("metrics/worker/handled", encode(msg))
+host.drain()
+recorder.stream.flush()  # what the batcher's tick does every FLUSH_TICK_S
+print("ready", flush=True)
+sys.stdin.read()
+"""
+
+
+def test_a_hard_kill_leaves_a_readable_file_without_footer(tmp_path):
+    with subprocess.Popen([sys.executable, "-c", KILLED_CHILD, str(tmp_path)], stdin=subprocess.PIPE,
+                          stdout=subprocess.PIPE, text=True, cwd=Path(__file__).parents[2]) as child:
+        try:
+            assert child.stdout.readline().strip() == "ready"
+        finally:
+            child.kill()
+            child.wait(timeout=30)
+    path = tmp_path / "killed.rrd"
+    assert verify(path).returncode != 0  # no footer: SIGKILL gave on_stop no chance
+    lenient = subprocess.run([str(RERUN), "rrd", "verify", "--check-footers", "false", str(path)],
+                             capture_output=True, text=True, timeout=60)
+    assert lenient.returncode == 0, lenient.stdout + lenient.stderr
+    with pytest.warns(RerunWarning, match="no footer"):
+        reader = RrdReader(path)
+    rows = sum(c.num_rows for c in reader.stream().to_chunks() if c.entity_path == "/metrics/worker/handled"
+               and not c.is_static)
+    assert rows == 20

@@ -1,0 +1,126 @@
+"""The supervisor over a real router with real actor processes."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import time
+
+import pytest
+import zenoh
+
+import schemas.all  # noqa: F401
+from runtime.zenoh_config import client_config
+from schemas.base import Header
+from schemas.demo import COUNT_KEY, PROCESSED_KEY, Processed
+from schemas.wire import decode, encode
+from tests.supervisor.conftest import Run, cli, pid_alive, write_config
+
+pytestmark = pytest.mark.integration
+
+
+def actor_state(status: dict, name: str) -> dict:
+    return next(a for a in status["run"]["actors"] if a["name"] == name)
+
+
+def counters(status: dict, name: str) -> dict | None:
+    live = [a for a in status["actors"] if a["name"] == name and a["state"] == "active"]
+    return live[0]["counters"] if live else None
+
+
+def test_stage_advances_and_shutdown_leaves_no_orphans(tmp_path, port):
+    run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", threshold=20), port)
+    status = run.wait_for_status(lambda s: s["run"]["stage"] == "second")
+    pids = [a["pid"] for a in status["run"]["actors"]]
+    assert len(pids) == 2 and all(pid_alive(p) for p in pids)
+    out = run.stop(signal.SIGTERM)
+    assert run.proc.returncode == 0, out
+    assert "stage first -> second: metrics/worker/handled" in out
+    assert not [p for p in pids if pid_alive(p)], "actor processes outlived the supervisor"
+
+
+def test_crashed_actor_restarts_from_its_checkpoint(tmp_path, port):
+    run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", worker_config="{ crash_on = 25 }",
+                           threshold=1000), port)
+    run.wait_for_status(lambda s: True)
+    session = zenoh.open(client_config([run.endpoint]))
+    handled: list[float] = []
+    session.declare_subscriber("metrics/worker/handled",
+                               lambda s: handled.append(decode(str(s.key_expr), s.payload.to_bytes()).value))
+    try:
+        status = run.wait_for_status(lambda s: actor_state(s, "worker")["restarts"] >= 1
+                                     and (counters(s, "worker") or {}).get("messages_in", 0) > 5)
+    finally:
+        session.close()
+        out = run.stop()
+    assert "worker: crashed - exit code 3" in out and "worker: restarting" in out
+    assert actor_state(status, "worker")["state"] == "running"
+    # What it learned before the crash (24 handled) survives: the metric never goes back.
+    assert handled == sorted(handled) and handled[0] == 1
+    assert 24 in handled and max(handled) > 25
+
+
+def test_actor_that_keeps_crashing_is_given_up(tmp_path, port):
+    run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", worker_config="{ crash_after = 3 }",
+                           threshold=1000), port)
+    status = run.wait_for_status(lambda s: actor_state(s, "worker")["state"] == "gave_up")
+    out = run.stop()
+    assert actor_state(status, "worker")["restarts"] == 2
+    assert "worker: gave_up - exit code 3; 3 crashes within 30 s; not restarting" in out
+    assert actor_state(status, "counter")["state"] == "running"
+
+
+def test_swap_loses_and_repeats_no_input(tmp_path, port):
+    run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", threshold=1000, period=0.005), port)
+    run.wait_for_status(lambda s: (counters(s, "worker") or {}).get("messages_in", 0) > 20)
+    session = zenoh.open(client_config([run.endpoint]))
+    got: list[Processed] = []
+    session.declare_subscriber(PROCESSED_KEY, lambda s: got.append(decode(str(s.key_expr), s.payload.to_bytes())))
+    try:
+        time.sleep(0.5)
+        for impl in ("square", "double", "square"):
+            r = cli("swap", "worker", "--impl", impl, "--connect", run.endpoint)
+            assert r.returncode == 0, r.stderr
+            time.sleep(0.3)
+        time.sleep(0.5)
+    finally:
+        session.close()
+        run.stop()
+    inputs = [m.input_seq for m in got]
+    assert inputs == list(range(inputs[0], inputs[0] + len(inputs))), "gap or duplicate in handled inputs"
+    outputs = [m.header.seq for m in got]
+    assert outputs == list(range(outputs[0], outputs[0] + len(outputs))), "gap or duplicate in output numbering"
+    impls = [m.impl for m in got]
+    changes = [impls[i] for i in range(len(impls)) if i == 0 or impls[i] != impls[i - 1]]
+    assert changes == ["double", "square", "double", "square"]
+    assert len(got) > 100
+
+
+def test_malformed_payload_from_raw_client_is_rejected_and_actor_survives(tmp_path, port):
+    run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", threshold=1000), port)
+    run.wait_for_status(lambda s: counters(s, "worker") is not None)
+    session = zenoh.open(client_config([run.endpoint]))
+    try:
+        time.sleep(0.3)
+        session.put(COUNT_KEY, b"\x00not an envelope")
+        wrong = Processed(input_seq=1, input_source="x", value=1.0, impl="x").stamped(Header(seq=1, source="intruder"))
+        session.put(COUNT_KEY, encode(wrong))
+        before = run.wait_for_status(lambda s: (counters(s, "worker") or {}).get("rejected") == 2)
+        after = run.wait_for_status(lambda s: counters(s, "worker")["messages_in"]
+                                    > counters(before, "worker")["messages_in"] + 10)
+    finally:
+        session.close()
+        out = run.stop()
+    assert counters(after, "worker")["rejected"] == 2
+    assert "worker rejected a message on demo/count: wrong schema schemas.demo.Processed" in out
+    assert "not a Baltazar envelope" in out
+
+
+def test_taken_port_gives_one_clear_line(tmp_path, port):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))
+        s.listen()
+        r = cli("run", "--config", str(write_config(tmp_path / "c.toml", port, tmp_path / "rec")), "--duration", "5")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "port is taken" in lines[0], r.stderr
