@@ -28,8 +28,8 @@ def _base(mode: str, file: Path | None) -> zenoh.Config:
 
 def router_config(listen: list[str], file: Path | None = None) -> zenoh.Config:
     config = _base("router", file)
-    if listen:
-        config.insert_json5("listen/endpoints", json.dumps(listen))
+    # Never fall back on Zenoh's own default, which listens on every interface.
+    config.insert_json5("listen/endpoints", json.dumps(listen or [default_endpoint()]))
     # The router's admin space and storage plugins are not needed here.
     config.insert_json5("adminspace/enabled", "false")
     return config

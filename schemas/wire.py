@@ -78,7 +78,7 @@ def peek_schema(payload: bytes | memoryview) -> tuple[str, int, dict[str, Any], 
     try:
         meta = json.loads(bytes(view[7 : 7 + n]))
         name, version, body, sizes = meta["schema"], meta["v"], meta["body"], meta["bufs"]
-    except (ValueError, KeyError, TypeError) as e:
+    except (ValueError, KeyError, TypeError, RecursionError) as e:
         raise WireError(f"unreadable envelope meta: {e}") from None
     if not isinstance(body, dict) or not isinstance(sizes, list):
         raise WireError("envelope meta has the wrong shape")
@@ -114,3 +114,5 @@ def decode(key: str, payload: bytes | memoryview, registry: KeyRegistry = KEYS) 
         first = e.errors()[0]
         where = ".".join(str(p) for p in first["loc"]) or "body"
         raise WireError(f"invalid {name}: {where}: {first['msg']} ({e.error_count()} error(s))", source) from None
+    except (RecursionError, OverflowError) as e:  # nesting too deep for the stack, or a shape beyond int64
+        raise WireError(f"invalid {name}: {type(e).__name__}: {e}", source) from None

@@ -72,16 +72,17 @@ def run(
 
     try:
         sup.start()
-        console.print(f"run [bold]{sup.run_id}[/]: router on {sup.listen}, recording to "
-                      f"{sup.out_dir / (sup.run_id + '.rrd')}" + (" (serving gRPC)" if serve else ""))
+        recording = f"recording to {sup.out_dir / (sup.run_id + '.rrd')}" if cfg.run.record else "not recording"
+        console.print(f"run [bold]{sup.run_id}[/]: router on {sup.listen}, {recording}"
+                      + (" (serving gRPC)" if serve and cfg.run.record else ""))
         with Live(get_renderable=lambda: _progress(sup), console=console, refresh_per_second=2,
                   transient=True, redirect_stderr=False):
             sup.run()
     finally:
         sup.shutdown()
     gave_up = [n for n, m in sup.actors.items() if m.state == "gave_up"]
-    console.print(f"run {sup.run_id} ended in stage [bold]{sup.stage_name}[/]; "
-                  f"recording {sup.out_dir / (sup.run_id + '.rrd')}")
+    console.print(f"run {sup.run_id} ended in stage [bold]{sup.stage_name}[/]"
+                  + (f"; recording {sup.out_dir / (sup.run_id + '.rrd')}" if cfg.run.record else ""))
     if gave_up:
         raise UserError(f"gave up on {', '.join(gave_up)} after repeated crashes; logs in {sup.run_dir / 'logs'}")
 
@@ -135,7 +136,7 @@ def status(
         print(json.dumps({"run": run_status.model_dump(mode="json"),
                           "actors": [s.model_dump(mode="json") for s in per_actor.values()]}))
         return
-    out = Console()
+    out = Console(width=None if sys.stdout.isatty() else 160)
     out.print(f"run [bold]{run_status.run_id}[/]  stage [bold cyan]{run_status.stage}[/]  "
               f"up {run_status.uptime_s:.0f} s")
     table = Table("actor", "impl", "instance", "state", "alive", "restarts", "uptime s", "in", "out", "rejected",
