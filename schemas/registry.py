@@ -31,7 +31,8 @@ def _match(p: tuple[str, ...], k: tuple[str, ...]) -> bool:
         return _match(rest, k[1:])
     if "*" in head:  # chunk-internal wildcard such as "cam*"
         prefix, _, suffix = head.partition("*")
-        return k[0].startswith(prefix) and k[0].endswith(suffix) and _match(rest, k[1:])
+        fits = len(k[0]) >= len(prefix) + len(suffix)  # "ab*ba" must not match "aba"
+        return fits and k[0].startswith(prefix) and k[0].endswith(suffix) and _match(rest, k[1:])
     return False
 
 

@@ -62,6 +62,7 @@ class RunSpec(_Strict):
     port: int = Field(7447, ge=1, le=65535)
     out_dir: Path = Path("recordings")
     record: bool = True
+    grpc_port: int = Field(9876, ge=1, le=65535, description="gRPC port of `run --serve` for a live viewer")
 
 
 class SupervisorConfig(_Strict):

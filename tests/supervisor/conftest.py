@@ -22,13 +22,15 @@ def free_port() -> int:
 
 
 def write_config(path: Path, port: int, out_dir: Path, *, worker: str = "double", worker_config: str = "{}",
-                 threshold: int = 30, record: bool = False, duration: float = 0, period: float = 0.02) -> Path:
+                 threshold: int = 30, record: bool = False, duration: float = 0, period: float = 0.02,
+                 grpc_port: int = 9876) -> Path:
     path.write_text(f"""
 [run]
 duration_s = {duration}
 port = {port}
 out_dir = "{out_dir}"
 record = {str(record).lower()}
+grpc_port = {grpc_port}
 [restart]
 max_failures = 3
 window_s = 30

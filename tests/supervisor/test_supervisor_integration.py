@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import signal
 import socket
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -14,7 +17,7 @@ from runtime.zenoh_config import client_config
 from schemas.base import Header
 from schemas.demo import COUNT_KEY, PROCESSED_KEY, Processed
 from schemas.wire import decode, encode
-from tests.supervisor.conftest import Run, cli, pid_alive, write_config
+from tests.supervisor.conftest import Run, cli, free_port, pid_alive, write_config
 
 pytestmark = pytest.mark.integration
 
@@ -124,3 +127,28 @@ def test_taken_port_gives_one_clear_line(tmp_path, port):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "port is taken" in lines[0], r.stderr
+
+
+def rerun_verify(path) -> subprocess.CompletedProcess:
+    rerun = Path(sys.executable).parent / "rerun"
+    return subprocess.run([str(rerun), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_recording_of_an_interrupted_run_passes_rrd_verify(tmp_path, port, sig):
+    grpc_port = free_port()
+    config = write_config(tmp_path / "c.toml", port, tmp_path / "rec", threshold=20, record=True, grpc_port=grpc_port)
+    run = Run(config, port, "--run-id", "interrupted", "--serve")
+    run.wait_for_status(lambda s: s["run"]["stage"] == "second")
+    with socket.create_connection(("127.0.0.1", grpc_port), timeout=5):
+        pass  # a viewer could attach to the live gRPC stream
+    out = run.stop(sig)
+    assert run.proc.returncode == 0, out
+    rrd = tmp_path / "rec" / "interrupted.rrd"
+    result = rerun_verify(rrd)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "1 file verified" in (result.stdout + result.stderr)
+    from rerun.chunk import RrdReader
+
+    entities = {str(c.entity_path) for c in RrdReader(str(rrd)).stream().to_chunks()}
+    assert {"/metrics/worker/handled", "/supervisor/stage", "/supervisor/events", "/demo/count/value"} <= entities
