@@ -114,5 +114,7 @@ def decode(key: str, payload: bytes | memoryview, registry: KeyRegistry = KEYS) 
         first = e.errors()[0]
         where = ".".join(str(p) for p in first["loc"]) or "body"
         raise WireError(f"invalid {name}: {where}: {first['msg']} ({e.error_count()} error(s))", source) from None
+    except WireError as e:  # from _lower_buffers, which does not know the source
+        raise WireError(e.reason, source) from None
     except (RecursionError, OverflowError) as e:  # nesting too deep for the stack, or a shape beyond int64
         raise WireError(f"invalid {name}: {type(e).__name__}: {e}", source) from None

@@ -259,6 +259,16 @@ def _shm_probe(transport, endpoint: str) -> bool | None:
     return got[-1] if got else None
 
 
+def _shm_link(session) -> bool | None:
+    """Whether this session's transport to the router negotiated shared memory; None if unknown."""
+    try:
+        return any(t.is_shm for t in session.info.transports())
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException:  # noqa: BLE001 - zenoh 1.10 panics here (PanicException) in lowlatency mode
+        return None
+
+
 def _zenoh_driver(endpoint: str, n_ping: int, n_images: int, warmup_pings: int, warmup_images: int,
                   timeout_s: float) -> dict[str, Any]:
     import schemas.all  # noqa: F401 - declare every key
@@ -274,7 +284,7 @@ def _zenoh_driver(endpoint: str, n_ping: int, n_images: int, warmup_pings: int, 
             if time.monotonic() > deadline:
                 raise RuntimeError("the echo actor did not come up")
             time.sleep(0.05)
-        shm_link = any(t.is_shm for t in transport.session.info.transports())
+        shm_link = _shm_link(transport.session)
         probe: dict[str, Any] = {}
         actor = _driver_actor_class()(n_ping, n_images, warmup_pings, warmup_images)
         actor.before_images = lambda: probe.setdefault("shm", _shm_probe(transport, endpoint))

@@ -1,0 +1,580 @@
+"""Wire format: round trips of every message, and every way a payload can be refused (always a WireError)."""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+from pydantic import BaseModel, ValidationError
+
+import schemas.all  # noqa: F401 - declares every key
+from schemas.base import Header, Message, NDArray
+from schemas.demo import Count, Image, Ping, Processed
+from schemas.metrics import Metric
+from schemas.registry import KEYS
+from schemas.runtime import Ack, ActorStatus, Counters, HandlerFailed, Handover, Rejected
+from schemas.supervisor import (
+    ActorSummary,
+    LifecycleEvent,
+    RunStatus,
+    StageTransition,
+    SwapRequest,
+    SwapResult,
+)
+from schemas.wire import MAGIC, WireError, decode, encode, peek_schema
+
+HEADER = Header(sim_time=1.25, seq=7, source="test")
+
+
+def stamp(msg: Message, seq: int = 7, source: str = "test") -> Message:
+    return msg.stamped(Header(sim_time=1.25, seq=seq, source=source))
+
+
+def concrete(pattern: str) -> str:
+    """A key inside ``pattern``: every wildcard chunk becomes a plain chunk."""
+    return "/".join("x" if "*" in chunk else chunk for chunk in pattern.split("/"))
+
+
+def key_of(cls: type[Message]) -> str:
+    keys = KEYS.keys_for(cls)
+    assert keys, f"{cls.schema_name()} is declared on no key"
+    return concrete(keys[0])
+
+
+def envelope(meta: dict[str, Any] | bytes, *bufs: bytes, allow_nan: bool = False) -> bytes:
+    raw = meta if isinstance(meta, bytes) else json.dumps(meta, allow_nan=allow_nan).encode()
+    return b"".join((MAGIC, struct.pack("<I", len(raw)), raw, *bufs))
+
+
+def meta_of(payload: bytes) -> dict[str, Any]:
+    (n,) = struct.unpack_from("<I", payload, 3)
+    return json.loads(payload[7 : 7 + n])
+
+
+def count_meta(**body: Any) -> dict[str, Any]:
+    full = {"header": {"sim_time": 0.0, "seq": 1, "source": "test"}, "value": 3, **body}
+    return {"schema": Count.schema_name(), "v": Count.schema_version, "body": full, "bufs": []}
+
+
+_rgb = NDArray.from_numpy(np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3))
+
+EXAMPLES: list[Message] = [
+    Count(value=3),
+    Count(value=-(2**70)),
+    Processed(input_seq=4, input_source="counter", value=8.0, impl="double"),
+    Image(frame=_rgb),
+    Ping(t_ns=123456789),
+    Ping(t_ns=1, payload=NDArray.from_numpy(np.linspace(0, 1, 7))),
+    Metric(name="handled", value=40, unit="messages"),
+    ActorStatus(name="worker", instance="double-1", impl="double", version="1", state="active", uptime_s=2.5,
+                pid=1234, counters=Counters(messages_in=3, messages_out=6, rejected=1, handler_errors=0)),
+    Rejected(key="demo/count", reason="bad magic", offending_source=None, total_rejected=1),
+    Rejected(key="demo/count", reason="wrong schema", offending_source="mallory", total_rejected=2),
+    HandlerFailed(key="demo/count", error="ValueError('x')", total_errors=1),
+    Handover(actor="worker", last_in={"demo/count": {"counter": 41}}, out_seq={"demo/processed": 41},
+             state_json='{"handled": 41}'),
+    Ack(ok=True, detail="replayed 2, skipped 1"),
+    StageTransition(previous=None, stage="warm-up", reason="start"),
+    StageTransition(previous="warm-up", stage="practice", reason="handled >= 100",
+                    metrics={"metrics/worker/handled": 100.0}),
+    LifecycleEvent(actor="worker", kind="crashed", detail="exit 3"),
+    SwapRequest(actor="worker", impl="square"),
+    RunStatus(run_id="r1", stage="warm-up", uptime_s=3.0, actors=[
+        ActorSummary(name="worker", impl="double", instance="double-1", pid=99, alive=True, restarts=0,
+                     state="running"),
+        ActorSummary(name="counter", impl="default", instance="default-1", pid=None, alive=False, restarts=3,
+                     state="gave_up"),
+    ]),
+    SwapResult(ok=False, detail="no such impl"),
+]
+
+
+def _ids(msg: Message) -> str:
+    return type(msg).__name__
+
+
+# ------------------------------------------------------------------------------------------- round trips
+
+
+def test_every_declared_message_class_has_an_example() -> None:
+    declared = {cls for cls in KEYS.by_name.values() if cls.__module__.startswith("schemas.")}
+    assert declared - {type(m) for m in EXAMPLES} == set()
+
+
+@pytest.mark.parametrize("msg", EXAMPLES, ids=_ids)
+def test_round_trip_on_every_declared_key(msg: Message) -> None:
+    sent = stamp(msg)
+    payload = encode(sent)
+    for pattern in KEYS.keys_for(type(msg)):
+        got = decode(concrete(pattern), payload)
+        assert type(got) is type(msg)
+        assert got == sent
+        assert got.header == HEADER
+
+
+@pytest.mark.parametrize("msg", EXAMPLES, ids=_ids)
+def test_decode_accepts_memoryview(msg: Message) -> None:
+    payload = encode(stamp(msg))
+    assert decode(key_of(type(msg)), memoryview(payload)) == stamp(msg)
+
+
+_DTYPES = ["u1", "i1", "u2", "i2", "u4", "i4", "u8", "i8", "f2", "f4", "f8", "?"]
+_ARRAYS = hnp.arrays(dtype=st.sampled_from(_DTYPES).map(np.dtype),
+                     shape=hnp.array_shapes(min_dims=1, max_dims=4, min_side=0, max_side=6))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_ARRAYS)
+def test_ndarray_round_trip(a: np.ndarray) -> None:
+    sent = stamp(Image(frame=NDArray.from_numpy(a)))
+    got = decode("bench/image", encode(sent))
+    assert got == sent
+    out = got.frame.to_numpy()
+    assert out.dtype == a.dtype
+    assert out.shape == a.shape
+    assert out.tobytes() == a.tobytes()  # bytes, not ==, so NaNs compare equal
+
+
+@settings(max_examples=60, deadline=None)
+@given(_ARRAYS, st.integers())
+def test_optional_array_round_trip(a: np.ndarray, t_ns: int) -> None:
+    sent = stamp(Ping(t_ns=t_ns, payload=NDArray.from_numpy(a)))
+    got = decode("bench/ping", encode(sent))
+    assert got == sent
+    assert got.payload.to_numpy().tobytes() == a.tobytes()
+    assert got.payload.shape == a.shape
+
+
+@pytest.mark.parametrize("dtype", _DTYPES)
+def test_zero_dimensional_ndarray_round_trips_on_the_wire(dtype: str) -> None:
+    one = np.zeros((), dtype=dtype)
+    frame = NDArray(dtype=one.dtype.str, shape=(), data=one.tobytes())
+    got = decode("bench/image", encode(stamp(Image(frame=frame))))
+    assert got.frame == frame
+    assert got.frame.to_numpy().shape == ()
+
+
+@pytest.mark.xfail(strict=True, reason="schemas/base.py NDArray.from_numpy uses np.ascontiguousarray, which turns a "
+                   "0-d array into shape (1,); np.asarray(a, order='C') would keep ()")
+def test_from_numpy_keeps_a_zero_dimensional_shape() -> None:
+    assert NDArray.from_numpy(np.float64(2.5) * np.ones(())).shape == ()
+
+
+def test_non_contiguous_array_is_sent_in_c_order() -> None:
+    a = np.arange(24, dtype=np.int32).reshape(4, 6)[:, ::2].T
+    got = decode("bench/ping", encode(stamp(Ping(t_ns=0, payload=NDArray.from_numpy(a)))))
+    np.testing.assert_array_equal(got.payload.to_numpy(), a)
+
+
+_headers = st.builds(
+    Header,
+    sim_time=st.floats(min_value=0.0, allow_nan=False, allow_infinity=False),
+    seq=st.integers(min_value=1, max_value=2**63),
+    source=st.text(min_size=1, max_size=20),
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(), _headers)
+def test_count_round_trip(value: int, header: Header) -> None:
+    sent = Count(value=value).stamped(header)
+    assert decode("demo/count", encode(sent)) == sent
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.floats(allow_nan=False, allow_infinity=False), st.text(max_size=30), st.text(max_size=10),
+       st.text(alphabet="abcxyz_-", min_size=1, max_size=8), _headers)
+def test_metric_round_trip(value: float, name: str, unit: str, actor: str, header: Header) -> None:
+    sent = Metric(name=name, value=value, unit=unit).stamped(header)
+    got = decode(f"metrics/{actor}/{name.replace('/', '_') or 'm'}", encode(sent))
+    assert got == sent
+    assert math.copysign(1.0, got.value) == math.copysign(1.0, value)
+
+
+# --------------------------------------------------------------------------------------------- envelope
+
+
+def test_arrays_travel_as_raw_bytes_not_json() -> None:
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 256, size=(480, 640, 3), dtype=np.uint8)
+    payload = encode(stamp(Image(frame=NDArray.from_numpy(frame))))
+    (n,) = struct.unpack_from("<I", payload, 3)
+    meta = meta_of(payload)
+    assert payload[:3] == MAGIC
+    assert len(payload) == 7 + n + frame.nbytes  # the envelope is meta plus the raw bytes, nothing else
+    assert n < 1000
+    assert meta["bufs"] == [frame.nbytes]
+    assert meta["body"]["frame"] == {"dtype": "|u1", "shape": [480, 640, 3], "$buf": 0}
+    assert payload[7 + n :] == frame.tobytes()
+
+
+def test_two_arrays_get_two_buffers_in_order() -> None:
+    class Pair(Message):
+        a: NDArray
+        b: NDArray
+
+    x, y = np.arange(3, dtype=np.float32), np.arange(5, dtype=np.int64)
+    payload = encode(stamp(Pair(a=NDArray.from_numpy(x), b=NDArray.from_numpy(y))))
+    meta = meta_of(payload)
+    assert meta["bufs"] == [x.nbytes, y.nbytes]
+    assert meta["body"]["a"]["$buf"] == 0 and meta["body"]["b"]["$buf"] == 1
+    assert "data" not in json.dumps(meta)
+    _, _, _, bufs = peek_schema(payload)
+    assert [bytes(b) for b in bufs] == [x.tobytes(), y.tobytes()]
+
+
+# ------------------------------------------------------------------------------------------- rejections
+
+
+def refused(key: str, payload: bytes, *words: str) -> WireError:
+    with pytest.raises(WireError) as info:
+        decode(key, payload)
+    reason = info.value.reason
+    assert reason == str(info.value)
+    assert "\n" not in reason
+    for word in words:
+        assert word in reason, f"{word!r} not in {reason!r}"
+    return info.value
+
+
+def good_count() -> bytes:
+    return encode(stamp(Count(value=3)))
+
+
+@pytest.mark.parametrize("payload", [b"", b"BZ", b"BZ\x01\x00\x00\x00", b"XX\x01" + b"\x00" * 10, b"\x00" * 40],
+                         ids=["empty", "two-bytes", "short-len", "wrong-magic", "zeros"])
+def test_bad_magic(payload: bytes) -> None:
+    e = refused("demo/count", payload, "magic")
+    assert e.source is None
+
+
+def test_bad_magic_version_byte() -> None:
+    refused("demo/count", b"BZ\x02" + good_count()[3:], "magic")
+
+
+def test_truncated_meta() -> None:
+    payload = good_count()
+    e = refused("demo/count", payload[: len(payload) - 5], "truncated")
+    assert e.source is None
+
+
+def test_length_beyond_payload() -> None:
+    refused("demo/count", MAGIC + struct.pack("<I", 2**32 - 1) + b"{}", "truncated")
+
+
+@pytest.mark.parametrize("raw", [b"{not json", b"\xff\xfe", b"[1, 2]", b"42", b'"schema"', b"{}", b'{"schema": "x"}',
+                                 b"null"])
+def test_unreadable_meta(raw: bytes) -> None:
+    e = refused("demo/count", envelope(raw), "meta")
+    assert e.source is None
+
+
+@pytest.mark.parametrize("field,value", [("body", [1]), ("body", "x"), ("bufs", {"a": 1}), ("bufs", 3)])
+def test_meta_of_the_wrong_shape(field: str, value: Any) -> None:
+    meta = count_meta()
+    meta[field] = value
+    refused("demo/count", envelope(meta), "meta")
+
+
+def test_trailing_bytes() -> None:
+    refused("demo/count", good_count() + b"xyz", "3 trailing bytes")
+
+
+def test_image_trailing_bytes() -> None:
+    refused("bench/image", encode(stamp(Image(frame=_rgb))) + b"\x00", "trailing")
+
+
+def test_buffers_shorter_than_declared() -> None:
+    payload = encode(stamp(Image(frame=_rgb)))
+    refused("bench/image", payload[:-1], "buffers do not match")
+
+
+@pytest.mark.parametrize("sizes", [[-1], ["4"], [1.5], [None]])
+def test_buffer_sizes_not_non_negative_ints(sizes: list[Any]) -> None:
+    meta = count_meta()
+    meta["bufs"] = sizes
+    refused("demo/count", envelope(meta, b"\x00\x00\x00\x00"), "buffers do not match")
+
+
+def test_array_refers_to_a_missing_buffer() -> None:
+    meta = {"schema": Image.schema_name(), "v": 1, "bufs": [],
+            "body": {"header": {"sim_time": 0, "seq": 1, "source": "test"},
+                     "frame": {"dtype": "|u1", "shape": [2], "$buf": 0}}}
+    e = refused("bench/image", envelope(meta), "missing buffer")
+    assert e.source == "test"
+
+
+@pytest.mark.parametrize("bad", ["0", None, 1.0, -1])
+def test_array_buffer_index_not_an_index(bad: Any) -> None:
+    meta = {"schema": Image.schema_name(), "v": 1, "bufs": [2],
+            "body": {"header": {"sim_time": 0, "seq": 1, "source": "test"},
+                     "frame": {"dtype": "|u1", "shape": [2], "$buf": bad}}}
+    refused("bench/image", envelope(meta, b"ab"), "missing buffer")
+
+
+@pytest.mark.parametrize("shape,data", [([3, 3], b"\x00" * 4), ([2], b"\x00" * 3), ([0], b"\x00"), ([], b"")],
+                         ids=["3x3-4", "2-3", "empty-1", "scalar-0"])
+def test_array_bytes_not_matching_shape(shape: list[int], data: bytes) -> None:
+    meta = {"schema": Image.schema_name(), "v": 1, "bufs": [len(data)],
+            "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
+                     "frame": {"dtype": "|u1", "shape": shape, "$buf": 0}}}
+    e = refused("bench/image", envelope(meta, data), "frame", "do not fit")
+    assert e.source == "cam"
+
+
+@pytest.mark.parametrize("dtype", ["object", "|O", "<c16", "<U4", ">f8" if np.little_endian else "<f8", "V8", ""])
+def test_array_with_unsupported_dtype(dtype: str) -> None:
+    meta = {"schema": Image.schema_name(), "v": 1, "bufs": [8],
+            "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
+                     "frame": {"dtype": dtype, "shape": [1], "$buf": 0}}}
+    refused("bench/image", envelope(meta, b"\x00" * 8), "frame", "dtype")
+
+
+def test_array_with_negative_dimension() -> None:
+    meta = {"schema": Image.schema_name(), "v": 1, "bufs": [0],
+            "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
+                     "frame": {"dtype": "|u1", "shape": [-1, 0], "$buf": 0}}}
+    refused("bench/image", envelope(meta, b""), "frame", "negative")
+
+
+def test_array_shape_beyond_int64_is_a_wire_error() -> None:
+    meta = {"schema": Image.schema_name(), "v": 1, "bufs": [0],
+            "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
+                     "frame": {"dtype": "|u1", "shape": [2**70], "$buf": 0}}}
+    refused("bench/image", envelope(meta, b""), "Image")
+
+
+@pytest.mark.xfail(strict=True, reason="schemas/base.py NDArray._size_matches uses np.prod(int64), which wraps: "
+                   "shape (2**32, 2**32) claims 0 bytes; math.prod would not")
+def test_array_shape_whose_size_overflows_int64_is_refused() -> None:
+    meta = {"schema": Image.schema_name(), "v": 1, "bufs": [0],
+            "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
+                     "frame": {"dtype": "|u1", "shape": [2**32, 2**32], "$buf": 0}}}
+    refused("bench/image", envelope(meta, b""), "frame")
+
+
+def test_unknown_key() -> None:
+    e = refused("no/such/key", good_count(), "no schema is declared", "no/such/key")
+    assert e.source == "test"
+
+
+def test_wrong_schema_for_key() -> None:
+    e = refused("demo/processed", good_count(), "wrong schema", Count.schema_name(), Processed.schema_name())
+    assert e.source == "test"
+
+
+def test_metric_on_a_count_key_is_refused() -> None:
+    refused("demo/count", encode(stamp(Metric(name="m", value=1.0))), "wrong schema")
+
+
+def test_wrong_version_of_the_receiver(monkeypatch: pytest.MonkeyPatch) -> None:
+    payload = good_count()  # v1
+    monkeypatch.setattr(Count, "schema_version", 2)
+    e = refused("demo/count", payload, "wrong schema version 1", "expected 2")
+    assert e.source == "test"
+
+
+@pytest.mark.parametrize("v", [0, 2, 99, "1", None])
+def test_wrong_version_in_the_meta(v: Any) -> None:
+    meta = count_meta()
+    meta["v"] = v
+    e = refused("demo/count", envelope(meta), "wrong schema version")
+    assert e.source == "test"
+
+
+@pytest.mark.parametrize("msg", [Count(value=1), stamp(Count(value=1), seq=0), stamp(Count(value=1), source="")],
+                         ids=["unstamped", "seq-0", "no-source"])
+def test_missing_header_stamp(msg: Message) -> None:
+    refused("demo/count", encode(msg), "not stamped")
+
+
+@pytest.mark.parametrize("header", [None, "h", [], {}, {"seq": 1}, {"source": "a"}, {"seq": 0, "source": "a"}])
+def test_missing_or_unreadable_header(header: Any) -> None:
+    meta = count_meta()
+    if header is None:
+        del meta["body"]["header"]
+    else:
+        meta["body"]["header"] = header
+    refused("demo/count", envelope(meta), "not stamped")
+
+
+def test_invalid_header_fields_are_reported() -> None:
+    meta = count_meta(header={"sim_time": -1.0, "seq": 2, "source": "neg"})
+    e = refused("demo/count", envelope(meta), "header.sim_time")
+    assert e.source == "neg"
+
+
+def test_non_string_source_is_not_reported() -> None:
+    meta = count_meta(header={"sim_time": 0.0, "seq": 2, "source": 5})
+    e = refused("demo/count", envelope(meta), "header.source")
+    assert e.source is None
+
+
+def test_extra_field() -> None:
+    e = refused("demo/count", envelope(count_meta(bogus=1)), "bogus", "Extra inputs")
+    assert e.source == "test"
+
+
+def test_extra_field_in_the_header() -> None:
+    meta = count_meta(header={"sim_time": 0.0, "seq": 2, "source": "test", "secret": 1})
+    refused("demo/count", envelope(meta), "header.secret")
+
+
+def test_missing_field() -> None:
+    meta = count_meta()
+    del meta["body"]["value"]
+    refused("demo/count", envelope(meta), "value", "Field required")
+
+
+def test_wrong_field_type() -> None:
+    refused("demo/count", envelope(count_meta(value="three")), "value", "integer")
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")])
+def test_non_finite_metric_value(bad: float) -> None:
+    with pytest.raises(ValidationError):
+        Metric(name="m", value=bad)  # no sender can build one...
+    meta = {"schema": Metric.schema_name(), "v": 1, "bufs": [],
+            "body": {"header": {"sim_time": 0.0, "seq": 1, "source": "liar"}, "name": "m", "value": bad, "unit": ""}}
+    payload = envelope(meta, allow_nan=True)  # ...but a hand-made payload can carry NaN, which JSON parsers accept
+    e = refused("metrics/liar/m", payload, "value")
+    assert e.source == "liar"
+
+
+def test_non_finite_sim_time() -> None:
+    meta = count_meta(header={"sim_time": float("nan"), "seq": 1, "source": "test"})
+    refused("demo/count", envelope(meta, allow_nan=True), "header.sim_time")
+
+
+def test_encode_refuses_non_finite_values() -> None:
+    bad = Metric(name="m", value=1.0).model_copy(update={"value": float("nan")})  # model_copy skips validation
+    with pytest.raises(ValueError):
+        encode(stamp(bad))
+
+
+def test_deeply_nested_payload_is_a_wire_error() -> None:
+    for depth in (300, 900, 5000, 100_000):
+        nested = ("[" * depth + "]" * depth).encode()
+        raw = (b'{"schema":"schemas.demo.Count","v":1,"bufs":[],"body":{"header":{"seq":1,"source":"deep"},'
+               b'"value":' + nested + b"}}")
+        e = refused("demo/count", envelope(raw))
+        assert e.source in (None, "deep")
+
+
+def test_reason_names_the_schema_and_counts_errors() -> None:
+    meta = count_meta(value="x", bogus=1)
+    refused("demo/count", envelope(meta), Count.schema_name(), "2 error(s)")
+
+
+# ------------------------------------------------------------------------------------------------- fuzz
+
+
+_ALL_KEYS = sorted(concrete(k) for k in KEYS.by_key) + ["unknown/key"]
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.binary(max_size=200), st.sampled_from(_ALL_KEYS))
+def test_fuzz_random_bytes(payload: bytes, key: str) -> None:
+    try:
+        decode(key, payload)
+    except WireError:
+        pass
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.binary(max_size=200), st.binary(max_size=64), st.sampled_from(_ALL_KEYS))
+def test_fuzz_random_bytes_behind_magic(meta: bytes, tail: bytes, key: str) -> None:
+    try:
+        decode(key, envelope(meta, tail))
+    except WireError:
+        pass
+
+
+_json = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=6), children, max_size=4),
+    max_leaves=20,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(EXAMPLES), st.data())
+def test_fuzz_mutated_bodies(msg: Message, data: st.DataObject) -> None:
+    """Valid envelopes whose body fields are replaced by arbitrary JSON: accepted only if valid."""
+    payload = encode(stamp(msg))
+    name, version, body, bufs = peek_schema(payload)
+    field = data.draw(st.sampled_from(sorted(body) + ["extra"]))
+    body = {**body, field: data.draw(_json)}
+    meta = {"schema": name, "v": version, "body": body, "bufs": [len(b) for b in bufs]}
+    mutated = envelope(meta, *(bytes(b) for b in bufs), allow_nan=True)
+    try:
+        got = decode(key_of(type(msg)), mutated)
+    except WireError:
+        return
+    assert isinstance(got, type(msg))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(EXAMPLES), st.data())
+def test_fuzz_flipped_and_cut_bytes(msg: Message, data: st.DataObject) -> None:
+    payload = bytearray(encode(stamp(msg)))
+    for _ in range(data.draw(st.integers(1, 4))):
+        i = data.draw(st.integers(0, len(payload) - 1))
+        payload[i] = data.draw(st.integers(0, 255))
+    cut = data.draw(st.integers(0, len(payload)))
+    try:
+        decode(key_of(type(msg)), bytes(payload[:cut]))
+    except WireError:
+        pass
+
+
+# ------------------------------------------------------------------------------ frozen and strict models
+
+
+def _fields(msg: BaseModel) -> dict[str, Any]:
+    return {name: getattr(msg, name) for name in type(msg).model_fields}
+
+
+@pytest.mark.parametrize("msg", EXAMPLES, ids=_ids)
+def test_messages_are_frozen(msg: Message) -> None:
+    for name in type(msg).model_fields:
+        with pytest.raises(ValidationError, match="frozen"):
+            setattr(msg, name, getattr(msg, name))
+    with pytest.raises(ValidationError, match="frozen"):
+        msg.header.seq = 5  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("msg", EXAMPLES, ids=_ids)
+def test_messages_forbid_extra_fields(msg: Message) -> None:
+    with pytest.raises(ValidationError, match="Extra inputs"):
+        type(msg)(**_fields(msg), surplus=1)
+    with pytest.raises(ValidationError, match="Extra inputs"):
+        type(msg).model_validate({**msg.model_dump(), "surplus": 1})
+
+
+def test_nested_models_are_frozen_and_strict() -> None:
+    for model in (HEADER, _rgb, Counters(), EXAMPLES[-2].actors[0]):
+        with pytest.raises(ValidationError):
+            setattr(model, next(iter(type(model).model_fields)), None)
+        with pytest.raises(ValidationError, match="Extra inputs"):
+            type(model)(**_fields(model), surplus=1)
+
+
+def test_stamped_returns_a_new_message() -> None:
+    msg = Count(value=1)
+    sent = msg.stamped(HEADER)
+    assert msg.header == Header() and sent.header == HEADER and sent.value == 1
+
+
+def test_ndarray_to_numpy_is_read_only() -> None:
+    a = _rgb.to_numpy()
+    assert not a.flags.writeable
+    with pytest.raises(ValueError):
+        a[0, 0, 0] = 1

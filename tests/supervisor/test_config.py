@@ -1,0 +1,165 @@
+"""Run config: the shipped demo loads; every mistake is a ConfigError in one line that names the field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from supervisor.config import CONFIG_DIR, ConfigError, SupervisorConfig, load_config, parse_config
+
+GOOD = """
+[run]
+duration_s = 5
+port = 7500
+
+[actors.counter]
+config = { period_s = 0.01 }
+
+[actors.worker]
+impl = "square"
+
+[[stages]]
+name = "one"
+actors = ["counter", "worker"]
+advance = [{ metric = "metrics/worker/handled", op = ">", threshold = 3 }]
+
+[[stages]]
+name = "two"
+actors = ["counter"]
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "run.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def config_error(path: Path, *words: str) -> str:
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    message = str(info.value)
+    assert "\n" not in message, message
+    for word in words:
+        assert word in message, f"{word!r} not in {message!r}"
+    return message
+
+
+def test_shipped_demo_loads() -> None:
+    cfg = load_config(CONFIG_DIR / "demo.toml")
+    assert isinstance(cfg, SupervisorConfig)
+    assert [s.name for s in cfg.stages] == ["warm-up", "practice", "mastery"]
+    assert set(cfg.actors) == {"counter", "worker"}
+    assert cfg.actors["worker"].impl == "double"
+    assert cfg.stages[0].advance[0].metric == "metrics/worker/handled"
+    assert cfg.stages[-1].advance == []
+    assert cfg.run.port == 7447
+
+
+def test_bare_name_picks_a_shipped_config(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert load_config(Path("demo")) == load_config(CONFIG_DIR / "demo.toml")
+
+
+def test_every_shipped_config_loads() -> None:
+    paths = sorted(CONFIG_DIR.glob("*.toml"))
+    assert paths
+    for path in paths:
+        load_config(path)
+
+
+def test_good_config(tmp_path: Path) -> None:
+    cfg = load_config(write(tmp_path, GOOD))
+    assert cfg.run.duration_s == 5 and cfg.run.port == 7500
+    assert cfg.actors["counter"].impl is None and cfg.actors["counter"].config == {"period_s": 0.01}
+    assert cfg.stages[0].advance[0].op == ">" and cfg.stages[0].advance[0].threshold == 3.0
+    assert cfg.restart.max_failures == 3  # defaults fill what the file leaves out
+
+
+def test_config_is_frozen(tmp_path: Path) -> None:
+    cfg = load_config(write(tmp_path, GOOD))
+    with pytest.raises(ValueError):
+        cfg.run = cfg.run  # type: ignore[misc]
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    config_error(tmp_path / "nope.toml", "nope.toml", "does not exist")
+
+
+def test_missing_bare_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    config_error(Path("no-such-config"), "no-such-config", "does not exist")
+
+
+@pytest.mark.parametrize("text", ["[run\nport = 1", "port = = 3", "[actors.worker]\nimpl = double", 'x = "unclosed'])
+def test_bad_toml(tmp_path: Path, text: str) -> None:
+    config_error(write(tmp_path, text), "run.toml", "not valid TOML")
+
+
+def test_unknown_actor_in_a_stage(tmp_path: Path) -> None:
+    text = GOOD.replace('actors = ["counter"]', 'actors = ["counter", "ghost"]')
+    config_error(write(tmp_path, text), "'two'", "'ghost'", "[actors]")
+
+
+def test_unknown_actor_in_actors(tmp_path: Path) -> None:
+    config_error(write(tmp_path, GOOD + "\n[actors.ghost]\n"), "unknown actor 'ghost'")
+
+
+def test_unknown_impl(tmp_path: Path) -> None:
+    config_error(write(tmp_path, GOOD.replace('impl = "square"', 'impl = "cube"')), "'worker'", "'cube'", "double")
+
+
+@pytest.mark.parametrize(
+    "config,field",
+    [
+        ("{ period_s = -1 }", "actors.counter.config.period_s"),
+        ('{ period_s = "fast" }', "actors.counter.config.period_s"),
+        ("{ bogus = 1 }", "actors.counter.config.bogus"),
+    ],
+)
+def test_bad_actor_config_field(tmp_path: Path, config: str, field: str) -> None:
+    config_error(write(tmp_path, GOOD.replace("{ period_s = 0.01 }", config)), "run.toml", field)
+
+
+@pytest.mark.parametrize(
+    "old,new,field",
+    [
+        ("port = 7500", 'port = "x"', "run.port"),
+        ("port = 7500", "port = 0", "run.port"),
+        ("port = 7500", "port = 70000", "run.port"),
+        ("duration_s = 5", "duration_s = -1", "run.duration_s"),
+        ("duration_s = 5", 'duration_s = "long"', "run.duration_s"),
+        ('op = ">"', 'op = "=="', "stages.0.advance.0.op"),
+        ("threshold = 3", 'threshold = "high"', "stages.0.advance.0.threshold"),
+        ('actors = ["counter"]', 'actors = "counter"', "stages.1.actors"),
+        ('impl = "square"', "impl = 3", "actors.worker.impl"),
+        ("[run]", "[run]\nspeed = 2", "run.speed"),
+        ("[run]", "[runn]\nx = 1\n[run]", "runn"),
+    ],
+)
+def test_wrong_type_or_value(tmp_path: Path, old: str, new: str, field: str) -> None:
+    assert old in GOOD
+    config_error(write(tmp_path, GOOD.replace(old, new, 1)), "run.toml", field)
+
+
+def test_duplicate_stage_names(tmp_path: Path) -> None:
+    config_error(write(tmp_path, GOOD.replace('name = "two"', 'name = "one"')), "stage names repeat", "'one'")
+
+
+def test_no_stages(tmp_path: Path) -> None:
+    text = GOOD[: GOOD.index("[[stages]]")]
+    config_error(write(tmp_path, text), "stages")
+
+
+def test_no_actors(tmp_path: Path) -> None:
+    config_error(write(tmp_path, '[[stages]]\nname = "s"\nactors = []\n'), "actors", "required")
+
+
+def test_restart_policy_limits(tmp_path: Path) -> None:
+    config_error(write(tmp_path, GOOD + "\n[restart]\nmax_failures = 0\n"), "restart.max_failures")
+
+
+def test_parse_config_names_its_source() -> None:
+    with pytest.raises(ConfigError, match=r"^inline: stages"):
+        parse_config({"actors": {}, "stages": []}, "inline")
