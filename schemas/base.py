@@ -2,16 +2,27 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializationInfo,
+    ValidationInfo,
+    field_serializer,
+    field_validator,
+    model_validator,
+)
 
 
 class Frozen(BaseModel):
     """Immutable, strict model: unknown fields are an error, not silently dropped."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=False)
+    # ser_json_inf_nan: NaN and infinity serialise as strings, which the wire encoder looks for and refuses.
+    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=False, ser_json_inf_nan="strings")
 
 
 class Header(Frozen):
@@ -35,12 +46,31 @@ _ALLOWED_DTYPES = frozenset(
 class NDArray(Frozen):
     """A numpy array as raw bytes: ``dtype`` is numpy's type string (e.g. ``'<f8'``), C order.
 
-    On the wire ``data`` is carried out of band, in the binary tail of the envelope, never as JSON.
+    On the wire ``data`` is carried out of band, in the binary tail of the envelope, never as JSON:
+    serialised with a ``bufs`` list in the context, ``data`` becomes an index into that list.
     """
 
     dtype: str
     shape: tuple[int, ...]
     data: bytes
+
+    @field_serializer("data", when_used="json")
+    def _data_out(self, data: bytes, info: SerializationInfo) -> int | str:
+        bufs = info.context.get("bufs") if isinstance(info.context, dict) else None
+        if bufs is None:  # plain JSON (status output, debugging): a placeholder, not the bytes
+            return f"<{len(data)} bytes>"
+        bufs.append(data)
+        return len(bufs) - 1
+
+    @field_validator("data", mode="before")
+    @classmethod
+    def _data_in(cls, v: Any, info: ValidationInfo) -> Any:
+        if isinstance(v, int) and not isinstance(v, bool):
+            bufs = info.context.get("bufs") if isinstance(info.context, dict) else None
+            if bufs is None or not 0 <= v < len(bufs):
+                raise ValueError(f"array refers to missing buffer {v}")
+            return bytes(bufs[v])
+        return v
 
     @field_validator("dtype")
     @classmethod
@@ -58,14 +88,14 @@ class NDArray(Frozen):
 
     @model_validator(mode="after")
     def _size_matches(self) -> NDArray:
-        expected = int(np.prod(self.shape, dtype=np.int64)) * np.dtype(self.dtype).itemsize
+        expected = math.prod(self.shape) * np.dtype(self.dtype).itemsize  # exact: np.prod would wrap
         if expected != len(self.data):
             raise ValueError(f"{len(self.data)} bytes do not fit dtype {self.dtype} shape {self.shape}")
         return self
 
     @classmethod
     def from_numpy(cls, a: np.ndarray) -> NDArray:
-        a = np.ascontiguousarray(a)
+        a = np.asarray(a, order="C")  # keeps 0-d shapes, unlike ascontiguousarray
         return cls(dtype=a.dtype.str, shape=a.shape, data=a.tobytes())
 
     def to_numpy(self) -> np.ndarray:

@@ -161,8 +161,6 @@ def test_zero_dimensional_ndarray_round_trips_on_the_wire(dtype: str) -> None:
     assert got.frame.to_numpy().shape == ()
 
 
-@pytest.mark.xfail(strict=True, reason="schemas/base.py NDArray.from_numpy uses np.ascontiguousarray, which turns a "
-                   "0-d array into shape (1,); np.asarray(a, order='C') would keep ()")
 def test_from_numpy_keeps_a_zero_dimensional_shape() -> None:
     assert NDArray.from_numpy(np.float64(2.5) * np.ones(())).shape == ()
 
@@ -211,7 +209,7 @@ def test_arrays_travel_as_raw_bytes_not_json() -> None:
     assert len(payload) == 7 + n + frame.nbytes  # the envelope is meta plus the raw bytes, nothing else
     assert n < 1000
     assert meta["bufs"] == [frame.nbytes]
-    assert meta["body"]["frame"] == {"dtype": "|u1", "shape": [480, 640, 3], "$buf": 0}
+    assert meta["body"]["frame"] == {"dtype": "|u1", "shape": [480, 640, 3], "data": 0}
     assert payload[7 + n :] == frame.tobytes()
 
 
@@ -224,8 +222,7 @@ def test_two_arrays_get_two_buffers_in_order() -> None:
     payload = encode(stamp(Pair(a=NDArray.from_numpy(x), b=NDArray.from_numpy(y))))
     meta = meta_of(payload)
     assert meta["bufs"] == [x.nbytes, y.nbytes]
-    assert meta["body"]["a"]["$buf"] == 0 and meta["body"]["b"]["$buf"] == 1
-    assert "data" not in json.dumps(meta)
+    assert meta["body"]["a"]["data"] == 0 and meta["body"]["b"]["data"] == 1
     _, _, _, bufs = peek_schema(payload)
     assert [bytes(b) for b in bufs] == [x.tobytes(), y.tobytes()]
 
@@ -306,7 +303,7 @@ def test_buffer_sizes_not_non_negative_ints(sizes: list[Any]) -> None:
 def test_array_refers_to_a_missing_buffer() -> None:
     meta = {"schema": Image.schema_name(), "v": 1, "bufs": [],
             "body": {"header": {"sim_time": 0, "seq": 1, "source": "test"},
-                     "frame": {"dtype": "|u1", "shape": [2], "$buf": 0}}}
+                     "frame": {"dtype": "|u1", "shape": [2], "data": 0}}}
     e = refused("bench/image", envelope(meta), "missing buffer")
     assert e.source == "test"
 
@@ -315,8 +312,8 @@ def test_array_refers_to_a_missing_buffer() -> None:
 def test_array_buffer_index_not_an_index(bad: Any) -> None:
     meta = {"schema": Image.schema_name(), "v": 1, "bufs": [2],
             "body": {"header": {"sim_time": 0, "seq": 1, "source": "test"},
-                     "frame": {"dtype": "|u1", "shape": [2], "$buf": bad}}}
-    refused("bench/image", envelope(meta, b"ab"), "missing buffer")
+                     "frame": {"dtype": "|u1", "shape": [2], "data": bad}}}
+    refused("bench/image", envelope(meta, b"ab"), "frame")
 
 
 @pytest.mark.parametrize("shape,data", [([3, 3], b"\x00" * 4), ([2], b"\x00" * 3), ([0], b"\x00"), ([], b"")],
@@ -324,7 +321,7 @@ def test_array_buffer_index_not_an_index(bad: Any) -> None:
 def test_array_bytes_not_matching_shape(shape: list[int], data: bytes) -> None:
     meta = {"schema": Image.schema_name(), "v": 1, "bufs": [len(data)],
             "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
-                     "frame": {"dtype": "|u1", "shape": shape, "$buf": 0}}}
+                     "frame": {"dtype": "|u1", "shape": shape, "data": 0}}}
     e = refused("bench/image", envelope(meta, data), "frame", "do not fit")
     assert e.source == "cam"
 
@@ -333,30 +330,28 @@ def test_array_bytes_not_matching_shape(shape: list[int], data: bytes) -> None:
 def test_array_with_unsupported_dtype(dtype: str) -> None:
     meta = {"schema": Image.schema_name(), "v": 1, "bufs": [8],
             "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
-                     "frame": {"dtype": dtype, "shape": [1], "$buf": 0}}}
+                     "frame": {"dtype": dtype, "shape": [1], "data": 0}}}
     refused("bench/image", envelope(meta, b"\x00" * 8), "frame", "dtype")
 
 
 def test_array_with_negative_dimension() -> None:
     meta = {"schema": Image.schema_name(), "v": 1, "bufs": [0],
             "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
-                     "frame": {"dtype": "|u1", "shape": [-1, 0], "$buf": 0}}}
+                     "frame": {"dtype": "|u1", "shape": [-1, 0], "data": 0}}}
     refused("bench/image", envelope(meta, b""), "frame", "negative")
 
 
 def test_array_shape_beyond_int64_is_a_wire_error() -> None:
     meta = {"schema": Image.schema_name(), "v": 1, "bufs": [0],
             "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
-                     "frame": {"dtype": "|u1", "shape": [2**70], "$buf": 0}}}
+                     "frame": {"dtype": "|u1", "shape": [2**70], "data": 0}}}
     refused("bench/image", envelope(meta, b""), "Image")
 
 
-@pytest.mark.xfail(strict=True, reason="schemas/base.py NDArray._size_matches uses np.prod(int64), which wraps: "
-                   "shape (2**32, 2**32) claims 0 bytes; math.prod would not")
 def test_array_shape_whose_size_overflows_int64_is_refused() -> None:
     meta = {"schema": Image.schema_name(), "v": 1, "bufs": [0],
             "body": {"header": {"sim_time": 0, "seq": 1, "source": "cam"},
-                     "frame": {"dtype": "|u1", "shape": [2**32, 2**32], "$buf": 0}}}
+                     "frame": {"dtype": "|u1", "shape": [2**32, 2**32], "data": 0}}}
     refused("bench/image", envelope(meta, b""), "frame")
 
 
