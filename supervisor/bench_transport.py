@@ -135,6 +135,8 @@ def _child_main() -> None:
     role, args = sys.argv[1], json.loads(sys.argv[2])
     if role == "driver":
         result = _zenoh_driver(**args)
+    elif role == "zenoh_echo":
+        result = _zenoh_echo(**args)
     elif role == "raw_echo":
         result = _raw_echo(**args)
     elif role == "raw_driver":
@@ -269,8 +271,8 @@ def _shm_link(session) -> bool | None:
         return None
 
 
-def _zenoh_driver(endpoint: str, n_ping: int, n_images: int, warmup_pings: int, warmup_images: int,
-                  timeout_s: float) -> dict[str, Any]:
+def _zenoh_driver(endpoint: str, ping_size: int, n_ping: int, n_images: int, warmup_pings: int,
+                  warmup_images: int, timeout_s: float) -> dict[str, Any]:
     import schemas.all  # noqa: F401 - declare every key
     from runtime.host import ActorHost
     from runtime.zenoh_config import client_config
@@ -295,6 +297,8 @@ def _zenoh_driver(endpoint: str, n_ping: int, n_images: int, warmup_pings: int, 
         finished = actor.done.wait(timeout_s)
         host.request_stop()
         loop.join(5)
+        floor = _zenoh_raw(transport.session, ping_size, n_ping, n_images, warmup_pings, warmup_images,
+                           timeout_s)
     finally:
         transport.close()
     if not actor.rtts:
@@ -311,10 +315,134 @@ def _zenoh_driver(endpoint: str, n_ping: int, n_images: int, warmup_pings: int, 
         "shm_link": shm_link,
         "shm_payload": probe.get("shm"),
         "counters": dict(host.counters),
+        "zenoh_raw": floor,
     }
 
 
-def _bench_zenoh(port: int, n_ping: int, n_images: int, warmup_pings: int, warmup_images: int,
+RAW_PREFIX = "bench/raw"
+
+
+def _peak_rss_mb(pid: int) -> float | None:
+    """Peak resident memory of a live process (Linux ``VmHWM``); None where it cannot be read."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return round(int(line.split()[1]) / 1024, 1)
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _zenoh_echo(endpoint: str) -> dict[str, Any]:
+    """Plain Zenoh peer of the same router, no runtime: answers in its subscriber callbacks."""
+    import signal
+
+    import zenoh
+
+    from runtime.zenoh_config import client_config
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    session = zenoh.open(client_config([endpoint]))
+    block = zenoh.CongestionControl.BLOCK
+    try:
+        pong = session.declare_publisher(f"{RAW_PREFIX}/pong", congestion_control=block)
+        ack = session.declare_publisher(f"{RAW_PREFIX}/ack", congestion_control=block)
+        frames = [0]
+
+        def on_image(sample: zenoh.Sample) -> None:
+            frames[0] += 1
+            ack.put(_ACK.pack(frames[0]))
+
+        def on_ping(sample: zenoh.Sample) -> None:
+            pong.put(sample.payload.to_bytes())
+
+        subs = [
+            session.declare_subscriber(f"{RAW_PREFIX}/ping", on_ping),
+            session.declare_subscriber(f"{RAW_PREFIX}/image", on_image),
+        ]
+        token = session.liveliness().declare_token(f"{RAW_PREFIX}/alive")
+        stop.wait()
+        token.undeclare()
+        for sub in subs:
+            sub.undeclare()
+    finally:
+        session.close()
+    return {"frames": frames[0]}
+
+
+def _zenoh_raw(session, ping_size: int, n_ping: int, n_images: int, warmup_pings: int,
+               warmup_images: int, timeout_s: float) -> dict[str, Any]:
+    """The Zenoh floor: the same exchanges as the actors', as plain bytes, answered in callbacks."""
+    import zenoh
+
+    deadline = time.monotonic() + 20
+    while not [r for r in session.liveliness().get(f"{RAW_PREFIX}/alive", timeout=1.0) if r.ok]:
+        if time.monotonic() > deadline:
+            raise RuntimeError("the plain Zenoh echo did not come up")
+        time.sleep(0.05)
+    block = zenoh.CongestionControl.BLOCK
+    ping_pub = session.declare_publisher(f"{RAW_PREFIX}/ping", congestion_control=block)
+    image_pub = session.declare_publisher(f"{RAW_PREFIX}/image", congestion_control=block)
+    payload = bytes(ping_size)
+    rtts: list[int] = []
+    state = {"t0": 0, "n": 0, "acks": 0, "t1": 0}
+    pinged, acked = threading.Event(), threading.Event()
+
+    def on_pong(sample: zenoh.Sample) -> None:
+        now = time.perf_counter_ns()
+        state["n"] += 1
+        if state["n"] > warmup_pings:
+            rtts.append(now - state["t0"])
+        if state["n"] >= warmup_pings + n_ping:
+            pinged.set()
+            return
+        state["t0"] = time.perf_counter_ns()
+        ping_pub.put(payload)
+
+    def on_ack(sample: zenoh.Sample) -> None:
+        state["acks"] += 1
+        if state["acks"] == state["want"]:
+            state["t1"] = time.perf_counter_ns()
+            acked.set()
+
+    subs = [session.declare_subscriber(f"{RAW_PREFIX}/pong", on_pong),
+            session.declare_subscriber(f"{RAW_PREFIX}/ack", on_ack)]
+    try:
+        for _ in range(50):  # the first ping may beat the routes: resend until one comes back
+            state["t0"] = time.perf_counter_ns()
+            ping_pub.put(payload)
+            if pinged.wait(0.2) or state["n"]:
+                break
+        pinged.wait(timeout_s)
+        frame = os.urandom(IMAGE_BYTES)
+        state.update(acks=0, want=warmup_images)
+        acked.clear()
+        for _ in range(warmup_images):
+            image_pub.put(frame)
+        acked.wait(timeout_s)
+        state.update(acks=0, want=n_images, t1=0)
+        acked.clear()
+        t0 = time.perf_counter_ns()
+        for _ in range(n_images):
+            image_pub.put(frame)
+        acked.wait(timeout_s)
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        ping_pub.undeclare()
+        image_pub.undeclare()
+    if not rtts:
+        raise RuntimeError("no pong came back from the plain Zenoh echo")
+    elapsed = (state["t1"] - t0) / 1e9 if state["t1"] else float("nan")
+    return {
+        "latency": _latency_summary(rtts),
+        "image_acks": state["acks"],
+        "image_msgs_per_s": state["acks"] / elapsed if state["t1"] else 0.0,
+    }
+
+
+def _bench_zenoh(port: int, ping_size: int, n_ping: int, n_images: int, warmup_pings: int, warmup_images: int,
                  timeout_s: float) -> dict[str, Any]:
     import zenoh
 
@@ -325,12 +453,16 @@ def _bench_zenoh(port: int, n_ping: int, n_images: int, warmup_pings: int, warmu
     children: list[_Child] = []
     try:
         children.append(_Child(_ECHO, [endpoint], stdout=subprocess.DEVNULL))
-        args = dict(endpoint=endpoint, n_ping=n_ping, n_images=n_images, warmup_pings=warmup_pings,
-                    warmup_images=warmup_images, timeout_s=timeout_s)
+        plain = json.dumps({"endpoint": endpoint})
+        children.append(_Child(_ROLE, ["zenoh_echo", plain], stdout=subprocess.DEVNULL))
+        args = dict(endpoint=endpoint, ping_size=ping_size, n_ping=n_ping, n_images=n_images,
+                    warmup_pings=warmup_pings, warmup_images=warmup_images, timeout_s=timeout_s)
         driver = _Child(_ROLE, ["driver", json.dumps(args)])
         children.append(driver)
         try:
-            return driver.result(timeout_s + 60)
+            result = driver.result(timeout_s + 60)
+            result["echo_peak_rss_mb"] = _peak_rss_mb(children[0].proc.pid)
+            return result
         except RuntimeError as e:
             echo = children[0]
             if echo.proc.poll() is not None:
@@ -459,9 +591,10 @@ def measure(*, n_ping: int = 2000, n_images: int = 3000, port: int | None = None
     warmup_images = min(50, max(5, n_images // 10))
     timeout_s = 60.0 + n_ping * 0.01 + n_images * 0.02
     ping_size = _ping_wire_size()
-    z = _bench_zenoh(port or _free_port(), n_ping, n_images, warmup_pings, warmup_images, timeout_s)
+    z = _bench_zenoh(port or _free_port(), ping_size, n_ping, n_images, warmup_pings, warmup_images,
+                     timeout_s)
     raw = _bench_raw(ping_size, n_ping, n_images, warmup_pings, warmup_images, timeout_s)
-    lat, raw_lat = z["latency"], raw["latency"]
+    lat, raw_lat, floor = z["latency"], raw["latency"], z["zenoh_raw"]
     result: dict[str, Any] = {
         "latency_p50_us": round(lat["p50_us"], 2),
         "latency_p99_us": round(lat["p99_us"], 2),
@@ -472,14 +605,23 @@ def measure(*, n_ping: int = 2000, n_images: int = 3000, port: int | None = None
     }
     result["latency_ratio"] = round(lat["p50_us"] / raw_lat["p50_us"], 3)
     result["image_rate_ratio"] = round(z["image_msgs_per_s"] / raw["image_msgs_per_s"], 4)
+    # The Zenoh floor: the same exchanges as plain bytes through the same router, without the runtime.
+    result["zenoh_latency_p50_us"] = round(floor["latency"]["p50_us"], 2)
+    result["zenoh_latency_p99_us"] = round(floor["latency"]["p99_us"], 2)
+    result["zenoh_image_msgs_per_s"] = round(floor["image_msgs_per_s"], 1)
+    result["runtime_latency_ratio"] = round(lat["p50_us"] / floor["latency"]["p50_us"], 3)
+    result["runtime_image_rate_ratio"] = (
+        round(z["image_msgs_per_s"] / floor["image_msgs_per_s"], 4) if floor["image_msgs_per_s"] else 0.0)
     result.update(
         n_ping=n_ping,
         n_images=n_images,
         image_acks=z["image_acks"],
         images_lost=n_images - z["image_acks"],
         raw_image_acks=raw["image_acks"],
+        zenoh_image_acks=floor["image_acks"],
         ping_bytes=ping_size,
         image_bytes=IMAGE_BYTES,
+        echo_peak_rss_mb=z["echo_peak_rss_mb"],
         shared_memory_link=z["shm_link"],
         shared_memory_payload=z["shm_payload"],
         latency_target_met=result["latency_ratio"] <= LATENCY_TARGET_RATIO,
@@ -502,27 +644,36 @@ def _print_table(r: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    def us(v: float) -> str:
+        return f"{v:.1f} µs"
+
+    table = Table(title="Transport: actor runtime over Zenoh, raw TCP socket pair, plain Zenoh")
+    for name in ("one-way / rate", "runtime", "raw TCP", "÷ raw", "plain Zenoh", "÷ Zenoh"):
+        table.add_column(name, justify="left" if name == "one-way / rate" else "right")
+    table.add_row(
+        f"latency p50 ({r['ping_bytes']} B)", us(r["latency_p50_us"]), us(r["raw_latency_p50_us"]),
+        f"{r['latency_ratio']:.2f}x", us(r["zenoh_latency_p50_us"]), f"{r['runtime_latency_ratio']:.2f}x",
+    )
+    table.add_row(
+        "latency p99", us(r["latency_p99_us"]), us(r["raw_latency_p99_us"]),
+        f"{r['latency_p99_us'] / r['raw_latency_p99_us']:.2f}x", us(r["zenoh_latency_p99_us"]),
+        f"{r['latency_p99_us'] / r['zenoh_latency_p99_us']:.2f}x",
+    )
+    table.add_row(
+        "320x240x3 images/s", f"{r['image_msgs_per_s']:.0f}", f"{r['raw_image_msgs_per_s']:.0f}",
+        f"{r['image_rate_ratio']:.2f}x", f"{r['zenoh_image_msgs_per_s']:.0f}",
+        f"{r['runtime_image_rate_ratio']:.2f}x",
+    )
+    console = Console()
+    console.print(table)
+
     def ok(flag: bool) -> str:
         return "[green]met[/green]" if flag else "[red]missed[/red]"
 
-    table = Table(title="Transport: actor runtime over Zenoh vs raw TCP socket pair")
-    table.add_column("measure")
-    table.add_column("runtime + Zenoh", justify="right")
-    table.add_column("raw TCP", justify="right")
-    table.add_column("ratio", justify="right")
-    table.add_column("target")
-    table.add_row(f"one-way latency p50 ({r['ping_bytes']} B)", f"{r['latency_p50_us']:.1f} µs",
-                  f"{r['raw_latency_p50_us']:.1f} µs", f"{r['latency_ratio']:.2f}x",
-                  f"<= {LATENCY_TARGET_RATIO:g}x raw: {ok(r['latency_target_met'])}")
-    table.add_row("one-way latency p99", f"{r['latency_p99_us']:.1f} µs", f"{r['raw_latency_p99_us']:.1f} µs",
-                  f"{r['latency_p99_us'] / r['raw_latency_p99_us']:.2f}x", "")
-    table.add_row("320x240x3 images / s", f"{r['image_msgs_per_s']:.0f}", f"{r['raw_image_msgs_per_s']:.0f}",
-                  f"{r['image_rate_ratio']:.2f}x",
-                  f">= {IMAGE_RATE_TARGET:g}/s: {ok(r['image_rate_target_met'])}")
-    console = Console()
-    console.print(table)
     shm = {True: "yes", False: "no", None: "unknown"}
     console.print(
+        f"targets: latency p50 <= {LATENCY_TARGET_RATIO:g}x raw TCP {ok(r['latency_target_met'])}; "
+        f">= {IMAGE_RATE_TARGET:g} images/s {ok(r['image_rate_target_met'])}\n"
         f"{r['n_ping']} pings, {r['n_images']} images "
         f"({r['image_acks']} acknowledged, {r['images_lost']} lost); "
         f"shared memory: link {shm[r['shared_memory_link']]}, image payload {shm[r['shared_memory_payload']]}"

@@ -252,6 +252,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except Exception as e:
         # Typer vendors click: its usage errors are recognised by shape, not by a private import.
+        if type(e).__name__ == "NoArgsIsHelpError":  # bare `baltazar` or `baltazar bench`: show the help
+            print(e.format_message(), file=sys.stderr)
+            return 2
         if hasattr(e, "format_message") and hasattr(e, "exit_code"):
             print(f"baltazar: error: {e.format_message()} (see --help)", file=sys.stderr)
             return 2
