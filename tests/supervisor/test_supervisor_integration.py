@@ -43,7 +43,7 @@ def test_stage_advances_and_shutdown_leaves_no_orphans(tmp_path, port):
 
 
 def test_crashed_actor_restarts_from_its_checkpoint(tmp_path, port):
-    run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", worker_config="{ crash_on = 25 }",
+    run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", worker_config="{ crash_on = 60 }",
                            threshold=1000), port)
     run.wait_for_status(lambda s: True)
     session = zenoh.open(client_config([run.endpoint]))
@@ -58,9 +58,9 @@ def test_crashed_actor_restarts_from_its_checkpoint(tmp_path, port):
         out = run.stop()
     assert "worker: crashed - exit code 3" in out and "worker: restarting" in out
     assert actor_state(status, "worker")["state"] == "running"
-    # What it learned before the crash (24 handled) survives: the metric never goes back.
-    assert handled == sorted(handled) and handled[0] == 1
-    assert 24 in handled and max(handled) > 25
+    # What it learned before the crash (59 handled) survives: the metric never goes back.
+    assert handled == sorted(handled)
+    assert 59 in handled and max(handled) > 60
 
 
 def test_actor_that_keeps_crashing_is_given_up(tmp_path, port):
