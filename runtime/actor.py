@@ -34,6 +34,8 @@ class Actor:
     inputs: ClassVar[Mapping[str, str]] = {}
     outputs: ClassVar[tuple[str, ...]] = ()
     period_s: ClassVar[float | None] = None
+    is_clock: ClassVar[bool] = False
+    """True for the one actor that drives the lockstep clock (the body): it does not answer ticks."""
     Config: ClassVar[type[ActorConfig]] = ActorConfig
 
     def __init__(self, config: ActorConfig | None = None) -> None:
@@ -50,6 +52,11 @@ class Actor:
         return None
 
     def on_tick(self, sim_time: float) -> Outputs:
+        return None
+
+    def on_clock(self, tick: int) -> Outputs:
+        """Lockstep: called once per clock tick, after every input of that tick, when this actor is a
+        participant of the current stage; the host acknowledges the tick after these outputs."""
         return None
 
     def state_dict(self) -> dict[str, Any] | None:

@@ -28,6 +28,7 @@ from runtime import checkpoint
 from runtime.actor import Actor, Outputs
 from runtime.transport import Payload, Transport
 from schemas.base import Header, Message
+from schemas.body import TICK_KEY, Tick, TickAck, ack_key
 from schemas.registry import KEYS, KeyRegistry, key_matches
 from schemas.runtime import (
     FAILED_KEY,
@@ -89,6 +90,9 @@ class ActorHost:
         """Subscribe, declare liveliness and control queryables; activate unless in standby."""
         for key in self.actor.inputs:
             self._handles.append(self.transport.subscribe(key, self._on_sample))
+        if not self.actor.is_clock:
+            # Lockstep: every host hears the clock; those named participants answer each tick.
+            self._handles.append(self.transport.subscribe(TICK_KEY, self._on_clock_sample))
         for op in ("status", "handover", "activate", "stop"):
             self._handles.append(self.transport.serve(control_key(self.name, self.instance, op), self._on_control))
         if not self._standby:
@@ -163,11 +167,18 @@ class ActorHost:
         # Transport thread: keep it cheap; validation happens in the dispatch loop.
         self._queue.put((key, bytes(payload) if isinstance(payload, memoryview) else payload))
 
+    def _on_clock_sample(self, key: str, payload: Payload) -> None:
+        self._queue.put(("__clock__", bytes(payload)))
+
     def _process(self, item: tuple) -> None:
         if item[0] == "__control__":
             _, fn, done = item
             fn()
             done.set()
+            return
+        if item[0] == "__clock__":
+            if self.state == "active":
+                self._on_clock(item[1])
             return
         key, payload = item
         if self.state == "standby":
@@ -201,6 +212,27 @@ class ActorHost:
         self._since_checkpoint += 1
         if self._since_checkpoint >= self.checkpoint_every:
             self._save_checkpoint()
+
+    def _on_clock(self, payload: bytes) -> None:
+        """Everything queued before tick k has been handled (the queue is FIFO and Zenoh keeps one
+        publisher's order): let the actor act once for tick k, then acknowledge it."""
+        try:
+            tick = decode(TICK_KEY, payload, self.registry)
+        except WireError as e:
+            self._reject(TICK_KEY, e.reason, e.source)
+            return
+        assert isinstance(tick, Tick)
+        if self.name not in tick.participants:
+            return
+        self.sim_time = max(self.sim_time, tick.header.sim_time)
+        try:
+            outputs = self.actor.on_clock(tick.tick)
+        except Exception as e:  # noqa: BLE001
+            self.counters["handler_errors"] += 1
+            log.warning("on_clock error actor=%s tick=%d error=%r", self.name, tick.tick, e)
+            outputs = self._guard(self.actor.on_failure, e, TICK_KEY, tick)
+        self._emit(outputs)
+        self._publish(ack_key(self.name), TickAck(tick=tick.tick))
 
     def _tick(self) -> None:
         try:

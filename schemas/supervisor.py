@@ -17,6 +17,14 @@ class StageTransition(Message):
     metrics: dict[str, float] = {}
 
 
+class StageInfo(Message):
+    """The current stage and its lockstep participants: published on every transition and whenever an
+    actor comes alive, so a late starter (the body) learns whom to wait for."""
+
+    stage: str
+    participants: list[str] = []
+
+
 class LifecycleEvent(Message):
     """An actor process was started, crashed, restarted, given up on, swapped or stopped."""
 
@@ -56,6 +64,7 @@ class SwapResult(Message):
 
 STAGE_KEY = KEYS.declare("supervisor/stage", StageTransition)
 EVENT_KEY = KEYS.declare("supervisor/events", LifecycleEvent)
+CURRENT_KEY = KEYS.declare("supervisor/current", StageInfo)
 SWAP_KEY = KEYS.declare("supervisor/swap", SwapRequest)
 KEYS.declare("supervisor/swap/result", SwapResult)
 STATUS_QUERY_KEY = KEYS.declare("supervisor/status", RunStatus)

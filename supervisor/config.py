@@ -47,6 +47,7 @@ class Condition(_Strict):
 class StageSpec(_Strict):
     name: str
     actors: list[str]
+    participants: list[str] = Field(default_factory=list, description="actors the lockstep clock waits for")
     advance: list[Condition] = Field(default_factory=list, description="all must hold to advance")
 
 
@@ -80,6 +81,9 @@ class SupervisorConfig(_Strict):
             for actor in stage.actors:
                 if actor not in self.actors:
                     raise ValueError(f"stage {stage.name!r} runs actor {actor!r}, which [actors] does not declare")
+            for actor in stage.participants:
+                if actor not in stage.actors:
+                    raise ValueError(f"stage {stage.name!r} waits for participant {actor!r}, which it does not run")
         return self
 
 

@@ -26,11 +26,13 @@ from schemas.base import Header, Message
 from schemas.metrics import Metric
 from schemas.runtime import ActorStatus, Handover, Rejected, alive_key, control_key
 from schemas.supervisor import (
+    CURRENT_KEY,
     EVENT_KEY,
     STAGE_KEY,
     ActorSummary,
     LifecycleEvent,
     RunStatus,
+    StageInfo,
     StageTransition,
     SwapRequest,
     SwapResult,
@@ -186,6 +188,11 @@ class Supervisor:
             previous=previous, stage=stage.name, reason=reason, metrics=dict(transition.metrics) if transition else {},
         ))
         self.say("stage", f"stage {previous + ' -> ' if previous else ''}{stage.name}: {reason}")
+        self._announce_stage()
+
+    def _announce_stage(self) -> None:
+        stage = self.config.stages[self.stage.index]
+        self.publish(CURRENT_KEY, StageInfo(stage=stage.name, participants=stage.participants))
 
     # ---------------------------------------------------------------- main loop
 
@@ -218,6 +225,8 @@ class Supervisor:
                 pass
         elif kind == "call":
             item[1]()
+        elif kind == "alive" and item[2]:
+            self._announce_stage()  # a newcomer (say, the body) learns the stage and its participants
 
     def _on_metric(self, key: str, payload: bytes) -> None:
         try:

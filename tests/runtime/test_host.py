@@ -126,3 +126,48 @@ def test_counter_ticks_are_sources(bus):
     host._tick()
     host._tick()
     assert [m.value for m in published(bus, COUNT_KEY)] == [1, 2]
+
+
+def tick(k: int, participants: list[str]) -> bytes:
+    from schemas.body import Tick
+
+    return encode(Tick(tick=k, participants=participants).stamped(Header(seq=k + 1, source="body", sim_time=k / 30)))
+
+
+def test_participant_acknowledges_each_tick_after_its_inputs(bus):
+    from schemas.body import TICK_KEY, TickAck
+
+    calls = []
+
+    class Clocked(DoubleWorker):
+        def on_clock(self, k):
+            calls.append((k, self.handled))
+
+    host = ActorHost(Clocked(), bus.transport())
+    host.start()
+    t = bus.transport()
+    t.publish(COUNT_KEY, count(1))
+    t.publish(TICK_KEY, tick(0, ["worker"]))
+    t.publish(COUNT_KEY, count(2))
+    t.publish(TICK_KEY, tick(1, ["eyes"]))  # not a participant of this tick: no answer
+    t.publish(TICK_KEY, tick(2, ["worker"]))
+    host.drain()
+    assert calls == [(0, 1), (2, 2)]
+    acks = published(bus, "clock/ack/worker")
+    assert [type(a) for a in acks] == [TickAck, TickAck] and [a.tick for a in acks] == [0, 2]
+    # The ack of tick 0 comes after the output for input 1 and before that for input 2.
+    order = [k for k, _ in bus.published if k in ("clock/ack/worker", PROCESSED_KEY)]
+    assert order == [PROCESSED_KEY, "clock/ack/worker", PROCESSED_KEY, "clock/ack/worker"]
+
+
+def test_the_clock_source_does_not_answer_ticks(bus):
+    from schemas.body import TICK_KEY
+
+    class Clock(DoubleWorker):
+        is_clock = True
+
+    host = ActorHost(Clock(), bus.transport())
+    host.start()
+    bus.transport().publish(TICK_KEY, tick(0, ["worker"]))
+    host.drain()
+    assert published(bus, "clock/ack/worker") == []

@@ -16,6 +16,7 @@ from pydantic import BaseModel, ValidationError
 
 import schemas.all  # noqa: F401 - declares every key
 from schemas.base import Header, Message, NDArray
+from schemas.body import CommandRejected, EyeImage, JointState, MotorCommand, MotorState, Tick, TickAck, Touch
 from schemas.demo import Count, Image, Ping, Processed
 from schemas.metrics import Metric
 from schemas.registry import KEYS
@@ -24,10 +25,12 @@ from schemas.supervisor import (
     ActorSummary,
     LifecycleEvent,
     RunStatus,
+    StageInfo,
     StageTransition,
     SwapRequest,
     SwapResult,
 )
+from schemas.truth import BodyGeometry, Poses, SceneGeometry, Shape
 from schemas.wire import MAGIC, WireError, decode, encode, peek_schema
 
 HEADER = Header(sim_time=1.25, seq=7, source="test")
@@ -93,6 +96,23 @@ EXAMPLES: list[Message] = [
                      state="gave_up"),
     ]),
     SwapResult(ok=False, detail="no such impl"),
+    StageInfo(stage="babbling", participants=["eyes", "learner"]),
+    JointState(tick=3, names=["head_pan", "arm_1"], q=NDArray.from_numpy(np.array([0.1, -0.2])),
+               dq=NDArray.from_numpy(np.zeros(2))),
+    MotorState(tick=3, names=["m_index"], position=NDArray.from_numpy(np.array([0.5])),
+               target=NDArray.from_numpy(np.array([1.0])), effort=NDArray.from_numpy(np.array([0.2])),
+               clamped=["m_index"]),
+    EyeImage(tick=3, eye="left", rgb=_rgb, fx=200.0, fy=200.0, cx=160.0, cy=120.0),
+    Touch(tick=3, sensors=["palm", "index"], force=NDArray.from_numpy(np.array([0.0, 1.5])),
+          contact=[False, True], threshold_n=0.5),
+    MotorCommand(mode="velocity", names=["arm_1", "arm_2"], values=[0.1, -0.1]),
+    CommandRejected(reason="NaN in values", command_source="servo"),
+    Tick(tick=4, participants=["eyes"]),
+    TickAck(tick=4),
+    SceneGeometry(bodies=[BodyGeometry(name="table", group="world", shapes=[
+        Shape(kind="box", size=(0.4, 0.6, 0.02), rgba=(0.5, 0.3, 0.1, 1.0))])]),
+    Poses(tick=4, names=["table"], position=NDArray.from_numpy(np.zeros((1, 3))),
+          quaternion=NDArray.from_numpy(np.array([[1.0, 0, 0, 0]]))),
 ]
 
 
@@ -555,7 +575,9 @@ def test_messages_forbid_extra_fields(msg: Message) -> None:
 
 
 def test_nested_models_are_frozen_and_strict() -> None:
-    for model in (HEADER, _rgb, Counters(), EXAMPLES[-2].actors[0]):
+    run_status = next(m for m in EXAMPLES if isinstance(m, RunStatus))
+    geometry = next(m for m in EXAMPLES if isinstance(m, SceneGeometry))
+    for model in (HEADER, _rgb, Counters(), run_status.actors[0], geometry.bodies[0], geometry.bodies[0].shapes[0]):
         with pytest.raises(ValidationError):
             setattr(model, next(iter(type(model).model_fields)), None)
         with pytest.raises(ValidationError, match="Extra inputs"):

@@ -163,3 +163,10 @@ def test_restart_policy_limits(tmp_path: Path) -> None:
 def test_parse_config_names_its_source() -> None:
     with pytest.raises(ConfigError, match=r"^inline: stages"):
         parse_config({"actors": {}, "stages": []}, "inline")
+
+
+def test_participants_must_be_actors_of_their_stage(tmp_path: Path) -> None:
+    ok = GOOD.replace('actors = ["counter"]', 'actors = ["counter"]\nparticipants = ["counter"]')
+    assert load_config(write(tmp_path, ok)).stages[1].participants == ["counter"]
+    bad = GOOD.replace('actors = ["counter"]', 'actors = ["counter"]\nparticipants = ["worker"]')
+    config_error(write(tmp_path, bad), "'two'", "participant 'worker'")
