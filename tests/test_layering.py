@@ -94,3 +94,9 @@ def test_only_recorder_body_and_eval_actors_see_truth(path: Path) -> None:
     text = path.read_text()
     lines = [n for n, line in enumerate(text.splitlines(), 1) if "truth/" in line]
     assert lines == [], f"{rel(path)} refers to the truth/ key space on line(s) {lines}"
+
+
+@pytest.mark.parametrize("path", [p for p in ACTORS if not _is(p, "body", "eval")], ids=rel)
+def test_no_learning_or_control_actor_uses_the_analytic_kinematics(path: Path) -> None:
+    # The robot learns its maps; sim.kinematics is for tests and evaluation only.
+    assert offending(path, ("sim.kinematics",)) == [], f"{rel(path)} imports the analytic kinematics"
