@@ -73,6 +73,7 @@ class ActorHost:
         self._loop_thread: int | None = None
         self._started_at = clock()
         self._since_checkpoint = 0
+        self._last_tick_answered = -1
         self.counters = {"messages_in": 0, "messages_out": 0, "rejected": 0, "handler_errors": 0}
         self.last_in: dict[str, dict[str, int]] = {}
         self.out_seq: dict[str, int] = {}
@@ -222,8 +223,9 @@ class ActorHost:
             self._reject(TICK_KEY, e.reason, e.source)
             return
         assert isinstance(tick, Tick)
-        if self.name not in tick.participants:
-            return
+        if self.name not in tick.participants or tick.tick == self._last_tick_answered:
+            return  # not ours, or a repeat of a tick already answered (the body re-sends to latecomers)
+        self._last_tick_answered = tick.tick
         self.sim_time = max(self.sim_time, tick.header.sim_time)
         try:
             outputs = self.actor.on_clock(tick.tick)
@@ -284,7 +286,9 @@ class ActorHost:
     def _publish(self, key: str, msg: Message) -> None:
         seq = self.out_seq.get(key, 0) + 1
         self.out_seq[key] = seq
-        self.transport.publish(key, encode(msg.stamped(Header(sim_time=self.sim_time, seq=seq, source=self.name))))
+        # A clock source (the body) keeps its own ``sim_time``; the stamp never goes back in time.
+        sim_time = max(self.sim_time, float(getattr(self.actor, "sim_time", 0.0)))
+        self.transport.publish(key, encode(msg.stamped(Header(sim_time=sim_time, seq=seq, source=self.name))))
 
     # ---------------------------------------------------------------- control
 

@@ -171,3 +171,14 @@ def test_the_clock_source_does_not_answer_ticks(bus):
     bus.transport().publish(TICK_KEY, tick(0, ["worker"]))
     host.drain()
     assert published(bus, "clock/ack/worker") == []
+
+
+def test_a_repeated_tick_is_answered_once(bus):
+    from schemas.body import TICK_KEY
+
+    host = ActorHost(DoubleWorker(), bus.transport())
+    host.start()
+    for _ in range(2):
+        bus.transport().publish(TICK_KEY, tick(0, ["worker"]))
+    host.drain()
+    assert [a.tick for a in published(bus, "clock/ack/worker")] == [0]

@@ -1,0 +1,380 @@
+"""The body: the simulated robot (SAPIEN, :class:`sim.body_sim.BodySim`) as an actor, and the lockstep clock.
+
+Every control tick ``k`` (sim time ``k * substeps / physics_hz``) it publishes, in this order:
+``body/joints``, ``body/motors``, ``body/eyes/left``, ``body/eyes/right``, ``body/touch``, ``truth/poses``
+(when ``publish_truth``) and last ``clock/tick`` with ``Tick(tick=k, participants)``. ``truth/geometry`` is
+published before tick 0 and again on every :class:`~schemas.supervisor.StageInfo` (a newcomer, e.g. a
+restarted recorder, gets it).
+
+Commands (``body/command/<sender>``, :class:`~schemas.body.MotorCommand`) set motor targets at once:
+position targets [rad] are held until the next command (PD drives hold them, no drift); a velocity
+command [rad/s] moves the target for one control period (servoing sends one per tick; silence holds).
+A command with a NaN or infinite value, or naming an unknown motor, is refused whole: one warning and a
+:class:`~schemas.body.CommandRejected` on ``body/command_rejected``. Values beyond a joint's limits are
+clamped; the clamped motors are listed in the next ``MotorState.clamped``.
+
+Clocks (``clock``):
+
+* ``lockstep`` (default): before tick 0 the body waits for the first ``supervisor/current`` (at most
+  ``stage_timeout_s``) so that it knows whom to wait for. After publishing tick ``k`` it waits until every
+  participant has acknowledged ``k`` on ``clock/ack/<name>`` (the host does that after the participant's
+  outputs for ``k``, so its commands are in before its ack), then steps to ``k + 1``. A participant
+  silent for ``ack_timeout_s`` is reported in one warning and the clock goes on. Without participants it
+  steps as fast as it can. Same seed and same commands per tick: the same run, whatever the wall clock.
+* ``realtime``: one control period per ``period`` of wall time (the host's periodic tick), acks ignored.
+
+``demo_motion`` (for ``baltazar run`` without learners) plays ``motion``: keyframes of motor targets,
+linearly interpolated and looped, as data in the config.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.registry import register
+from schemas.base import NDArray
+from schemas.body import (
+    COMMAND_REJECTED_KEY,
+    EYE_KEYS,
+    JOINTS_KEY,
+    MOTORS_KEY,
+    TICK_KEY,
+    TOUCH_KEY,
+    CommandRejected,
+    EyeImage,
+    JointState,
+    MotorCommand,
+    MotorState,
+    Tick,
+    Touch,
+)
+from schemas.supervisor import CURRENT_KEY, StageInfo
+from schemas.truth import GEOMETRY_KEY, POSES_KEY, Poses, SceneGeometry
+
+if TYPE_CHECKING:
+    from sim.body_sim import BodySim
+
+log = logging.getLogger("baltazar.body")
+
+
+class Keyframe(BaseModel):
+    """Motor targets [rad] reached at time ``t`` [s] of the motion (motors not named keep theirs)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    t: float = Field(ge=0, allow_inf_nan=False)
+    targets: dict[str, float]
+
+
+# The demo motion, around sim.robot.HOME (open hand above the table, both eyes on the hand marker): the hand
+# moves over the table and turns while the head follows the marker (pan/tilt/vergence from
+# sim.kinematics.gaze_angles and vergence_angles), the hand closes and opens, the head looks up at the
+# demonstrator and back. Loops every 14 s.
+_HOME_ARM = {"arm_1": -0.617, "arm_2": -0.488, "arm_3": -0.84, "arm_4": -1.523, "arm_5": -0.813,
+             "arm_6": 0.067}
+_HOME_HEAD = {"head_pan": 0.502, "head_tilt": -0.953, "eye_left_verge": 0.063, "eye_right_verge": 0.063}
+_OPEN = {"m_index": 0.0, "m_thumb_rot": 0.0, "m_thumb_close": 0.0, "m_fingers": 0.0}
+_CLOSED = {"m_index": 1.2, "m_thumb_rot": 1.2, "m_thumb_close": 0.9, "m_fingers": 1.3}
+DEFAULT_MOTION: tuple[Keyframe, ...] = (
+    Keyframe(t=0.0, targets={**_HOME_HEAD, **_HOME_ARM, **_OPEN}),
+    Keyframe(t=2.0, targets={"head_pan": 0.408, "head_tilt": -0.937, "arm_2": -0.25, "arm_3": -0.7,
+                             "arm_4": -1.35}),
+    Keyframe(t=3.5, targets=_CLOSED),
+    Keyframe(t=5.0, targets={"head_pan": 0.39, "head_tilt": -0.965, "arm_5": -0.2, "arm_6": 0.5}),
+    Keyframe(t=6.5, targets=_OPEN),
+    Keyframe(t=8.0, targets={"head_pan": 0.57, "head_tilt": -0.843, "eye_left_verge": 0.054,
+                             "eye_right_verge": 0.054, "arm_1": -0.785, "arm_2": -0.45, "arm_3": -0.84,
+                             "arm_4": -1.0, "arm_5": -0.813, "arm_6": 0.067}),
+    Keyframe(t=9.0, targets={"head_pan": 0.57, "head_tilt": -0.843}),
+    Keyframe(t=10.5, targets={"head_pan": 0.0, "head_tilt": -0.087, "eye_left_verge": 0.044,
+                              "eye_right_verge": 0.044}),
+    Keyframe(t=11.5, targets={"head_pan": 0.0, "head_tilt": -0.087}),
+    Keyframe(t=14.0, targets={**_HOME_HEAD, **_HOME_ARM, **_OPEN}),
+)
+
+
+class BodyConfig(ActorConfig):
+    scene: str = Field("default", description="sim/scenes/<scene>.toml or a path")
+    seed: int = Field(0, ge=0, description="object placement")
+    demonstrator: bool = Field(True, description="build the demonstrator if the scene has one")
+    demo_script: str | None = Field(None, description="sim/demos/<name>.toml to play (None: the scene's)")
+    width: int = Field(320, ge=8, le=4096)
+    height: int = Field(240, ge=8, le=4096)
+    fovy_deg: float = Field(60.0, gt=1, lt=170)
+    substeps: int = Field(8, ge=1, le=1000, description="physics steps per control tick")
+    physics_hz: float = Field(240.0, gt=0)
+    shader: str = Field("lambert", description="eye shader: sim/shaders/<name> or SAPIEN's (minimal, ...)")
+    touch_threshold_n: float = Field(0.05, ge=0, description="a sensor is in contact above this force [N]")
+    clock: Literal["lockstep", "realtime"] = "lockstep"
+    ack_timeout_s: float = Field(2.0, gt=0, description="lockstep: go on without a silent participant then")
+    stage_timeout_s: float = Field(5.0, ge=0, description="lockstep: wait this long for supervisor/current")
+    start_timeout_s: float = Field(30.0, gt=0, description="lockstep: tick 0 waits this long (starting)")
+    poll_s: float = Field(0.002, gt=0, description="lockstep: how often the host lets the body check acks")
+    publish_truth: bool = True
+    demo_motion: bool = Field(False, description="play `motion` (a run without learners)")
+    motion: tuple[Keyframe, ...] = DEFAULT_MOTION
+
+    @property
+    def control_dt(self) -> float:
+        return self.substeps / self.physics_hz
+
+    @model_validator(mode="after")
+    def _motion_names_motors(self) -> BodyConfig:
+        from sim.robot import MOTORS  # light: tables only, no SAPIEN
+
+        unknown = sorted({m for k in self.motion for m in k.targets} - set(MOTORS))
+        if unknown:
+            raise ValueError(f"motion names unknown motors {unknown}; motors: {', '.join(MOTORS)}")
+        times = [k.t for k in self.motion]
+        if times != sorted(times):
+            raise ValueError("motion keyframes must be in time order")
+        return self
+
+    @model_validator(mode="after")
+    def _scene_and_script_exist(self) -> BodyConfig:
+        """Fail at `baltazar run` (config validation), not when the body process starts."""
+        from sim.demonstrator import load_demo
+        from sim.world import load_scene
+
+        scene = load_scene(self.scene)  # SceneConfigError / DemoScriptError are ValueErrors: one line each
+        script = self.demo_script if self.demo_script is not None else scene.demonstrator.script
+        if self.demonstrator and scene.demonstrator.enabled and script:
+            load_demo(script, scene)
+        return self
+
+
+def _interpolate(motion: tuple[Keyframe, ...], t: float) -> dict[str, float]:
+    """Targets at time ``t`` of a looped keyframe motion (linear between keyframes, per motor)."""
+    if not motion:
+        return {}
+    period = motion[-1].t
+    if period > 0:
+        t = math.fmod(t, period)
+    out: dict[str, float] = {}
+    motors = {m for k in motion for m in k.targets}
+    for m in sorted(motors):
+        keys = [(k.t, k.targets[m]) for k in motion if m in k.targets]
+        ts = np.array([k[0] for k in keys])
+        vs = np.array([k[1] for k in keys])
+        out[m] = float(np.interp(t, ts, vs))
+    return out
+
+
+@register
+class Body(Actor):
+    name = "body"
+    impl = "default"
+    version = "1"
+    is_clock = True
+    inputs = {
+        "body/command/*": "on_command",
+        "clock/ack/*": "on_ack",
+        CURRENT_KEY: "on_stage",
+    }
+    outputs = (
+        JOINTS_KEY, MOTORS_KEY, EYE_KEYS["left"], EYE_KEYS["right"], TOUCH_KEY, COMMAND_REJECTED_KEY,
+        TICK_KEY, POSES_KEY, GEOMETRY_KEY,
+    )
+    Config = BodyConfig
+
+    def __init__(self, config: BodyConfig | None = None, *,
+                 now: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(config)
+        cfg: BodyConfig = self.config  # type: ignore[assignment]
+        self.cfg = cfg
+        self.now = now
+        # The host polls on_tick at this period: the control period in real time, quickly in lockstep.
+        self.period_s = cfg.poll_s if cfg.clock == "lockstep" else cfg.control_dt
+        self.sim: BodySim | None = None
+        self.sim_time = 0.0
+        """Read by the host when it stamps headers: tick k is stamped k * control period."""
+        self.tick = -1
+        """The last tick published (-1: none yet)."""
+        self.participants: list[str] | None = None
+        """Of the current stage (None until the first StageInfo)."""
+        self.tick_participants: list[str] = []
+        self.acks: dict[str, int] = {}
+        self.clamped: list[str] = []
+        self.rejected = 0
+        self.timeouts = 0
+        self.lagging: set[str] = set()
+        """Participants that missed an ack deadline: not waited for until they acknowledge a current tick."""
+        self._started_at = 0.0
+        self._tick_published_at = 0.0
+        self._wall_at_tick0 = 0.0
+        self._lag_warned = False
+        self._geometry_due = True
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def make_sim(self) -> BodySim:
+        from sim.body_sim import BodySim, BodySimConfig
+
+        c = self.cfg
+        return BodySim(BodySimConfig(
+            scene=c.scene, seed=c.seed, demonstrator=c.demonstrator, demo_script=c.demo_script,
+            width=c.width, height=c.height, fovy_deg=c.fovy_deg, substeps=c.substeps,
+            physics_hz=c.physics_hz, shader=c.shader, touch_threshold_n=c.touch_threshold_n,
+        ))
+
+    def on_start(self) -> Outputs:
+        if self.sim is None:
+            self.sim = self.make_sim()
+        self._started_at = self.now()
+        c = self.cfg
+        log.info("body: scene %s seed %d, %dx%d eyes, control period %.4f s, clock %s",
+                 c.scene, c.seed, c.width, c.height, c.control_dt, c.clock)
+        return None
+
+    def on_stop(self) -> Outputs:
+        if self.sim is not None:
+            wall = self.now() - self._started_at
+            log.info("body: stopped at tick %d (sim time %.2f s, %.1f s since start), %d ack timeouts, "
+                     "%d commands rejected", self.tick, self.sim.sim_time, wall, self.timeouts, self.rejected)
+            self.sim.close()
+        return None
+
+    # ------------------------------------------------------------------ inputs
+
+    def on_command(self, key: str, msg: MotorCommand) -> Outputs:
+        sender = key.rsplit("/", 1)[-1]
+        sim = self.sim
+        if sim is None:
+            return None
+        bad = [n for n, v in zip(msg.names, msg.values, strict=True) if not math.isfinite(v)]
+        unknown = [n for n in msg.names if n not in sim.motor_index]
+        if bad or unknown:
+            reason = (f"non-finite values for {', '.join(bad)}" if bad else
+                      f"unknown motors {', '.join(unknown)} (motors: {', '.join(sim.motor_names)})")
+            self.rejected += 1
+            log.warning("body rejected a command from %s: %s", sender, reason)
+            source = msg.header.source or sender
+            return [(COMMAND_REJECTED_KEY, CommandRejected(reason=reason, command_source=source))]
+        clamped = sim.apply_command(msg.mode, msg.names, msg.values)
+        for n in clamped:
+            if n not in self.clamped:
+                self.clamped.append(n)
+        return None
+
+    def on_ack(self, key: str, msg: Any) -> Outputs:
+        who = key.rsplit("/", 1)[-1]
+        awaited = who in self._missing()
+        self.acks[who] = max(self.acks.get(who, -1), msg.tick)
+        if who in self.lagging and msg.tick >= self.tick:
+            self.lagging.discard(who)
+            log.info("body: %s caught up at tick %d; waiting for it again", who, msg.tick)
+        if awaited and self.cfg.clock == "lockstep" and not self._missing():
+            return self._step_and_publish()  # the last awaited ack: step now rather than at the next poll
+        return None
+
+    def on_stage(self, msg: StageInfo) -> Outputs:
+        """A stage transition or an actor came alive: note the participants, republish the geometry, and
+        repeat the pending tick to participants that have not acknowledged it (one that just started missed
+        it; Tick.participants names only those, so the others do not answer twice)."""
+        new = list(msg.participants)
+        if new != self.participants:
+            log.info("body: stage %s, lockstep participants %s", msg.stage, new or "none")
+        self.participants = new
+        self.lagging &= set(new)
+        out: list = []
+        if self.tick >= 0 and self.cfg.publish_truth and self.sim is not None:
+            out.append((GEOMETRY_KEY, SceneGeometry(bodies=self.sim.truth_geometry())))
+        missing = self._missing() if self.cfg.clock == "lockstep" and self.tick >= 0 else []
+        if missing:
+            out.append((TICK_KEY, Tick(tick=self.tick, participants=missing)))
+        return out
+
+    # ------------------------------------------------------------------ the clock
+
+    def on_tick(self, sim_time: float) -> Outputs:
+        if self.sim is None:
+            return None
+        if self.cfg.clock == "realtime":
+            if self.tick < 0:
+                self._wall_at_tick0 = self.now()
+                return self._publish_tick()
+            behind = (self.now() - self._wall_at_tick0) - self.sim.sim_time
+            if behind > 1.0 and not self._lag_warned:
+                self._lag_warned = True
+                log.warning("body: %.1f s behind real time at tick %d: a tick takes longer here than the "
+                            "control period (%.4f s); running as fast as it can", behind, self.tick,
+                            self.cfg.control_dt)
+            return self._step_and_publish()
+        if self.tick < 0:
+            if self.participants is None:
+                if self.now() - self._started_at < self.cfg.stage_timeout_s:
+                    return None
+                log.warning("body: no supervisor/current within %.1f s; starting the clock without "
+                            "participants", self.cfg.stage_timeout_s)
+                self.participants = []
+            return self._publish_tick()
+        missing = self._missing()
+        if missing:
+            timeout = self.cfg.start_timeout_s if self.tick == 0 else self.cfg.ack_timeout_s
+            if self.now() - self._tick_published_at < timeout:
+                return None
+            self.timeouts += 1
+            self.lagging |= set(missing)
+            log.warning("body: tick %d not acknowledged within %.1f s by %s; going on without waiting for "
+                        "them until they catch up", self.tick, timeout, ", ".join(missing))
+        return self._step_and_publish()
+
+    def _missing(self) -> list[str]:
+        """Participants of the published tick (still in the stage, not lagging) that have not acknowledged
+        it."""
+        current = set(self.participants or ()) - self.lagging
+        return [p for p in self.tick_participants if p in current and self.acks.get(p, -1) < self.tick]
+
+    def _step_and_publish(self) -> Outputs:
+        assert self.sim is not None
+        if self.cfg.demo_motion:
+            targets = _interpolate(self.cfg.motion, self.sim.sim_time)
+            names = [n for n in targets if n in self.sim.motor_index]
+            if names:
+                self.sim.apply_command("position", names, [targets[n] for n in names])
+        self.sim.step_control()
+        return self._publish_tick()
+
+    def _publish_tick(self) -> Outputs:
+        sim = self.sim
+        assert sim is not None
+        k = sim.tick
+        self.tick = k
+        self.sim_time = sim.sim_time
+        self.tick_participants = list(self.participants or [])
+        out: list = []
+        if self._geometry_due and self.cfg.publish_truth:
+            out.append((GEOMETRY_KEY, SceneGeometry(bodies=sim.truth_geometry())))
+            self._geometry_due = False
+        names, q, dq = sim.read_joints()
+        out.append((JOINTS_KEY, JointState(tick=k, names=names, q=NDArray.from_numpy(q),
+                                           dq=NDArray.from_numpy(dq))))
+        pos, target, effort = sim.read_motors()
+        out.append((MOTORS_KEY, MotorState(
+            tick=k, names=list(sim.motor_names), position=NDArray.from_numpy(pos),
+            target=NDArray.from_numpy(target), effort=NDArray.from_numpy(effort), clamped=self.clamped,
+        )))
+        self.clamped = []
+        left, right = sim.render_eyes()
+        fx, fy, cx, cy = sim.intrinsics
+        for eye, img in (("left", left), ("right", right)):
+            out.append((EYE_KEYS[eye], EyeImage(tick=k, eye=eye, rgb=NDArray.from_numpy(img),
+                                                fx=fx, fy=fy, cx=cx, cy=cy)))
+        force = sim.read_touch()
+        thr = sim.config.touch_threshold_n
+        out.append((TOUCH_KEY, Touch(tick=k, sensors=list(sim.sensor_names), force=NDArray.from_numpy(force),
+                                     contact=[bool(f > thr) for f in force], threshold_n=thr)))
+        if self.cfg.publish_truth:
+            pnames, ppos, pquat = sim.truth_poses()
+            out.append((POSES_KEY, Poses(tick=k, names=pnames, position=NDArray.from_numpy(ppos),
+                                         quaternion=NDArray.from_numpy(pquat))))
+        out.append((TICK_KEY, Tick(tick=k, participants=self.tick_participants)))
+        self._tick_published_at = self.now()
+        return out

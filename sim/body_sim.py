@@ -1,0 +1,415 @@
+"""The simulated body, transport-free: SAPIEN scene + robot + world + demonstrator + eyes + touch + hand.
+
+:class:`BodySim` assembles one SAPIEN scene from a :class:`BodySimConfig`:
+
+* physics: CPU PhysX at ``physics_hz`` (default 240 Hz, timestep 1/240 s), gravity ``gravity``; one control
+  tick (:meth:`BodySim.step_control`) is ``substeps`` physics steps (default 8: 30 Hz);
+* the robot (:func:`sim.robot.load_robot`, at :data:`sim.robot.HOME`, PD drives, no self-collision), the
+  world of the scene config (:func:`sim.world.build_world`, placement by ``seed``), the demonstrator
+  (:func:`sim.demonstrator.build_demonstrator`, optionally playing ``demo_script``), advanced in sim time
+  before every physics step;
+* two eyes: one :class:`sapien.render.RenderCameraComponent` per eye on the links ``eye_left_cam`` /
+  ``eye_right_cam`` (SAPIEN's camera axes: looks along +x, +y left, +z up in the image), ``width`` x
+  ``height`` pixels, vertical field of view ``fovy_deg``, square pixels, principal point at the centre.
+  Shader ``lambert`` (sim/shaders/lambert: SAPIEN's one-pass ``trivial`` shader plus Lambert diffuse
+  lighting; on lavapipe, 2 cores, 320 x 240, this scene: ~39 stereo fps against ~29 for SAPIEN's
+  ``minimal`` and ~17 for ``default``; ``trivial`` alone, ~43, has no shading at all). Colour is read back
+  as 8-bit RGBA (``r8g8b8a8unorm``, no float conversion). Lighting: ambient plus one directional light,
+  no shadows (the scene config's ``[lighting]``). ``shader`` may also name a SAPIEN shader directory;
+* touch: per sensor (:data:`sim.robot.TOUCH_SENSORS`: five finger pulps and the palm pad) the contact force
+  magnitude [N] on the sensor's pad shapes, from ``scene.get_contacts()``: the sum of the contact points'
+  impulse norms over the control period divided by the period (the mean force over the tick);
+* the hand's tendon controller, run before every physics step: a hand motor's target times each coupled
+  joint's gear ratio is that joint's drive target, except that a finger segment whose link or a link
+  distal to it (same finger) touches something (force above ``touch_threshold_n`` in the last step)
+  stops: its target is held at the position where the contact began (plus ``grip_squeeze_rad`` so the
+  finger presses); the other segments and fingers keep closing (the adaptive grasp). Opening always works.
+
+Motors (:data:`sim.robot.MOTORS`): head and arm motors are their joints; the 4 hand motors drive tendons.
+:meth:`BodySim.apply_command` clamps to :data:`sim.robot.MOTOR_LIMITS` and returns the clamped motors.
+Position mode sets the target (held until the next command: no drift); velocity mode moves the target by
+``v * dt`` at every physics step of the next control period only.
+
+Deterministic: the same config (seed) and the same commands before the same ticks give the same states
+(PhysX on the CPU with one thread is deterministic for one sequence of calls; nothing reads a wall clock).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from schemas.truth import BodyGeometry
+from sim import robot as rb
+from sim.params import DEFAULT, RobotParams
+
+if TYPE_CHECKING:
+    import sapien
+
+    from sim.world import SceneConfig
+
+SHADERS_DIR = Path(__file__).resolve().parent / "shaders"
+
+SENSORS: tuple[str, ...] = tuple(rb.TOUCH_SENSORS)
+"""Touch sensor names in the order of :meth:`BodySim.read_touch`."""
+
+ADAPTIVE_MOTORS: tuple[str, ...] = ("m_index", "m_thumb_close", "m_fingers")
+"""Tendon motors whose joints stop at contact (``m_thumb_rot`` turns the thumb; it is not a tendon)."""
+
+
+class BodySimConfig(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    scene: str = Field("default", description="sim/scenes/<name>.toml or a path")
+    seed: int = Field(0, ge=0)
+    demonstrator: bool = Field(True, description="build the demonstrator when the scene enables it")
+    demo_script: str | None = Field(None, description="script the demonstrator plays (None: the scene's)")
+    width: int = Field(320, ge=8, le=4096)
+    height: int = Field(240, ge=8, le=4096)
+    fovy_deg: float = Field(60.0, gt=1, lt=170)
+    near: float = Field(0.02, gt=0, description="near plane [m]: beyond the eye's own shell")
+    far: float = Field(10.0, gt=0)
+    render: bool = Field(True, description="False: no cameras (physics only)")
+    shader: str = Field("lambert", description="sim/shaders/<name>, else a SAPIEN shader (minimal, ...)")
+    physics_hz: float = Field(240.0, gt=0)
+    substeps: int = Field(8, ge=1, le=1000)
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    touch_threshold_n: float = Field(0.05, ge=0)
+    grip_squeeze_rad: float = Field(0.1, ge=0, description="a stopped segment's target past its contact")
+    initial: dict[str, float] | None = Field(None, description="start joint positions (None: sim.robot.HOME)")
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.physics_hz
+
+    @property
+    def control_dt(self) -> float:
+        return self.substeps / self.physics_hz
+
+
+def shader_dir(name: str) -> str:
+    """Ours (sim/shaders/<name>) if there is one, else SAPIEN's own (``minimal``, ``default``, ...) or a path
+    to a shader directory. Raises ValueError for none of these."""
+    ours = SHADERS_DIR / name
+    if (ours / "gbuffer.frag").is_file():
+        return str(ours)
+    import sapien
+
+    builtin = Path(sapien.__file__).parent / "vulkan_shader" / name
+    if builtin.is_dir() or Path(name).is_dir():
+        return name
+    known = ", ".join(sorted(p.name for p in builtin.parent.iterdir() if p.is_dir()))
+    raise ValueError(f"no shader {name!r}: not in {SHADERS_DIR}, not one of SAPIEN's ({known}), not a folder")
+
+
+def _mount_eyes(scene: sapien.Scene, mounts: list[Any], c: BodySimConfig) -> list[Any]:
+    """One camera per mount entity. SAPIEN binds the shader and the picture formats (both global settings)
+    at a camera's first picture: set ours, take that picture, then put SAPIEN's defaults back so that other
+    cameras in the process (tests, benchmarks) are not affected."""
+    import sapien
+
+    previous_shader = sapien.render.get_camera_shader_dir()
+    sapien.render.set_camera_shader_dir(shader_dir(c.shader))
+    sapien.render.set_picture_format("Color", "r8g8b8a8unorm")
+    try:
+        cams = []
+        for eye, mount in zip(("left", "right"), mounts, strict=True):
+            cam = sapien.render.RenderCameraComponent(c.width, c.height)
+            cam.set_fovy(math.radians(c.fovy_deg), compute_x=True)
+            cam.near, cam.far = c.near, c.far
+            cam.name = f"eye_{eye}"
+            mount.add_component(cam)
+            cams.append(cam)
+        scene.update_render()
+        for cam in cams:
+            cam.take_picture()
+    finally:
+        sapien.render.set_camera_shader_dir(previous_shader)
+        sapien.render.set_picture_format("Color", "r32g32b32a32sfloat")  # SAPIEN's default
+    return cams
+
+
+def _finger_chains() -> dict[str, list[str]]:
+    """Hand joint -> the links it moves that can stop it: its own link and those distal to it in its finger
+    (joints and their child links share names)."""
+    out: dict[str, list[str]] = {}
+    for motor in ADAPTIVE_MOTORS:
+        joints = rb.TENDONS[motor]
+        fingers: dict[str, list[str]] = {}
+        for j in joints:
+            fingers.setdefault(j.rsplit("_", 1)[0], []).append(j)
+        for chain in fingers.values():
+            for i, j in enumerate(chain):
+                out[j] = chain[i:]
+    return out
+
+
+class BodySim:
+    """See the module docstring. Attributes: ``scene``, ``robot`` (articulation), ``world``
+    (:class:`sim.world.World`), ``demonstrator`` (or None), ``cameras`` (left, right), ``tick``,
+    ``sim_time``."""
+
+    def __init__(self, config: BodySimConfig | None = None, params: RobotParams = DEFAULT, *,
+                 scene_config: SceneConfig | None = None) -> None:
+        """``scene_config`` (optional) replaces the scene that ``config.scene`` names."""
+        import sapien
+
+        from sim.demonstrator import build_demonstrator
+        from sim.world import build_world, load_scene
+
+        self.config = c = config or BodySimConfig()
+        self.params = params
+        sapien.physx.set_scene_config(gravity=np.asarray(c.gravity, dtype=np.float32))
+        self.scene = scene = sapien.Scene()
+        scene.set_timestep(c.dt)
+
+        scene_cfg = scene_config if scene_config is not None else load_scene(c.scene)
+        demo_cfg = scene_cfg.demonstrator
+        if not c.demonstrator:
+            demo_cfg = demo_cfg.model_copy(update={"enabled": False})
+        elif c.demo_script is not None:
+            demo_cfg = demo_cfg.model_copy(update={"script": c.demo_script})
+        self.scene_config = scene_cfg.model_copy(update={"demonstrator": demo_cfg})
+        self.world = build_world(scene, self.scene_config, c.seed)
+        self.robot = rb.load_robot(scene, params=params, initial=c.initial)
+        self.demonstrator = build_demonstrator(scene, self.world, demo_cfg)
+
+        # ---- joints and motors
+        self.joint_names: list[str] = rb.joint_names(self.robot)
+        self._joints = list(self.robot.get_active_joints())
+        jidx = {n: i for i, n in enumerate(self.joint_names)}
+        self.motor_names: list[str] = list(rb.MOTORS)
+        self.motor_index = {m: i for i, m in enumerate(self.motor_names)}
+        self._motor_joints = [np.array([jidx[j] for j in rb.MOTOR_JOINTS[m]]) for m in self.motor_names]
+        self._motor_gears = [np.array([rb.GEAR_RATIOS.get(m, {}).get(j, 1.0) for j in rb.MOTOR_JOINTS[m]])
+                             for m in self.motor_names]
+        lim = np.array([rb.MOTOR_LIMITS[m] for m in self.motor_names], dtype=np.float64)
+        self._motor_lo, self._motor_hi = lim[:, 0], lim[:, 1]
+        jl = np.array([rb.JOINT_LIMITS[n] for n in self.joint_names], dtype=np.float64)
+        self._joint_lo, self._joint_hi = jl[:, 0], jl[:, 1]
+        gains = [params.drive_gains(n) for n in self.joint_names]
+        self._kp = np.array([g.stiffness for g in gains])
+        self._kd = np.array([g.damping for g in gains])
+        self._fmax = np.array([g.force_limit for g in gains])
+        q = self.robot.get_qpos().astype(np.float64)
+        self.target = np.array([float(np.mean(q[ji] / gr)) for ji, gr in
+                                zip(self._motor_joints, self._motor_gears, strict=True)])
+        self.target = np.clip(self.target, self._motor_lo, self._motor_hi)
+        self._velocity = np.zeros(len(self.motor_names))
+        self.joint_target = q.copy()
+
+        # ---- hand controller: which links stop which joint
+        links = {ln.name: ln for ln in self.robot.get_links()}
+        self._links = links
+        self.hand_links: list[str] = list(rb.HAND_JOINTS)
+        self._hand_link_index = {id(links[n]): i for i, n in enumerate(self.hand_links)}
+        chains = _finger_chains()
+        self._adaptive = np.array([jidx[j] for j in chains])
+        self._adaptive_stop = [np.array([self.hand_links.index(ln) for ln in chains[j]]) for j in chains]
+        self._held = np.full(len(self.joint_names), np.nan)
+        self._link_force = np.zeros(len(self.hand_links))
+
+        # ---- touch
+        self.sensor_names: list[str] = list(SENSORS)
+        pads = rb.touch_shapes(self.robot, params)
+        self._pad_shape_index = {id(s): i for i, name in enumerate(self.sensor_names) for s in pads[name]}
+        self._pad_shapes = [s for name in self.sensor_names for s in pads[name]]  # keeps the wrappers alive
+        self._touch_impulse = np.zeros(len(self.sensor_names))
+        self._touch = np.zeros(len(self.sensor_names))
+
+        # ---- eyes
+        self.cameras: list[Any] = []
+        if c.render:
+            mounts = [links["eye_left_cam"].entity, links["eye_right_cam"].entity]
+            self.cameras = _mount_eyes(scene, mounts, c)
+        fy = (c.height / 2.0) / math.tan(math.radians(c.fovy_deg) / 2.0)
+        self.intrinsics: tuple[float, float, float, float] = (fy, fy, c.width / 2.0, c.height / 2.0)
+        """(fx, fy, cx, cy) in pixels: u = cx - fx * y / x, v = cy - fy * z / x for a point (x, y, z) in the
+        camera link's frame (x forward, y left, z up); pixel (i, j) covers u in [j, j + 1)."""
+
+        # ---- truth
+        from sim.world import world_geometry
+
+        geometry = rb.robot_geometry(params)
+        self._robot_truth_links = [links[g.name] for g in geometry]
+        self._geometry = geometry + world_geometry(self.scene_config)
+        if self.demonstrator is not None:
+            self._geometry += self.demonstrator.geometry()
+
+        self.tick = 0
+        self.sim_time = 0.0
+        self._steps = 0
+        if self.demonstrator is not None:
+            self.demonstrator.step(0.0)
+
+    # ------------------------------------------------------------------ commands
+
+    def apply_command(self, mode: Literal["position", "velocity"], names: Sequence[str],
+                      values: Sequence[float]) -> list[str]:
+        """Set targets (position, rad) or target velocities for the next control period (velocity, rad/s).
+
+        Raises KeyError for an unknown motor and ValueError for a non-finite value (nothing applied).
+        Returns the motors whose value was clamped to :data:`sim.robot.MOTOR_LIMITS` (velocity: whose target
+        will be held at a limit)."""
+        idx = [self.motor_index[n] for n in names]  # KeyError first: nothing applied
+        vals = np.asarray(values, dtype=np.float64)
+        if vals.shape != (len(idx),):
+            raise ValueError(f"{len(idx)} motors but {vals.size} values")
+        if not np.all(np.isfinite(vals)):
+            raise ValueError("non-finite motor values")
+        clamped: list[str] = []
+        for i, v in zip(idx, vals, strict=True):
+            lo, hi = self._motor_lo[i], self._motor_hi[i]
+            if mode == "position":
+                self.target[i] = min(max(v, lo), hi)
+                self._velocity[i] = 0.0
+                if v < lo or v > hi:
+                    clamped.append(self.motor_names[i])
+            elif mode == "velocity":
+                self._velocity[i] = v
+                end = self.target[i] + v * self.config.control_dt
+                if end < lo or end > hi:
+                    clamped.append(self.motor_names[i])
+            else:
+                raise ValueError(f"unknown mode {mode!r}")
+        return clamped
+
+    # ------------------------------------------------------------------ stepping
+
+    def step_control(self) -> None:
+        """One control tick: ``substeps`` physics steps, the hand controller and the demonstrator before
+        each; then ``tick`` += 1. Touch is the mean over the period."""
+        c = self.config
+        dt = c.dt
+        self._touch_impulse[:] = 0.0
+        for _ in range(c.substeps):
+            if np.any(self._velocity):
+                self.target = np.clip(self.target + self._velocity * dt, self._motor_lo, self._motor_hi)
+            self._apply_drive_targets()
+            t_next = (self._steps + 1) * dt
+            if self.demonstrator is not None:
+                self.demonstrator.step(t_next)
+            self.scene.step()
+            self._steps += 1
+            self._read_contacts(dt)
+        self._velocity[:] = 0.0
+        self._touch = self._touch_impulse / c.control_dt
+        self.tick += 1
+        self.sim_time = self._steps * dt
+
+    def _apply_drive_targets(self) -> None:
+        q = self.robot.get_qpos().astype(np.float64)
+        jt = self.joint_target
+        for ji, gr, m in zip(self._motor_joints, self._motor_gears, self.target, strict=True):
+            jt[ji] = m * gr
+        np.clip(jt, self._joint_lo, self._joint_hi, out=jt)
+        thr = self.config.touch_threshold_n
+        squeeze = self.config.grip_squeeze_rad
+        for j, stops in zip(self._adaptive, self._adaptive_stop, strict=True):
+            if np.any(self._link_force[stops] > thr):
+                if np.isnan(self._held[j]):
+                    self._held[j] = q[j]
+                jt[j] = min(jt[j], self._held[j] + squeeze)
+            else:
+                self._held[j] = np.nan
+        for joint, v in zip(self._joints, jt, strict=True):
+            joint.set_drive_target(float(v))
+
+    def _read_contacts(self, dt: float) -> None:
+        """Per hand link: contact force in this step [N] (controller); per sensor pad: impulse (touch)."""
+        link_force = self._link_force
+        link_force[:] = 0.0
+        hand = self._hand_link_index
+        pads = self._pad_shape_index
+        for contact in self.scene.get_contacts():
+            b0, b1 = contact.bodies
+            i0, i1 = hand.get(id(b0)), hand.get(id(b1))
+            s0, s1 = contact.shapes
+            p0, p1 = pads.get(id(s0)), pads.get(id(s1))
+            if i0 is None and i1 is None and p0 is None and p1 is None:
+                continue
+            impulse = float(sum(np.linalg.norm(p.impulse) for p in contact.points))
+            if impulse == 0.0:
+                continue
+            for i in (i0, i1):
+                if i is not None:
+                    link_force[i] += impulse / dt
+            for p in (p0, p1):
+                if p is not None:
+                    self._touch_impulse[p] += impulse
+
+    # ------------------------------------------------------------------ sensing
+
+    def read_joints(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Joint names (SAPIEN order), positions [rad] and velocities [rad/s] (float64)."""
+        return (list(self.joint_names), self.robot.get_qpos().astype(np.float64),
+                self.robot.get_qvel().astype(np.float64))
+
+    def read_motors(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per motor (``motor_names`` order): position [rad] (a tendon motor: the mean of its joints'
+        angles over their gear ratios), target [rad], effort (PD torque, clipped to the force limit [N m];
+        a tendon motor: the gear-weighted sum over its joints)."""
+        q = self.robot.get_qpos().astype(np.float64)
+        dq = self.robot.get_qvel().astype(np.float64)
+        tau = np.clip(self._kp * (self.joint_target - q) - self._kd * dq, -self._fmax, self._fmax)
+        coupling = list(zip(self._motor_joints, self._motor_gears, strict=True))
+        pos = np.array([float(np.mean(q[ji] / gr)) for ji, gr in coupling])
+        eff = np.array([float(np.sum(tau[ji] * gr)) for ji, gr in coupling])
+        return pos, self.target.copy(), eff
+
+    def read_touch(self) -> np.ndarray:
+        """Contact force magnitude [N] per sensor (``sensor_names`` order), mean over the last tick."""
+        return self._touch.copy()
+
+    def render_eyes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(left, right) RGB images, ``height`` x ``width`` x 3 uint8, of the current state."""
+        if not self.cameras:
+            raise RuntimeError("BodySim was built with render=False")
+        self.scene.update_render()
+        out = []
+        for cam in self.cameras:
+            cam.take_picture()
+            out.append(np.ascontiguousarray(cam.get_picture("Color")[..., :3]))
+        return out[0], out[1]
+
+    # ------------------------------------------------------------------ truth
+
+    def truth_geometry(self) -> list[BodyGeometry]:
+        """Every posed body: robot links, world (table, targets, objects), demonstrator links."""
+        return list(self._geometry)
+
+    def truth_poses(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Names (as in :meth:`truth_geometry`), world positions N x 3 and quaternions N x 4 (w x y z)."""
+        from sim.world import world_poses
+
+        names = [ln.name for ln in self._robot_truth_links]
+        link_poses = [ln.entity_pose for ln in self._robot_truth_links]
+        pos = [np.array([p.p for p in link_poses], dtype=np.float64).reshape(-1, 3)]
+        quat = [np.array([p.q for p in link_poses], dtype=np.float64).reshape(-1, 4)]
+        wn, wp, wq = world_poses(self.world)
+        names += wn
+        pos.append(wp)
+        quat.append(wq)
+        if self.demonstrator is not None:
+            dn, dp, dq = self.demonstrator.poses()
+            names += dn
+            pos.append(dp)
+            quat.append(dq)
+        return names, np.concatenate(pos), np.concatenate(quat)
+
+    def link_pose(self, name: str) -> np.ndarray:
+        """World pose (4 x 4) of a robot link."""
+        return self._links[name].entity_pose.to_transformation_matrix()
+
+    def qpos(self) -> dict[str, float]:
+        return rb.qpos_dict(self.robot)
+
+    def close(self) -> None:
+        """Drop the scene (cameras, physics) so that its memory is freed now."""
+        self.cameras = []
+        self.scene = None  # type: ignore[assignment]
