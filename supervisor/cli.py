@@ -38,7 +38,7 @@ ZenohFileOpt = Annotated[Path | None, typer.Option("--zenoh-config", help="Zenoh
 
 @app.command()
 def run(
-    config: Annotated[Path, typer.Option(help="Run config (TOML); a bare name picks a shipped one.")] = Path("demo"),
+    config: Annotated[Path, typer.Option(help="Run config (TOML); a bare name picks a shipped one.")] = Path("body"),
     duration: Annotated[float | None, typer.Option(help="Seconds to run; 0 = until Ctrl-C. Default: config.")] = None,
     port: Annotated[int | None, typer.Option(help="Router port on 127.0.0.1 (default: config, 7447).")] = None,
     listen: Annotated[str | None, typer.Option(help="Router endpoint, e.g. tls/0.0.0.0:7447.")] = None,
@@ -237,6 +237,17 @@ def bench_transport(as_json: Annotated[bool, typer.Option("--json", help="Print 
     from supervisor import bench_transport as bench
 
     bench.run(as_json)
+
+
+@bench_app.command("body")
+def bench_body(
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    repeat: Annotated[int, typer.Option(min=1, help="Runs; every figure is the median.")] = 1,
+) -> None:
+    """Physics steps/s and stereo fps of the body actor over Zenoh, against bare SAPIEN on the same scene."""
+    from supervisor import bench_body as bench
+
+    bench.run(as_json, repeat=repeat)
 
 
 def main(argv: list[str] | None = None) -> int:
