@@ -18,8 +18,33 @@ Layout of the recording (rerun-sdk 0.41):
   rejected payloads (``rt/rejected/*``, WARN) and handler failures (``rt/failed/*``, ERROR). A message
   that yields nothing else is logged as a DEBUG text line summarising its fields, so nothing is silent.
 
-The conversion is pure (:func:`to_entries`), testable without a file; :class:`Recorder` only sets the
-timelines and logs the entries.
+* **Body domain** (:mod:`schemas.body`), one series per named entry rather than a vector tensor:
+  :class:`~schemas.body.JointState` -> ``/body/joints/<joint>/q`` and ``.../dq``;
+  :class:`~schemas.body.MotorState` -> ``/body/motors/<motor>/position``, ``.../target``, ``.../effort``
+  (a WARN text at ``/body/motors`` when the set of clamped motors changes);
+  :class:`~schemas.body.Touch` -> ``/body/touch/<sensor>`` (force, N);
+  :class:`~schemas.body.EyeImage` -> :class:`rerun.Image` at ``/body/eyes/<eye>/rgb`` (optionally only
+  every ``eye_every``-th frame, optionally JPEG-compressed) under a :class:`rerun.Pinhole` at
+  ``/body/eyes/<eye>`` from ``fx, fy, cx, cy`` (logged when the intrinsics change; ``eye_pinhole``),
+  and the same pinhole, without the image, as a frustum in the 3D scene under the eye's camera link
+  (``/world/robot/eye_<eye>_cam/frustum``, camera axes x forward, y left, z up) once that link's
+  geometry is known;
+  :class:`~schemas.body.CommandRejected` is a WARN text.
+* **3D scene from ground truth** (:mod:`schemas.truth`): a :class:`~schemas.truth.SceneGeometry` logs,
+  static, each body's primitives under ``/world/<group>/<body>/<kind>_<i>`` (a static
+  :class:`rerun.Transform3D` for the shape's pose in the body frame, then :class:`rerun.Boxes3D`,
+  :class:`rerun.Ellipsoids3D`, :class:`rerun.Capsules3D` or :class:`rerun.Cylinders3D`, solid, coloured),
+  plus ``/world`` as :data:`rerun.ViewCoordinates.RIGHT_HAND_Z_UP`. Each :class:`~schemas.truth.Poses`
+  logs a :class:`rerun.Transform3D` (world pose; quaternion reordered to Rerun's x, y, z, w) at
+  ``/world/<group>/<body>`` on the timelines. A body missing from the geometry goes to
+  ``/world/unknown/<body>``. A body that has not moved (:data:`POSE_TOLERANCE`) since its pose was last
+  logged is not logged again. Capsules and cylinders are along the body's x axis with ``size = (radius,
+  half_length)`` (SAPIEN's convention); Rerun draws them along z, so each carries a fixed z -> x
+  rotation. A re-published geometry overwrites the static shapes (a shape that disappeared stays).
+
+The conversion is pure (:func:`to_entries`, :func:`geometry_entries`, :func:`pose_entries`), testable
+without a file; :class:`Recorder` only keeps the body -> group map, sets the timelines and logs the
+entries.
 
 Files: ``{out_dir}/{run_id}.rrd``. If that file exists already (the recorder was restarted or swapped
 within the run) the next free ``{run_id}.part<N>.rrd`` is used instead, never overwriting; all parts
@@ -39,7 +64,7 @@ import logging
 import os
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from datetime import timedelta
 from pathlib import Path
 from typing import Any
@@ -51,10 +76,12 @@ from pydantic import Field
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.registry import register
 from schemas.base import Message, NDArray
+from schemas.body import CommandRejected, EyeImage, JointState, MotorState, Touch
 from schemas.metrics import Metric
 from schemas.registry import key_matches
 from schemas.runtime import HandlerFailed, Rejected
 from schemas.supervisor import LifecycleEvent, StageTransition
+from schemas.truth import Poses, SceneGeometry, Shape
 
 log = logging.getLogger("baltazar.recorder")
 
@@ -123,7 +150,177 @@ def text_entries(key: str, msg: Message) -> list[Entry]:
     if isinstance(msg, HandlerFailed):
         text = f"{msg.header.source or '?'} handler failed on {msg.key}: {msg.error}"
         return [(path, rr.TextLog(text, level=rr.TextLogLevel.ERROR))]
+    if isinstance(msg, CommandRejected):
+        text = f"{msg.header.source or '?'} rejected a command from {msg.command_source or '?'}: {msg.reason}"
+        return [(path, rr.TextLog(text, level=rr.TextLogLevel.WARN))]
     return []
+
+
+# ------------------------------------------------------------------------------------ body domain
+
+
+def _named_series(key: str, names: list[str], fields: Mapping[str, NDArray | np.ndarray]) -> list[Entry]:
+    """``<key>/<name>/<field>`` scalars for each name (one entry per name and field)."""
+    columns = {}
+    for f, a in fields.items():
+        column = np.asarray(a.to_numpy() if isinstance(a, NDArray) else a, dtype=np.float64).reshape(-1)
+        if column.size == len(names):
+            columns[f] = column
+        else:
+            log.debug("%s: %d names but %d values of %s; skipped", key, len(names), column.size, f)
+    return [(entity_path(key, name, f), rr.Scalars(column[i]))
+            for i, name in enumerate(names) for f, column in columns.items()]
+
+
+def joint_entries(key: str, msg: JointState) -> list[Entry]:
+    """``/body/joints/<joint>/q`` and ``/dq`` per joint."""
+    return _named_series(key, msg.names, {"q": msg.q, "dq": msg.dq})
+
+
+def motor_entries(key: str, msg: MotorState) -> list[Entry]:
+    """``/body/motors/<motor>/position``, ``/target`` and ``/effort`` per motor."""
+    return _named_series(key, msg.names, {"position": msg.position, "target": msg.target,
+                                          "effort": msg.effort})
+
+
+def touch_entries(key: str, msg: Touch) -> list[Entry]:
+    """``/body/touch/<sensor>``: the contact force [N] of each sensor, at the sensor's path itself."""
+    force = np.asarray(msg.force.to_numpy(), dtype=np.float64).reshape(-1)
+    if force.size != len(msg.sensors):
+        log.debug("%s: %d sensors but %d forces; skipped", key, len(msg.sensors), force.size)
+        return []
+    return [(entity_path(key, s), rr.Scalars(f)) for s, f in zip(msg.sensors, force, strict=True)]
+
+
+def pinhole_entry(key: str, msg: EyeImage) -> Entry:
+    """The eye's intrinsics at ``<key>`` (the parent of ``<key>/rgb``): resolution from the image."""
+    h, w = msg.rgb.shape[:2]
+    return entity_path(key), rr.Pinhole(focal_length=[msg.fx, msg.fy], principal_point=[msg.cx, msg.cy],
+                                        width=w, height=h)
+
+
+FRUSTUM_DISTANCE = 0.15
+"""Depth [m] at which the eyes' frustums are drawn in the 3D view."""
+
+
+def camera_link(eye: str) -> str:
+    """The truth body an eye's camera is mounted on (x forward, y left, z up: SAPIEN's camera axes)."""
+    return f"eye_{eye}_cam"
+
+
+def frustum_entry(group: str, msg: EyeImage) -> Entry:
+    """The eye's frustum in the 3D scene: a :class:`rerun.Pinhole` (no image) under its camera link."""
+    h, w = msg.rgb.shape[:2]
+    return f"{body_path(group, camera_link(msg.eye))}/frustum", rr.Pinhole(
+        focal_length=[msg.fx, msg.fy], principal_point=[msg.cx, msg.cy], width=w, height=h,
+        camera_xyz=rr.ViewCoordinates.FLU, image_plane_distance=FRUSTUM_DISTANCE)
+
+
+def eye_entries(key: str, msg: EyeImage, *, pinhole: bool = True, jpeg_quality: int | None = None
+                ) -> list[Entry]:
+    """The eye's image at ``<key>/rgb`` (plus its :class:`rerun.Pinhole` at ``<key>`` if ``pinhole``)."""
+    image = array_archetype(msg.rgb)
+    if jpeg_quality is not None and isinstance(image, rr.Image):
+        image = image.compress(jpeg_quality=jpeg_quality)
+    entries = [pinhole_entry(key, msg)] if pinhole else []
+    return entries + [(entity_path(key, "rgb"), image)]
+
+
+# --------------------------------------------------------------------------------------- 3D scene
+
+WORLD_PATH = "/world"
+UNKNOWN_GROUP = "unknown"
+_Z_TO_X = rr.Quaternion(xyzw=[0.0, float(np.sqrt(0.5)), 0.0, float(np.sqrt(0.5))])
+"""Rotation about y by +90 degrees: Rerun's capsules and cylinders lie along z, ours along x."""
+
+
+def body_path(group: str, body: str) -> str:
+    return "/".join((WORLD_PATH, rr.escape_entity_path_part(group), rr.escape_entity_path_part(body)))
+
+
+def _rgba8(rgba: tuple[float, ...]) -> np.ndarray:
+    return np.clip(np.round(np.asarray(rgba, dtype=np.float64) * 255.0), 0, 255).astype(np.uint8)
+
+
+def _xyzw(wxyz) -> rr.Quaternion:
+    w, x, y, z = (float(v) for v in wxyz)
+    return rr.Quaternion(xyzw=[x, y, z, w])
+
+
+def shape_archetype(shape: Shape) -> Any:
+    """The Rerun archetype of one primitive, centred at its entity's origin (see the module docstring)."""
+    size = [float(v) for v in shape.size]
+    color = _rgba8(shape.rgba)
+    solid = rr.components.FillMode.Solid
+    if shape.kind == "box":
+        half = (size * 3)[:3] if len(size) == 1 else size[:3]
+        return rr.Boxes3D(half_sizes=[half], colors=[color], fill_mode=solid)
+    radius = size[0] if size else 0.0
+    if shape.kind == "sphere":
+        return rr.Ellipsoids3D(half_sizes=[[radius] * 3], colors=[color], fill_mode=solid)
+    half_length = size[1] if len(size) > 1 else 0.0
+    if shape.kind == "capsule":  # Rerun's capsule runs from its translation along +z for `length`
+        return rr.Capsules3D(lengths=[2 * half_length], radii=[radius], translations=[[-half_length, 0, 0]],
+                             quaternions=[_Z_TO_X], colors=[color], fill_mode=solid)
+    if shape.kind == "cylinder":  # centred, along z
+        return rr.Cylinders3D(lengths=[2 * half_length], radii=[radius], quaternions=[_Z_TO_X],
+                              colors=[color], fill_mode=solid)
+    raise ValueError(f"unknown shape kind {shape.kind!r}")
+
+
+def geometry_entries(msg: SceneGeometry) -> list[Entry]:
+    """Static entries: the view coordinates of ``/world`` and every body's shapes at their local poses."""
+    entries: list[Entry] = [(WORLD_PATH, rr.ViewCoordinates.RIGHT_HAND_Z_UP)]
+    for body in msg.bodies:
+        base = body_path(body.group, body.name)
+        for i, shape in enumerate(body.shapes):
+            path = f"{base}/{shape.kind}_{i}"
+            entries.append((path, rr.Transform3D(translation=list(shape.position),
+                                                 quaternion=_xyzw(shape.quaternion))))
+            entries.append((path, shape_archetype(shape)))
+    return entries
+
+
+def body_groups(msg: SceneGeometry) -> dict[str, str]:
+    """Body name -> group, from the geometry."""
+    return {body.name: body.group for body in msg.bodies}
+
+
+def pose_array(msg: Poses) -> np.ndarray | None:
+    """N x 7 (x, y, z, qw, qx, qy, qz), or None if the shapes do not match the names."""
+    position = np.asarray(msg.position.to_numpy(), dtype=np.float64)
+    quaternion = np.asarray(msg.quaternion.to_numpy(), dtype=np.float64)
+    n = len(msg.names)
+    if position.shape != (n, 3) or quaternion.shape != (n, 4):
+        log.debug("poses: %d names, position %s, quaternion %s; skipped", n, position.shape, quaternion.shape)
+        return None
+    return np.concatenate([position, quaternion], axis=1)
+
+
+def pose_entries(msg: Poses, groups: Mapping[str, str], only: np.ndarray | None = None) -> list[Entry]:
+    """A :class:`rerun.Transform3D` per body at ``/world/<group>/<body>`` (group ``unknown`` if not in
+    ``groups``); with ``only`` (a boolean mask over the names), for those bodies alone."""
+    poses = pose_array(msg)
+    if poses is None:
+        return []
+    return [
+        (body_path(groups.get(name, UNKNOWN_GROUP), name),
+         rr.Transform3D(translation=poses[i, :3].tolist(), quaternion=_xyzw(poses[i, 3:])))
+        for i, name in enumerate(msg.names) if only is None or only[i]
+    ]
+
+
+POSE_TOLERANCE = 1e-6
+"""A body whose position [m] and quaternion moved less than this since it was last logged is not logged
+again (Rerun shows the latest pose at any time): a still scene costs almost nothing."""
+
+
+def moved(poses: np.ndarray, last: np.ndarray | None, tolerance: float = POSE_TOLERANCE) -> np.ndarray:
+    """Boolean mask of the rows of ``poses`` (N x 7) that differ from ``last`` by more than ``tolerance``
+    (all of them if ``last`` is None or of another shape)."""
+    if last is None or last.shape != poses.shape:
+        return np.ones(len(poses), dtype=bool)
+    return np.any(np.abs(poses - last) > tolerance, axis=1)
 
 
 def summary_text(msg: Message, limit: int = 300) -> str:
@@ -135,8 +332,26 @@ def summary_text(msg: Message, limit: int = 300) -> str:
     return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
-def to_entries(key: str, msg: Message) -> list[Entry]:
-    """Everything the recorder logs for one message received on ``key``."""
+def to_entries(key: str, msg: Message, groups: Mapping[str, str] | None = None) -> list[Entry]:
+    """Everything the recorder logs on the timelines for one message received on ``key``.
+
+    ``groups`` (body -> group, from the last :class:`~schemas.truth.SceneGeometry`) places poses. The
+    geometry itself is static (:func:`geometry_entries`); here it is one DEBUG line.
+    """
+    if isinstance(msg, JointState):
+        return joint_entries(key, msg)
+    if isinstance(msg, MotorState):
+        return motor_entries(key, msg)
+    if isinstance(msg, Touch):
+        return touch_entries(key, msg)
+    if isinstance(msg, EyeImage):
+        return eye_entries(key, msg)
+    if isinstance(msg, Poses):
+        return pose_entries(msg, groups or {})
+    if isinstance(msg, SceneGeometry):
+        shapes = sum(len(b.shapes) for b in msg.bodies)
+        text = f"scene geometry: {len(msg.bodies)} bodies, {shapes} shapes"
+        return [(entity_path(key), rr.TextLog(text, level=rr.TextLogLevel.DEBUG))]
     entries = text_entries(key, msg) + scalar_entries(key, msg) + array_entries(key, msg)
     if not entries:
         entries = [(entity_path(key), rr.TextLog(summary_text(msg), level=rr.TextLogLevel.DEBUG))]
@@ -182,6 +397,10 @@ class RecorderConfig(ActorConfig):
     grpc_bind: str = Field("127.0.0.1", description="gRPC server interface; 0.0.0.0 for remote viewers")
     application_id: str = "baltazar"
     exclude: tuple[str, ...] = Field((), description="key expressions not to record (e.g. bench/**)")
+    eye_pinhole: bool = Field(True, description="log each eye's intrinsics as a rerun Pinhole")
+    eye_every: int = Field(1, ge=1, description="record every n-th image of each eye")
+    eye_jpeg_quality: int | None = Field(None, ge=1, le=100,
+                                         description="JPEG-compress eye images (default: raw RGB)")
 
 
 @register
@@ -206,6 +425,13 @@ class Recorder(Actor):
         self.uri: str | None = None
         self.logged = 0
         self._styled: set[str] = set()
+        self.groups: dict[str, str] = {}  # body -> group, from the last SceneGeometry
+        self._unknown_bodies: set[str] = set()
+        self._intrinsics: dict[str, tuple[float, ...]] = {}  # eye key -> last logged pinhole
+        self._eye_frames: dict[str, int] = {}
+        self._clamped: dict[str, tuple[str, ...]] = {}
+        self._last_poses: np.ndarray | None = None  # N x 7, the poses as last logged
+        self._last_pose_names: tuple[str, ...] = ()
 
     def on_start(self) -> Outputs:
         cfg = self.cfg
@@ -248,8 +474,64 @@ class Recorder(Actor):
         if style is not None and style[0] not in self._styled:
             self._styled.add(style[0])
             self.stream.log(style[0], style[1], static=True)
-        self._log(msg.header.sim_time, to_entries(key, msg))
+        if isinstance(msg, EyeImage):
+            entries = self._eye(key, msg)
+            if entries is None:
+                return None
+        elif isinstance(msg, SceneGeometry):
+            self.groups = body_groups(msg)
+            for path, archetype in geometry_entries(msg):
+                self.stream.log(path, archetype, static=True)
+            entries = to_entries(key, msg)
+        elif isinstance(msg, Poses):
+            unknown = set(msg.names) - self.groups.keys() - self._unknown_bodies
+            if unknown:
+                self._unknown_bodies |= unknown
+                log.warning("poses of bodies not in the scene geometry go to %s/%s: %s", WORLD_PATH,
+                            UNKNOWN_GROUP, ", ".join(sorted(unknown)))
+            entries = self._poses(msg)
+        else:
+            entries = to_entries(key, msg)
+            if isinstance(msg, MotorState):
+                clamped = tuple(sorted(msg.clamped))
+                if clamped != self._clamped.get(key, ()):
+                    self._clamped[key] = clamped
+                    text = f"clamped: {', '.join(clamped)}" if clamped else "no motor clamped"
+                    level = rr.TextLogLevel.WARN if clamped else rr.TextLogLevel.INFO
+                    entries.append((entity_path(key), rr.TextLog(text, level=level)))
+        self._log(msg.header.sim_time, entries)
         return None
+
+    def _poses(self, msg: Poses) -> list[Entry]:
+        """Transforms of the bodies that moved since they were last logged (see :data:`POSE_TOLERANCE`)."""
+        poses = pose_array(msg)
+        if poses is None:
+            return []
+        names = tuple(msg.names)
+        last = self._last_poses if names == self._last_pose_names else None
+        mask = moved(poses, last)
+        if last is None:
+            self._last_poses, self._last_pose_names = poses.copy(), names
+        else:
+            self._last_poses[mask] = poses[mask]
+        return pose_entries(msg, self.groups, only=mask)
+
+    def _eye(self, key: str, msg: EyeImage) -> list[Entry] | None:
+        """The eye's entries, the pinhole only when it changed; None for a frame skipped by ``eye_every``."""
+        n = self._eye_frames.get(key, 0)
+        self._eye_frames[key] = n + 1
+        if n % self.cfg.eye_every:
+            return None
+        entries = eye_entries(key, msg, pinhole=False, jpeg_quality=self.cfg.eye_jpeg_quality)
+        if self.cfg.eye_pinhole:
+            intrinsics = (msg.fx, msg.fy, msg.cx, msg.cy, *msg.rgb.shape[:2])
+            if self._intrinsics.get(key) != intrinsics:
+                self._intrinsics[key] = intrinsics
+                entries.insert(0, pinhole_entry(key, msg))
+                group = self.groups.get(camera_link(msg.eye))
+                if group is not None:
+                    entries.append(frustum_entry(group, msg))
+        return entries
 
     def _log(self, sim_time: float, entries: list[Entry]) -> None:
         stream = self.stream
