@@ -202,6 +202,7 @@ class BodySim:
         self.target = np.clip(self.target, self._motor_lo, self._motor_hi)
         self._velocity = np.zeros(len(self.motor_names))
         self.joint_target = q.copy()
+        self._sent_target = np.full(len(q), np.nan)  # what PhysX has; NaN: send everything first
 
         # ---- hand controller: which links stop which joint
         links = {ln.name: ln for ln in self.robot.get_links()}
@@ -317,8 +318,11 @@ class BodySim:
                 jt[j] = min(jt[j], self._held[j] + squeeze)
             else:
                 self._held[j] = np.nan
-        for joint, v in zip(self._joints, jt, strict=True):
-            joint.set_drive_target(float(v))
+        # Only changed targets go to PhysX: most joints hold still most of the time.
+        sent = self._sent_target
+        for i in np.flatnonzero(jt != sent):
+            self._joints[i].set_drive_target(float(jt[i]))
+        sent[:] = jt
 
     def _read_contacts(self, dt: float) -> None:
         """Per hand link: contact force in this step [N] (controller); per sensor pad: impulse (touch)."""
