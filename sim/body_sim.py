@@ -203,6 +203,7 @@ class BodySim:
         self._velocity = np.zeros(len(self.motor_names))
         self.joint_target = q.copy()
         self._sent_target = np.full(len(q), np.nan)  # what PhysX has; NaN: send everything first
+        self._mj_index: np.ndarray | None = None
 
         # ---- hand controller: which links stop which joint
         links = {ln.name: ln for ln in self.robot.get_links()}
@@ -304,20 +305,27 @@ class BodySim:
         self.sim_time = self._steps * dt
 
     def _apply_drive_targets(self) -> None:
-        q = self.robot.get_qpos().astype(np.float64)
         jt = self.joint_target
-        for ji, gr, m in zip(self._motor_joints, self._motor_gears, self.target, strict=True):
-            jt[ji] = m * gr
+        if self._mj_index is None:
+            # Flattened motor -> joint coupling, built once: joint index, its motor, its gear ratio.
+            self._mj_index = np.concatenate([np.asarray(ji) for ji in self._motor_joints])
+            self._mj_motor = np.concatenate([np.full(len(ji), m) for m, ji in enumerate(self._motor_joints)])
+            self._mj_gear = np.concatenate([np.broadcast_to(np.asarray(gr, dtype=np.float64), (len(ji),))
+                                            for ji, gr in zip(self._motor_joints, self._motor_gears, strict=True)])
+            self._stop_matrix = np.zeros((len(self._adaptive), len(self.hand_links)))
+            for row, stops in enumerate(self._adaptive_stop):
+                self._stop_matrix[row, stops] = 1.0
+        jt[self._mj_index] = self.target[self._mj_motor] * self._mj_gear
         np.clip(jt, self._joint_lo, self._joint_hi, out=jt)
-        thr = self.config.touch_threshold_n
-        squeeze = self.config.grip_squeeze_rad
-        for j, stops in zip(self._adaptive, self._adaptive_stop, strict=True):
-            if np.any(self._link_force[stops] > thr):
-                if np.isnan(self._held[j]):
-                    self._held[j] = q[j]
-                jt[j] = min(jt[j], self._held[j] + squeeze)
-            else:
-                self._held[j] = np.nan
+        # A segment whose link, or a link further out on its finger, is pressed holds (plus a squeeze).
+        touching = self._stop_matrix @ (self._link_force > self.config.touch_threshold_n) > 0
+        adaptive, held = self._adaptive, self._held
+        held[adaptive[~touching]] = np.nan
+        if touching.any():
+            q = self.robot.get_qpos().astype(np.float64)
+            j = adaptive[touching]
+            held[j] = np.where(np.isnan(held[j]), q[j], held[j])
+            jt[j] = np.minimum(jt[j], held[j] + self.config.grip_squeeze_rad)
         # Only changed targets go to PhysX: most joints hold still most of the time.
         sent = self._sent_target
         for i in np.flatnonzero(jt != sent):
