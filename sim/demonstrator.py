@@ -48,7 +48,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from schemas.truth import BodyGeometry, Shape
-from sim.world import DemonstratorBody, DemonstratorConfig, SceneConfig, World
+from sim.world import DemonstratorBody, DemonstratorConfig, SceneConfig, World, matrix_from_quat
 
 if TYPE_CHECKING:
     import sapien
@@ -168,19 +168,6 @@ def quat_from_matrix(R: np.ndarray) -> np.ndarray:
     qa = np.array(q)
     qa /= np.linalg.norm(qa)
     return qa if qa[0] >= 0 else -qa
-
-
-def matrix_from_quat(q: Any) -> np.ndarray:
-    w, x, y, z = (float(v) for v in q)
-    n = math.sqrt(w * w + x * x + y * y + z * z) or 1.0
-    w, x, y, z = w / n, x / n, y / n, z / n
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def pose_matrix(position: Any, quaternion: Any) -> np.ndarray:

@@ -664,7 +664,7 @@ class World:
             return o.sphere_radius
         d = np.asarray(direction, dtype=float)
         d = d / max(float(np.linalg.norm(d)), 1e-12)
-        rot = _quat_to_matrix(self.object_pose(name).quaternion)
+        rot = matrix_from_quat(self.object_pose(name).quaternion)
         return float(np.abs(rot.T @ d) @ (np.array(o.extents) / 2))
 
     def distance_to_surface(self, name: str, point: np.ndarray) -> float:
@@ -674,7 +674,7 @@ class World:
         rel = np.asarray(point, dtype=float) - pose.position
         if o.is_sphere:
             return max(0.0, float(np.linalg.norm(rel)) - o.sphere_radius)
-        local = _quat_to_matrix(pose.quaternion).T @ rel
+        local = matrix_from_quat(pose.quaternion).T @ rel
         h = np.array(o.extents) / 2
         return float(np.linalg.norm(np.maximum(np.abs(local) - h, 0.0)))
 
@@ -732,7 +732,8 @@ class World:
             self.scene.step()
 
 
-def _quat_to_matrix(q: np.ndarray | tuple[float, ...]) -> np.ndarray:
+def matrix_from_quat(q: np.ndarray | tuple[float, ...]) -> np.ndarray:
+    """3x3 rotation matrix of a quaternion (w, x, y, z), normalised first."""
     w, x, y, z = (float(v) for v in q)
     n = math.sqrt(w * w + x * x + y * y + z * z) or 1.0
     w, x, y, z = w / n, x / n, y / n, z / n
