@@ -64,6 +64,8 @@ class RunSpec(_Strict):
     out_dir: Path = Path("recordings")
     record: bool = True
     grpc_port: int = Field(9876, ge=1, le=65535, description="gRPC port of `run --serve` for a live viewer")
+    recorder: dict[str, Any] = Field(default_factory=dict,
+                                     description="recorder options, e.g. { eye_every = 2, exclude = ['bench/**'] }")
 
 
 class SupervisorConfig(_Strict):
@@ -87,13 +89,23 @@ class SupervisorConfig(_Strict):
         return self
 
 
+def _first_error(e: ValidationError, prefix: str = "") -> str:
+    """pydantic's first complaint as ``where: what`` on one line."""
+    err = e.errors()[0]
+    where = prefix + ".".join(str(p) for p in err["loc"])
+    return f"{where}: {err['msg']}" if where else err["msg"]
+
+
 def parse_config(data: dict[str, Any], source: str = "config") -> SupervisorConfig:
     try:
         config = SupervisorConfig.model_validate(data)
     except ValidationError as e:
-        err = e.errors()[0]
-        where = ".".join(str(p) for p in err["loc"])
-        raise ConfigError(f"{source}: {where + ': ' if where else ''}{err['msg']}") from None
+        raise ConfigError(f"{source}: {_first_error(e)}") from None
+    try:
+        # run_id, out_dir and serve come from the run itself; the rest is checked against the recorder.
+        registry.lookup("recorder").Config.model_validate({"run_id": "check", **config.run.recorder})
+    except ValidationError as e:
+        raise ConfigError(f"{source}: {_first_error(e, 'run.recorder.')}") from None
     for name, spec in config.actors.items():
         try:
             cls = registry.lookup(name, spec.impl)
@@ -101,9 +113,7 @@ def parse_config(data: dict[str, Any], source: str = "config") -> SupervisorConf
         except registry.UnknownActor as e:
             raise ConfigError(f"{source}: {e}") from None
         except ValidationError as e:
-            err = e.errors()[0]
-            where = ".".join(str(p) for p in err["loc"])
-            raise ConfigError(f"{source}: actors.{name}.config.{where}: {err['msg']}") from None
+            raise ConfigError(f"{source}: {_first_error(e, f'actors.{name}.config.')}") from None
     return config
 
 

@@ -129,8 +129,8 @@ class Supervisor:
     def _launch(self, name: str) -> ManagedActor:
         spec = self.config.actors.get(name)
         if name == RECORDER:
-            cfg = {"run_id": self.run_id, "out_dir": str(self.out_dir), "serve": self.options.serve,
-                   "grpc_port": self.config.run.grpc_port}
+            cfg = {**self.config.run.recorder, "run_id": self.run_id, "out_dir": str(self.out_dir),
+                   "serve": self.options.serve, "grpc_port": self.config.run.grpc_port}
             impl = "default"
         else:
             cfg, impl = spec.config, spec.impl or self._default_impl(name)

@@ -170,3 +170,10 @@ def test_participants_must_be_actors_of_their_stage(tmp_path: Path) -> None:
     assert load_config(write(tmp_path, ok)).stages[1].participants == ["counter"]
     bad = GOOD.replace('actors = ["counter"]', 'actors = ["counter"]\nparticipants = ["worker"]')
     config_error(write(tmp_path, bad), "'two'", "participant 'worker'")
+
+
+def test_recorder_options_are_checked_against_the_recorder(tmp_path: Path) -> None:
+    ok = GOOD.replace("port = 7500", "port = 7500\nrecorder = { eye_every = 2 }")
+    assert load_config(write(tmp_path, ok)).run.recorder == {"eye_every": 2}
+    bad = GOOD.replace("port = 7500", "port = 7500\nrecorder = { eye_evry = 2 }")
+    config_error(write(tmp_path, bad), "run.recorder.eye_evry")
