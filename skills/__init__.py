@@ -1,0 +1,1 @@
+"""Pure algorithms shared by actors: numpy only, no transport, viewer or simulator."""
