@@ -144,7 +144,8 @@ def test_jacobian_of_random_linear_maps(seed, n_in, n_out, width):
     A, b = rng.normal(size=(n_out, n_in)), rng.normal(size=n_out)
     X = rng.uniform(-1, 1, (60 * n_in + 40, n_in))
     s = lwr.init(n_in, n_out, width=width, threshold=1.0)
-    for x in X:
+    # Two passes: a kernel created late in the first pass has seen too few samples to be exact.
+    for x in np.vstack([X, X]):
         s = lwr.update(s, x, A @ x + b)
     x = rng.uniform(-0.8, 0.8, n_in)
     J = lwr.jacobian(s, x)
