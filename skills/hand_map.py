@@ -8,7 +8,7 @@ angles (motor data ``F^M``):
    flattened image with zero mean and unit Euclidean norm, shape ``(width * height,)``, float32, dimensionless.
 2. :class:`HandPCA` estimates the appearance subspace with OpenCV's ``cv2.PCACompute2``; the thesis keeps 15
    components, so ``F^V`` has shape ``(15,)``.
-3. :class:`JointMLP` is one multi-layer perceptron per joint angle ``i``: input ``F^V`` (15), 5 hidden units
+3. :class:`skills.mlp.MLP` is one multi-layer perceptron per joint angle ``i``: input ``F^V`` (15), 5 hidden units
    (symmetric sigmoid, ``tanh``), one linear output unit coding ``F^M_i``. As in the thesis, inputs and output are
    pre-processed to zero mean and unit variance, and the network is trained with adaptive back-propagation
    (full-batch iRprop-, the resilient back-propagation that OpenCV's ``ANN_MLP_RPROP`` also implements).
@@ -29,6 +29,8 @@ from typing import Any
 
 import cv2
 import numpy as np
+
+from skills.mlp import MLP
 
 N_COMPONENTS = 15  # section 2.2: 15 PCA components of the imaged hand appearance
 N_HIDDEN = 5  # section 2.2: 5 neurons in the hidden layer
@@ -140,114 +142,6 @@ class HandPCA:
         )
 
 
-@dataclass
-class JointMLP:
-    """One perceptron ``n_in -> n_hidden (tanh) -> 1 (linear)`` for one joint angle (section 2.2).
-
-    ``x_mean``, ``x_std`` ``(n_in,)`` and ``y_mean``, ``y_std`` (scalars, joint-angle units) standardise input and
-    output; ``w1`` ``(n_in, n_hidden)``, ``b1`` ``(n_hidden,)``, ``w2`` ``(n_hidden,)``, ``b2`` scalar act on the
-    standardised values.
-    """
-
-    x_mean: np.ndarray
-    x_std: np.ndarray
-    y_mean: float
-    y_std: float
-    w1: np.ndarray
-    b1: np.ndarray
-    w2: np.ndarray
-    b2: float
-
-    @classmethod
-    def fit(
-        cls,
-        x: np.ndarray,
-        y: np.ndarray,
-        n_hidden: int = N_HIDDEN,
-        epochs: int = 1000,
-        seed: int = 0,
-        restarts: int = 3,
-    ) -> JointMLP:
-        """Train on ``x`` ``(N, n_in)``, ``y`` ``(N,)`` by full-batch iRprop- on the mean squared error.
-
-        ``restarts`` random initialisations are trained and the one with the lowest training error is kept.
-        """
-        x = np.asarray(x, np.float64)
-        y = np.asarray(y, np.float64).reshape(-1)
-        x_mean, x_std = x.mean(axis=0), x.std(axis=0)
-        x_std = np.where(x_std > 1e-12, x_std, 1.0)
-        y_mean, y_std = float(y.mean()), float(y.std()) or 1.0
-        xs, ys = (x - x_mean) / x_std, (y - y_mean) / y_std
-        rng = np.random.default_rng(seed)
-        best: tuple[float, list[np.ndarray]] | None = None
-        for _ in range(max(1, restarts)):
-            params = _train_rprop(xs, ys, n_hidden, epochs, rng)
-            err = float(np.mean((_forward(xs, *params)[0] - ys) ** 2))
-            if best is None or err < best[0]:
-                best = (err, params)
-        assert best is not None
-        w1, b1, w2, b2 = best[1]
-        return cls(x_mean, x_std, y_mean, y_std, w1, b1, w2, float(b2[0]))
-
-    def predict(self, x: np.ndarray) -> np.ndarray:
-        """Joint angle ``(N,)`` for inputs ``(N, n_in)`` (a ``(n_in,)`` input gives a 0-d array)."""
-        xs = (np.asarray(x, np.float64) - self.x_mean) / self.x_std
-        out = _forward(np.atleast_2d(xs), self.w1, self.b1, self.w2, np.array([self.b2]))[0]
-        out = out * self.y_std + self.y_mean
-        return out if np.ndim(x) == 2 else out[0]
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "x_mean": self.x_mean.tolist(),
-            "x_std": self.x_std.tolist(),
-            "y_mean": self.y_mean,
-            "y_std": self.y_std,
-            "w1": self.w1.tolist(),
-            "b1": self.b1.tolist(),
-            "w2": self.w2.tolist(),
-            "b2": self.b2,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> JointMLP:
-        a = {k: np.asarray(d[k], np.float64) for k in ("x_mean", "x_std", "w1", "b1", "w2")}
-        return cls(
-            a["x_mean"], a["x_std"], float(d["y_mean"]), float(d["y_std"]), a["w1"], a["b1"], a["w2"], float(d["b2"])
-        )
-
-
-def _forward(xs, w1, b1, w2, b2):
-    h = np.tanh(xs @ w1 + b1)
-    return h @ w2 + b2[0], h
-
-
-def _train_rprop(xs: np.ndarray, ys: np.ndarray, n_hidden: int, epochs: int, rng: np.random.Generator):
-    """iRprop- (Igel & Huesken 2000): per-weight steps grown x1.2 / shrunk x0.5 on gradient sign agreement."""
-    n_in = xs.shape[1]
-    params = [
-        rng.normal(0.0, 1.0 / np.sqrt(n_in), (n_in, n_hidden)),
-        np.zeros(n_hidden),
-        rng.normal(0.0, 1.0 / np.sqrt(n_hidden), n_hidden),
-        np.zeros(1),
-    ]
-    steps = [np.full_like(p, 0.05) for p in params]
-    prev = [np.zeros_like(p) for p in params]
-    n = xs.shape[0]
-    for _ in range(epochs):
-        out, h = _forward(xs, *params)
-        e = (out - ys) * (2.0 / n)
-        dh = np.outer(e, params[2]) * (1.0 - h * h)
-        grads = [xs.T @ dh, dh.sum(axis=0), h.T @ e, np.array([e.sum()])]
-        for p, g, s, gp in zip(params, grads, steps, prev, strict=True):
-            sign = g * gp
-            s[sign > 0] = np.minimum(s[sign > 0] * 1.2, 1.0)
-            s[sign < 0] = np.maximum(s[sign < 0] * 0.5, 1e-8)
-            g[sign < 0] = 0.0
-            p -= np.sign(g) * s
-            gp[...] = g
-    return params
-
-
 @dataclass(frozen=True)
 class FilterState:
     """State of the first-order filter of section 2.2: output ``y`` ``(J,)`` (``None`` before the first sample)
@@ -284,7 +178,7 @@ class HandMap:
         self.epochs = int(epochs)
         self.seed = int(seed)
         self.pca: HandPCA | None = None
-        self.mlps: list[JointMLP] = []
+        self.mlps: list[MLP] = []
 
     def vectorise(self, images_or_vectors: Any) -> np.ndarray:
         """``(N, D)`` normalised vectors; ``(N, D)`` input is taken as already normalised, ``(N, H, W[, C])``
@@ -303,7 +197,8 @@ class HandMap:
         self.pca = HandPCA.fit(v, self.n_components)
         f = self.pca.project(v)
         self.mlps = [
-            JointMLP.fit(f, q[:, j], self.n_hidden, self.epochs, seed=self.seed + j) for j in range(q.shape[1])
+            MLP(f.shape[1], self.n_hidden).fit(f, q[:, j], max_iter=self.epochs, seed=self.seed + 10 * j, restarts=3)
+            for j in range(q.shape[1])
         ]
         return self
 
@@ -312,7 +207,7 @@ class HandMap:
         if self.pca is None:
             raise RuntimeError("HandMap.predict before fit")
         f = self.pca.project(np.atleast_2d(vector))
-        out = np.stack([m.predict(f) for m in self.mlps], axis=1)
+        out = np.stack([m.predict(f)[:, 0] for m in self.mlps], axis=1)
         return out if np.ndim(vector) == 2 else out[0]
 
     def predict_image(self, mask_or_rgb: np.ndarray, bbox: tuple[int, int, int, int] | None = None) -> np.ndarray:
@@ -335,5 +230,5 @@ class HandMap:
     def from_dict(cls, d: dict[str, Any]) -> HandMap:
         hm = cls(tuple(d["size"]), d["n_components"], d["n_hidden"], d["epochs"], d["seed"])
         hm.pca = None if d["pca"] is None else HandPCA.from_dict(d["pca"])
-        hm.mlps = [JointMLP.from_dict(m) for m in d["mlps"]]
+        hm.mlps = [MLP.from_dict(m) for m in d["mlps"]]
         return hm
