@@ -31,6 +31,7 @@ from schemas.supervisor import (
     SwapResult,
 )
 from schemas.truth import BodyGeometry, Poses, SceneGeometry, Shape
+from schemas.vision import BlobFeatures, BlobObservation, FixationPoint, GazeState, StereoFeatures
 from schemas.wire import MAGIC, WireError, decode, encode, peek_schema
 
 HEADER = Header(sim_time=1.25, seq=7, source="test")
@@ -113,6 +114,13 @@ EXAMPLES: list[Message] = [
         Shape(kind="box", size=(0.4, 0.6, 0.02), rgba=(0.5, 0.3, 0.1, 1.0))])]),
     Poses(tick=4, names=["table"], position=NDArray.from_numpy(np.zeros((1, 3))),
           quaternion=NDArray.from_numpy(np.array([[1.0, 0, 0, 0]]))),
+    BlobFeatures(tick=4, left=[BlobObservation(name="green", u=170.2, v=118.9, area=314.0, theta=0.1, at_border=False)],
+                 right=[], lost=["red"]),
+    StereoFeatures(tick=4, target="green", y=(165.1, 119.0, 10.2), lost=False),
+    StereoFeatures(tick=5, target="green", y=None, lost=True),
+    GazeState(tick=4, pan=0.5, tilt=-0.95, vergence=0.063, mode="pursuit"),
+    FixationPoint(tick=4, x=0.55, y=0.0, z=0.0, distance=0.55, valid=True),
+    FixationPoint(tick=5, valid=False),
 ]
 
 

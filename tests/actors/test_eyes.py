@@ -1,0 +1,230 @@
+"""The eyes actor over the in-memory bus: synthetic image pairs (green discs), no simulator."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+import schemas.all  # noqa: F401 - declares every key
+import schemas.vision  # noqa: F401 - declares the eyes' keys (until schemas.all imports it)
+from actors.eyes import COMMAND_KEY, Eyes, EyesConfig, Gains
+from runtime import registry
+from runtime.host import ActorHost
+from runtime.memory import MemoryBus
+from schemas.base import Header, Message, NDArray
+from schemas.body import EYE_KEYS, JOINTS_KEY, TICK_KEY, EyeImage, JointState, MotorCommand, Tick, ack_key
+from schemas.vision import (
+    BLOBS_KEY,
+    FEATURES_KEY,
+    FIXATION_KEY,
+    GAZE_KEY,
+    BlobFeatures,
+    FixationPoint,
+    GazeState,
+    StereoFeatures,
+)
+from schemas.wire import decode, encode
+from skills.stereo import vergence_distance
+
+W, H, F, CX, CY = 320, 240, 200.0, 160.0, 120.0
+B = 0.07
+
+
+def image(eye: str, tick: int, at: tuple[int, int] | None, radius: int = 10) -> EyeImage:
+    rgb = np.full((H, W, 3), 40, dtype=np.uint8)
+    if at is not None:
+        cv2.circle(rgb, at, radius, (0, 255, 0), thickness=-1)
+    return EyeImage(tick=tick, eye=eye, rgb=NDArray.from_numpy(rgb), fx=F, fy=F, cx=CX, cy=CY)
+
+
+def joints(tick: int = 0, pan: float = 0.1, tilt: float = -0.8, verge: float = 0.1) -> JointState:
+    names = ["arm_1", "head_pan", "head_tilt", "eye_left_verge", "eye_right_verge"]
+    q = np.array([0.3, pan, tilt, verge, verge])
+    return JointState(tick=tick, names=names, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(5)))
+
+
+class Rig:
+    def __init__(self, config: EyesConfig | None = None) -> None:
+        self.bus = MemoryBus()
+        self.t = self.bus.transport()
+        self.host = ActorHost(Eyes(config), self.bus.transport())
+        self.host.start()
+        self.seq = 0
+
+    def send(self, key: str, msg: Message) -> None:
+        self.seq += 1
+        self.t.publish(key, encode(msg.stamped(Header(seq=self.seq, source="body", sim_time=self.seq / 30))))
+
+    def frame(self, tick: int, left: tuple[int, int] | None, right: tuple[int, int] | None, **q: float) -> None:
+        self.send(JOINTS_KEY, joints(tick, **q))
+        self.send(EYE_KEYS["left"], image("left", tick, left))
+        self.send(EYE_KEYS["right"], image("right", tick, right))
+        self.host.drain()
+
+    def out(self, key: str) -> list[Message]:
+        return [decode(k, p) for k, p in self.bus.published if k == key]
+
+
+def test_registered():
+    assert registry.lookup("eyes", "default") is Eyes
+
+
+def test_stereo_features_match_the_drawn_discs():
+    rig = Rig()
+    rig.frame(0, (180, 100), (150, 104))
+    (f,) = rig.out(FEATURES_KEY)
+    assert isinstance(f, StereoFeatures) and not f.lost and f.target == "green" and f.tick == 0
+    assert f.y == pytest.approx(((180 + 150) / 2, (100 + 104) / 2, 30.0), abs=1.0)
+    (blobs,) = rig.out(BLOBS_KEY)
+    assert isinstance(blobs, BlobFeatures)
+    assert [b.name for b in blobs.left] == ["green"] and [b.name for b in blobs.right] == ["green"]
+    assert blobs.left[0].u == pytest.approx(180, abs=1) and blobs.left[0].area == pytest.approx(math.pi * 100, rel=0.1)
+    assert "green" not in blobs.lost and "red" in blobs.lost
+
+
+def test_target_right_of_centre_pans_right_and_saccades_when_far():
+    rig = Rig()
+    u = int(CX + 100)  # far right of the centre, same row, no disparity
+    rig.frame(0, (u, int(CY)), (u, int(CY)), pan=0.1, tilt=-0.8, verge=0.1)
+    (cmd,) = rig.out(COMMAND_KEY)
+    assert isinstance(cmd, MotorCommand) and cmd.mode == "position"
+    assert cmd.names == ["head_pan", "head_tilt", "eye_left_verge", "eye_right_verge"]
+    pan, tilt, vl, vr = cmd.values
+    # Positive pan looks to the robot's right = +u in the image; a saccade jumps the whole angle.
+    assert pan == pytest.approx(0.1 + math.atan(100 / F), abs=0.01)
+    assert tilt == pytest.approx(-0.8, abs=1e-3) and vl == pytest.approx(0.1, abs=1e-3) and vr == vl
+    (gaze,) = rig.out(GAZE_KEY)
+    assert isinstance(gaze, GazeState) and gaze.mode == "saccade"
+    assert (gaze.pan, gaze.tilt, gaze.vergence) == pytest.approx((0.1, -0.8, 0.1))
+
+
+def test_small_offset_is_pursued_with_the_pursuit_gain_and_below_centre_tilts_down():
+    rig = Rig(EyesConfig(gains=Gains(pursuit_gain=0.25)))
+    rig.frame(0, (int(CX + 10), int(CY + 20)), (int(CX + 10), int(CY + 20)), pan=0.0, tilt=0.0, verge=0.1)
+    pan, tilt, _, _ = rig.out(COMMAND_KEY)[0].values
+    assert pan == pytest.approx(0.25 * math.atan(10 / F), abs=2e-3) and pan > 0
+    assert tilt == pytest.approx(-0.25 * math.atan(20 / F), abs=2e-3) and tilt < 0  # +tilt looks up, v is down
+    assert rig.out(GAZE_KEY)[0].mode == "pursuit"
+
+
+@pytest.mark.parametrize("disparity", [20, -20])
+def test_disparity_changes_both_vergences_equally_with_its_sign(disparity):
+    rig = Rig()
+    rig.frame(0, (int(CX + disparity / 2), int(CY)), (int(CX - disparity / 2), int(CY)), verge=0.1)
+    pan, _, vl, vr = rig.out(COMMAND_KEY)[0].values
+    assert vl == pytest.approx(vr)
+    # u_l > u_r: the target is nearer than the fixation point, so both eyes turn inward (vergence grows).
+    assert math.copysign(1, vl - 0.1) == math.copysign(1, disparity) and abs(vl - 0.1) > 0.01
+    assert pan == pytest.approx(0.1, abs=1e-3)
+    assert rig.out(GAZE_KEY)[0].mode == "verging"
+
+
+def test_centred_without_disparity_is_fixating():
+    rig = Rig()
+    rig.frame(0, (int(CX), int(CY)), (int(CX), int(CY)))
+    assert rig.out(GAZE_KEY)[0].mode == "fixating"
+    assert rig.out(COMMAND_KEY)[0].values == pytest.approx([0.1, -0.8, 0.1, 0.1], abs=1e-3)
+
+
+@pytest.mark.parametrize("left, right", [(None, None), ((160, 120), None), (None, (160, 120))])
+def test_target_missing_from_an_eye_is_lost_searching_and_commands_nothing(left, right):
+    rig = Rig()
+    rig.frame(0, left, right)
+    (f,) = rig.out(FEATURES_KEY)
+    assert f.lost and f.y is None
+    assert rig.out(GAZE_KEY)[0].mode == "searching"
+    assert rig.out(COMMAND_KEY) == []
+    assert ("green" in rig.out(BLOBS_KEY)[0].lost) == (left is None and right is None)
+
+
+def test_a_target_that_leaves_is_reported_lost_not_held():
+    rig = Rig()
+    rig.frame(0, (170, 120), (160, 120))
+    rig.frame(1, None, None)
+    assert [f.lost for f in rig.out(FEATURES_KEY)] == [False, True]
+    assert len(rig.out(COMMAND_KEY)) == 1
+
+
+@pytest.mark.parametrize("verge", [0.05, 0.1, 0.3])
+def test_fixation_distance_is_half_baseline_tan_psi(verge):
+    rig = Rig()
+    rig.frame(0, None, None, verge=verge)
+    (fp,) = rig.out(FIXATION_KEY)
+    assert isinstance(fp, FixationPoint) and fp.valid
+    d = 0.5 * B * math.tan(math.pi / 2 - verge)
+    assert fp.distance == pytest.approx(d) and fp.distance == pytest.approx(vergence_distance(B, math.pi / 2 - verge))
+    assert (fp.x, fp.y, fp.z) == pytest.approx((d, 0.0, 0.0), abs=1e-9)
+
+
+def test_parallel_eyes_have_no_fixation_point():
+    rig = Rig()
+    rig.frame(0, None, None, verge=0.0)
+    (fp,) = rig.out(FIXATION_KEY)
+    assert not fp.valid and fp.distance is None and fp.x is None
+
+
+def test_one_eye_only_publishes_nothing_for_that_tick_and_the_next_pair_works():
+    rig = Rig()
+    rig.send(JOINTS_KEY, joints(0))
+    rig.send(EYE_KEYS["left"], image("left", 0, (170, 120)))
+    rig.send(TICK_KEY, Tick(tick=0, participants=["eyes"]))
+    rig.host.drain()
+    assert rig.out(FEATURES_KEY) == [] and rig.out(BLOBS_KEY) == [] and rig.out(COMMAND_KEY) == []
+    assert [a.tick for a in rig.out(ack_key("eyes"))] == [0]  # a lockstep participant: acknowledged
+    rig.send(EYE_KEYS["right"], image("right", 0, (160, 120)))  # late: tick 0 is over, kept apart from tick 1
+    rig.frame(1, (170, 120), (160, 120))
+    assert [f.tick for f in rig.out(FEATURES_KEY)] == [1]
+    assert rig.host.counters["handler_errors"] == 0
+
+
+def test_malformed_inputs_do_not_crash():
+    rig = Rig()
+    rig.send(EYE_KEYS["right"], image("left", 0, (160, 120)))  # left image on the right key
+    rig.send(EYE_KEYS["left"], image("left", 0, (160, 120)))
+    bad = EyeImage(tick=0, eye="right", rgb=NDArray.from_numpy(np.zeros((4, 4), np.uint8)), fx=F, fy=F, cx=CX, cy=CY)
+    rig.send(EYE_KEYS["right"], bad)  # a grey 2-D "image"
+    names = ["head_pan"]
+    rig.send(JOINTS_KEY, JointState(tick=0, names=names, q=NDArray.from_numpy(np.zeros(1)),
+                                    dq=NDArray.from_numpy(np.zeros(1))))  # head joints missing
+    rig.t.publish(EYE_KEYS["left"], b"garbage")
+    rig.host.drain()
+    assert rig.out(FEATURES_KEY) == [] and rig.out(COMMAND_KEY) == []
+    assert rig.host.counters["handler_errors"] == 0
+    rig.frame(1, (160, 120), (160, 120))
+    assert [f.tick for f in rig.out(FEATURES_KEY)] == [1] and len(rig.out(COMMAND_KEY)) == 1
+
+
+def test_features_without_joint_state_yet():
+    rig = Rig()
+    rig.send(EYE_KEYS["left"], image("left", 0, (170, 120)))
+    rig.send(EYE_KEYS["right"], image("right", 0, (160, 120)))
+    rig.host.drain()
+    assert len(rig.out(FEATURES_KEY)) == 1 and rig.out(COMMAND_KEY) == [] and rig.out(GAZE_KEY) == []
+
+
+def test_unknown_target_colour_is_refused():
+    with pytest.raises(ValueError):
+        EyesConfig(target="purple")
+
+
+def test_vision_messages_round_trip():
+    keys = {BlobFeatures: BLOBS_KEY, StereoFeatures: FEATURES_KEY, GazeState: GAZE_KEY, FixationPoint: FIXATION_KEY}
+    for msg in (
+        BlobFeatures(tick=1, left=[], right=[], lost=["red"]),
+        StereoFeatures(tick=1, target="green", y=(1.0, 2.0, 3.0), lost=False),
+        GazeState(tick=1, pan=0.1, tilt=-0.2, vergence=0.05, mode="pursuit"),
+        FixationPoint(tick=1, x=0.3, y=0.0, z=0.0, distance=0.3, valid=True),
+        FixationPoint(tick=1, valid=False),
+    ):
+        stamped = msg.stamped(Header(seq=1, source="eyes"))
+        assert decode(keys[type(msg)], encode(stamped)) == stamped
+
+
+def test_non_finite_values_are_refused():
+    with pytest.raises(ValueError):
+        FixationPoint(tick=1, x=math.inf, valid=True)
+    with pytest.raises(ValueError):
+        GazeState(tick=1, pan=math.nan, tilt=0.0, vergence=0.0, mode="fixating")
