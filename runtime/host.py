@@ -26,7 +26,7 @@ from typing import Any
 
 from runtime import checkpoint
 from runtime.actor import Actor, Outputs
-from runtime.transport import Payload, Transport
+from runtime.transport import Payload, Reply, Transport
 from schemas.base import Header, Message
 from schemas.body import TICK_KEY, Tick, TickAck, ack_key
 from schemas.registry import KEYS, KeyRegistry, key_matches
@@ -173,9 +173,7 @@ class ActorHost:
 
     def _process(self, item: tuple) -> None:
         if item[0] == "__control__":
-            _, fn, done = item
-            fn()
-            done.set()
+            item[1]()
             return
         if item[0] == "__clock__":
             if self.state == "active":
@@ -292,37 +290,36 @@ class ActorHost:
 
     # ---------------------------------------------------------------- control
 
-    def _on_control(self, key: str, payload: Payload | None) -> bytes:
+    def _on_control(self, key: str, payload: Payload | None, reply: Reply) -> None:
+        """Control queries. Status is answered at once; hand-over and activation run between two messages
+        of the dispatch loop and answer from there, so the transport thread is never blocked."""
         op = key.rsplit("/", 1)[-1]
         if op == "status":
-            return encode(self._stamp(self.status()))
-        result: list[Message] = []
-        if op == "handover":
-            self._in_loop(lambda: result.append(self._handover()))
+            reply(encode(self._stamp(self.status())))
+        elif op == "stop":
+            self.request_stop()
+            reply(encode(self._stamp(Ack(ok=True, detail="stopping"))))
+        elif op == "handover":
+            self._in_loop(lambda: reply(encode(self._stamp(self._handover()))))
         elif op == "activate":
             try:
                 handover = decode(key.replace("/activate", "/handover"), payload or b"", self.registry)
             except WireError as e:
-                return encode(self._stamp(Ack(ok=False, detail=f"bad handover: {e.reason}")))
-            self._in_loop(lambda: result.append(self._activate(handover)))
-        elif op == "stop":
-            self.request_stop()
-            result.append(Ack(ok=True, detail="stopping"))
-        if not result:
-            result.append(Ack(ok=False, detail=f"{op} timed out"))
-        return encode(self._stamp(result[0]))
+                reply(encode(self._stamp(Ack(ok=False, detail=f"bad handover: {e.reason}"))))
+                return
+            self._in_loop(lambda: reply(encode(self._stamp(self._activate(handover)))))
+        else:
+            reply(encode(self._stamp(Ack(ok=False, detail=f"unknown operation {op}"))))
 
     def _stamp(self, msg: Message) -> Message:
         return msg.stamped(Header(sim_time=self.sim_time, seq=1, source=self.name))
 
-    def _in_loop(self, fn: Callable[[], None], timeout_s: float = 10.0) -> None:
+    def _in_loop(self, fn: Callable[[], None]) -> None:
         """Run ``fn`` between two messages of the dispatch loop, so it sees a consistent cut."""
         if self._loop_thread is None or self._loop_thread == threading.get_ident():
             fn()
             return
-        done = threading.Event()
-        self._queue.put(("__control__", fn, done))
-        done.wait(timeout_s)
+        self._queue.put(("__control__", fn))
 
     def status(self) -> ActorStatus:
         return ActorStatus(

@@ -75,7 +75,10 @@ class MemoryTransport:
 
     def query(self, key: str, payload: Payload | None = None, timeout_s: float = 2.0) -> list[tuple[str, bytes]]:
         hits = [(q, cb) for q, cb in list(self.bus.queryables) if key_matches(key, q) or key_matches(q, key)]
-        return [(q, cb(q, payload)) for q, cb in hits]
+        out: list[tuple[str, bytes]] = []
+        for q, cb in hits:
+            cb(q, payload, lambda data, q=q: out.append((q, data)))  # synchronous: replies arrive at once
+        return out
 
     def declare_token(self, key: str) -> _Token:
         return self._keep(_Token(self.bus, key))

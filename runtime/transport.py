@@ -7,7 +7,8 @@ from typing import Protocol
 
 Payload = bytes | memoryview
 OnSample = Callable[[str, Payload], None]
-OnQuery = Callable[[str, Payload | None], bytes]
+Reply = Callable[[bytes], None]
+OnQuery = Callable[[str, Payload | None, Reply], None]
 OnAlive = Callable[[str, bool], None]
 
 
@@ -21,7 +22,9 @@ class Transport(Protocol):
     def subscribe(self, key: str, on_sample: OnSample) -> Handle: ...
 
     def serve(self, key: str, on_query: OnQuery) -> Handle:
-        """Answer queries on ``key``; ``on_query`` may run on a transport thread and may block briefly."""
+        """Answer queries on ``key``. ``on_query(key, payload, reply)`` runs on a transport thread and must not
+        block (a blocked receive thread stalls the session); it calls ``reply(bytes)`` once, at once or
+        later from another thread."""
         ...
 
     def query(self, key: str, payload: bytes | None = None, timeout_s: float = 2.0) -> list[tuple[str, bytes]]: ...

@@ -39,12 +39,18 @@ class ZenohTransport:
     def serve(self, key: str, on_query: OnQuery) -> Any:
         def cb(query: zenoh.Query) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else None
+
+            def reply(data: bytes) -> None:
+                # May run later on another thread: the query stays open until answered and dropped.
+                try:
+                    query.reply(query.key_expr, data)
+                finally:
+                    query.drop()
+
             try:
-                reply = on_query(str(query.key_expr), payload)
-                query.reply(query.key_expr, reply)
+                on_query(str(query.key_expr), payload, reply)
             except Exception as e:  # noqa: BLE001 - the querier gets the reason
                 query.reply_err(repr(e).encode())
-            finally:
                 query.drop()
 
         return self._keep(self.session.declare_queryable(key, cb))

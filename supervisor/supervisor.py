@@ -19,7 +19,7 @@ from pathlib import Path
 import zenoh
 
 import schemas.all  # noqa: F401 - declares every key
-from runtime.transport import Payload
+from runtime.transport import Payload, Reply
 from runtime.zenoh_config import router_config
 from runtime.zenoh_transport import ZenohTransport
 from schemas.base import Header, Message
@@ -117,7 +117,8 @@ class Supervisor:
         self.bus.subscribe("metrics/**", self._enqueue("metric"))
         self.bus.subscribe("rt/rejected/*", self._enqueue("rejected"))
         self.bus.watch_alive("rt/alive/**", lambda key, alive: self.inbox.put(("alive", key, alive)))
-        self.bus.serve("supervisor/status", lambda key, payload: encode(self._stamp(self.run_status())))
+        # Queries are answered from the main loop: a router callback must never block.
+        self.bus.serve("supervisor/status", self._on_status_query)
         self.bus.serve("supervisor/swap", self._on_swap_query)
 
     def _enqueue(self, kind: str) -> Callable[[str, Payload], None]:
@@ -260,24 +261,17 @@ class Supervisor:
 
     # ---------------------------------------------------------------- swap
 
-    def _on_swap_query(self, key: str, payload: Payload | None) -> bytes:
+    def _on_status_query(self, key: str, payload: Payload | None, reply: Reply) -> None:
+        self.inbox.put(("call", lambda: reply(encode(self._stamp(self.run_status())))))
+
+    def _on_swap_query(self, key: str, payload: Payload | None, reply: Reply) -> None:
         try:
             request = decode("supervisor/swap", payload or b"")
             assert isinstance(request, SwapRequest)
         except WireError as e:
-            return encode(self._stamp(SwapResult(ok=False, detail=f"bad swap request: {e.reason}")))
-        done = threading.Event()
-        result: list[SwapResult] = []
-
-        def call() -> None:
-            try:
-                result.append(self.swap(request.actor, request.impl))
-            finally:
-                done.set()
-
-        self.inbox.put(("call", call))
-        done.wait(60.0)
-        return encode(self._stamp(result[0] if result else SwapResult(ok=False, detail="swap timed out")))
+            reply(encode(self._stamp(SwapResult(ok=False, detail=f"bad swap request: {e.reason}"))))
+            return
+        self.inbox.put(("call", lambda: reply(encode(self._stamp(self.swap(request.actor, request.impl))))))
 
     def swap(self, name: str, impl: str) -> SwapResult:
         """Start ``impl`` in standby, hand over at a message boundary, then retire the old process."""
