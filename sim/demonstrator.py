@@ -48,7 +48,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from schemas.truth import BodyGeometry, Shape
-from sim.world import DemonstratorBody, DemonstratorConfig, SceneConfig, World, matrix_from_quat
+from sim.params import HAND_JOINTS  # the same finger structure as the robot's hand
+from sim.world import DemonstratorBody, DemonstratorConfig, SceneConfig, World, matrix_from_quat, one_line_error
 
 if TYPE_CHECKING:
     import sapien
@@ -62,20 +63,6 @@ LINK_PREFIX = "demo_"
 SIDES = ("r", "l")
 SIDE_SIGN = {"r": -1.0, "l": 1.0}  # +1: the body's left (+y of D)
 ARM_JOINTS = ("shoulder_flex", "shoulder_abd", "shoulder_rot", "elbow", "wrist_roll", "wrist_flex")
-HAND_JOINTS = (
-    "thumb_rot",
-    "thumb_1",
-    "thumb_2",
-    "index_1",
-    "index_2",
-    "index_3",
-    "middle_1",
-    "middle_2",
-    "ring_1",
-    "ring_2",
-    "little_1",
-    "little_2",
-)
 BODY_JOINTS = ("waist_pitch", "head_pan", "head_tilt")
 
 #: joint limits (radians), side-agnostic names
@@ -769,20 +756,11 @@ def demo_names() -> list[str]:
     return sorted(p.stem for p in DEMOS_DIR.glob("*.toml") if p != POSES_FILE)
 
 
-def _one_line(err: ValidationError) -> str:
-    parts = []
-    for e in err.errors():
-        loc = ".".join(str(x) for x in e["loc"])
-        msg = e["msg"].removeprefix("Value error, ")
-        parts.append(f"{loc}: {msg}" if loc else msg)
-    return "; ".join(parts).replace("\n", " ")
-
-
 def demo_from_dict(data: dict[str, Any], source: str = "<dict>") -> DemoScript:
     try:
         return DemoScript.model_validate(data)
     except ValidationError as e:
-        raise DemoScriptError(f"demo {source}: {_one_line(e)}") from None
+        raise DemoScriptError(f"demo {source}: {one_line_error(e)}") from None
 
 
 def load_demo(name_or_path: str | Path, scene: SceneConfig | World | None = None) -> DemoScript:

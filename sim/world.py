@@ -394,7 +394,8 @@ class SceneConfig(_Model):
         return self.table.to_world(self.target(name).position)
 
 
-def _one_line(err: ValidationError) -> str:
+def one_line_error(err: ValidationError) -> str:
+    """Every pydantic complaint as ``where: what``, joined on one line (config errors are one line)."""
     parts = []
     for e in err.errors():
         loc = ".".join(str(x) for x in e["loc"])
@@ -413,7 +414,7 @@ def scene_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> SceneCon
     try:
         config = SceneConfig.model_validate(dict(data))
     except ValidationError as e:
-        raise SceneConfigError(f"scene {source}: {_one_line(e)}") from None
+        raise SceneConfigError(f"scene {source}: {one_line_error(e)}") from None
     if config.demonstrator.script is not None:
         from sim.demonstrator import DemoScriptError, load_demo
 
