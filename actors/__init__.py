@@ -1,3 +1,3 @@
 """Built-in actors. Importing this package registers every implementation by name."""
 
-from actors import body, demo, eyes, recorder  # noqa: F401
+from actors import arm_learner, babbler, body, demo, evaluator, eyes, reacher, recorder  # noqa: F401

@@ -15,6 +15,10 @@ right, positive tilt looks up, positive vergence turns each eye inward. So a tar
 (``du > 0``) gives positive pan, one below it (``dv > 0``) negative tilt, and a crossed disparity
 (``u_l > u_r``: the target is nearer than the fixation point) more vergence.
 
+A :class:`~schemas.learning.GazeGoal` on ``eyes/goal`` with ``hold`` makes the eyes hold that gaze (mode
+``holding``: no reflex) until a goal without ``hold`` releases them: the open-loop reach test looks where the
+target was while the hand arrives (section 3.1.3).
+
 A target missing from either eye is reported lost (``StereoFeatures.lost``, gaze mode ``searching``) and no
 command is sent. Commands are absolute position targets (measured angle + correction) on
 ``body/command/eyes``. Gaze and fixation need a :class:`~schemas.body.JointState` with the four head joints;
@@ -33,6 +37,7 @@ from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.registry import register
 from schemas.base import Frozen, Message
 from schemas.body import EYE_KEYS, JOINTS_KEY, EyeImage, JointState, MotorCommand, command_key
+from schemas.learning import GAZE_GOAL_KEY, GazeGoal
 from schemas.vision import (
     BLOBS_KEY,
     FEATURES_KEY,
@@ -46,7 +51,7 @@ from schemas.vision import (
     StereoFeatures,
 )
 from skills.blobs import DEFAULT_RANGES, Blob, find_blobs
-from skills.stereo import psi_from_vergence, stereo_features, triangulate_gaze, vergence_distance
+from skills.stereo import hand_direction, psi_from_vergence, stereo_features, triangulate_gaze, vergence_distance
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +105,8 @@ class Eyes(Actor):
     """Blob and stereo features of both eyes, and the saccade / pursuit / vergence reflexes."""
 
     name = "eyes"
-    inputs = {EYE_KEYS["left"]: "on_eye", EYE_KEYS["right"]: "on_eye", JOINTS_KEY: "on_joints"}
+    inputs = {EYE_KEYS["left"]: "on_eye", EYE_KEYS["right"]: "on_eye", JOINTS_KEY: "on_joints",
+              GAZE_GOAL_KEY: "on_goal"}
     outputs = (BLOBS_KEY, FEATURES_KEY, GAZE_KEY, FIXATION_KEY, COMMAND_KEY)
     Config = EyesConfig
 
@@ -109,6 +115,7 @@ class Eyes(Actor):
         self.config: EyesConfig
         self._pending: dict[int, dict[str, EyeImage]] = {}
         self._joints: dict[str, float] | None = None
+        self._hold: GazeGoal | None = None
         self.pairs_handled = 0
         self.pairs_dropped = 0
 
@@ -125,6 +132,10 @@ class Eyes(Actor):
             log.warning("eyes: joint state without finite %s ignored", missing or HEAD_JOINTS)
             return None
         self._joints = {j: by_name[j] for j in HEAD_JOINTS}
+        return None
+
+    def on_goal(self, msg: GazeGoal) -> Outputs:
+        self._hold = msg if msg.hold else None
         return None
 
     def on_eye(self, key: str, msg: EyeImage) -> Outputs:
@@ -172,17 +183,25 @@ class Eyes(Actor):
             left=[_observation(b) for b in blobs_l.values() if b is not None],
             right=[_observation(b) for b in blobs_r.values() if b is not None],
             lost=[n for n in names if blobs_l.get(n) is None and blobs_r.get(n) is None],
+            camera=(left.fx, left.fy, left.cx, left.cy),
         ))]
         target = self.config.target
         bl, br = blobs_l.get(target), blobs_r.get(target)
         features = stereo_features(bl, br)
         y = None if features is None else (float(features[0]), float(features[1]), float(features[2]))
-        out.append((FEATURES_KEY, StereoFeatures(tick=tick, target=target, y=y, lost=y is None)))
+        target_gaze = None if y is None or self._joints is None else self._target_gaze(left, right, y)
+        out.append((FEATURES_KEY, StereoFeatures(tick=tick, target=target, y=y, lost=y is None,
+                                                 target_gaze=target_gaze)))
         if self._joints is None:
             return out
         mode: GazeMode = "searching"
         command = None
-        if bl is not None and br is not None:
+        if self._hold is not None:
+            h = self._hold
+            mode = "holding"
+            command = MotorCommand(mode="position", names=list(HEAD_JOINTS),
+                                   values=[h.pan, h.tilt, h.vergence, h.vergence])
+        elif bl is not None and br is not None:
             mode, command = self._reflex(left, right, bl, br)
         j = self._joints
         vergence = 0.5 * (j["eye_left_verge"] + j["eye_right_verge"])
@@ -192,6 +211,15 @@ class Eyes(Actor):
         if command is not None:
             out.append((COMMAND_KEY, command))
         return out
+
+    def _target_gaze(self, left: EyeImage, right: EyeImage, y: tuple[float, float, float]) -> tuple[float, ...]:
+        j = self._joints
+        assert j is not None
+        fx, fy = 0.5 * (left.fx + right.fx), 0.5 * (left.fy + right.fy)
+        cx, cy = 0.5 * (left.cx + right.cx), 0.5 * (left.cy + right.cy)
+        az, el = hand_direction(j["head_pan"], j["head_tilt"], y[0], y[1], fx, fy, cx, cy)
+        vergence = 0.5 * (j["eye_left_verge"] + j["eye_right_verge"]) + math.atan2(0.5 * y[2], fx)
+        return (az, el, vergence)
 
     def _reflex(self, left: EyeImage, right: EyeImage, bl: Blob, br: Blob) -> tuple[GazeMode, MotorCommand]:
         g = self.config.gains

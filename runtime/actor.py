@@ -37,6 +37,10 @@ class Actor:
     is_clock: ClassVar[bool] = False
     """True for the one actor that drives the lockstep clock (the body): it does not answer ticks."""
     Config: ClassVar[type[ActorConfig]] = ActorConfig
+    checkpoint_on: ClassVar[str] = "message"
+    """When the host checkpoints: after every handled ``"message"``, or after every answered ``"clock"`` tick
+    (for learners with large state that only learn in :meth:`on_clock`: one write per tick, and a crash
+    mid-tick loses only inputs not yet learned from)."""
 
     def __init__(self, config: ActorConfig | None = None) -> None:
         self.config = config if config is not None else self.Config()

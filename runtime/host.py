@@ -14,7 +14,6 @@ and control queries, checkpoints, and implements the swap hand-over:
 from __future__ import annotations
 
 import inspect
-import json
 import logging
 import os
 import queue
@@ -208,6 +207,10 @@ class ActorHost:
             )
             outputs = self._guard(self.actor.on_failure, e, key, msg)
         self._emit(outputs)
+        if self.actor.checkpoint_on == "message":
+            self._count_towards_checkpoint()
+
+    def _count_towards_checkpoint(self) -> None:
         self._since_checkpoint += 1
         if self._since_checkpoint >= self.checkpoint_every:
             self._save_checkpoint()
@@ -232,6 +235,8 @@ class ActorHost:
             log.warning("on_clock error actor=%s tick=%d error=%r", self.name, tick.tick, e)
             outputs = self._guard(self.actor.on_failure, e, TICK_KEY, tick)
         self._emit(outputs)
+        if self.actor.checkpoint_on == "clock":
+            self._count_towards_checkpoint()
         self._publish(ack_key(self.name), TickAck(tick=tick.tick))
 
     def _tick(self) -> None:
@@ -339,7 +344,7 @@ class ActorHost:
             actor=self.name,
             last_in={k: dict(v) for k, v in self.last_in.items()},
             out_seq=dict(self.out_seq),
-            state_json=json.dumps(state) if state is not None else None,
+            state_json=checkpoint.dumps(state) if state is not None else None,
         )
         self._save_checkpoint()
         # Outputs of on_stop would come after the cut and be duplicated by the successor: drop them.
@@ -352,7 +357,7 @@ class ActorHost:
             return Ack(ok=False, detail=f"not in standby but {self.state}")
         if cut.state_json is not None:
             try:
-                self.actor.load_state_dict(json.loads(cut.state_json))
+                self.actor.load_state_dict(checkpoint.loads(cut.state_json))
             except Exception as e:  # noqa: BLE001 - an incompatible state starts fresh, loudly
                 log.warning("actor=%s could not load predecessor state: %r", self.name, e)
         self.out_seq = dict(cut.out_seq)

@@ -31,10 +31,15 @@ class ZenohTransport:
         pub.put(payload)
 
     def subscribe(self, key: str, on_sample: OnSample) -> Any:
+        """``on_sample`` runs on Zenoh's receiving thread, in arrival order across ALL of this session's
+        subscriptions. (zenoh-python's default runs each subscription's callbacks on its own Python thread,
+        which loses the order between keys: the lockstep clock's tick could overtake the images it follows.)
+        It must stay cheap and never block: the actor host only queues the payload."""
+
         def cb(sample: zenoh.Sample) -> None:
             on_sample(str(sample.key_expr), sample.payload.to_bytes())
 
-        return self._keep(self.session.declare_subscriber(key, cb))
+        return self._keep(self.session.declare_subscriber(key, zenoh.handlers.Callback(cb, indirect=False)))
 
     def serve(self, key: str, on_query: OnQuery) -> Any:
         def cb(query: zenoh.Query) -> None:

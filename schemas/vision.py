@@ -16,7 +16,7 @@ from pydantic import Field
 from schemas.base import Frozen, Message
 from schemas.registry import KEYS
 
-GazeMode = Literal["saccade", "pursuit", "verging", "fixating", "searching"]
+GazeMode = Literal["saccade", "pursuit", "verging", "fixating", "searching", "holding"]
 
 
 class BlobObservation(Frozen):
@@ -37,18 +37,25 @@ class BlobFeatures(Message):
     left: list[BlobObservation] = Field(default_factory=list)
     right: list[BlobObservation] = Field(default_factory=list)
     lost: list[str] = Field(default_factory=list)
+    camera: tuple[float, float, float, float] | None = Field(
+        None, description="intrinsics (fx, fy, cx, cy) [px] of the images, as the body sent them")
 
 
 class StereoFeatures(Message):
     """The target's stereo features ``y = [(u_l+u_r)/2, (v_l+v_r)/2, u_l-u_r]`` [px] (section 3.1.3).
 
     ``y`` is None and ``lost`` True when the target is missing from either eye (never a held old value).
+    ``target_gaze``: the gaze ``(pan, tilt, vergence)`` [rad] that would fixate the target, from the measured
+    gaze and ``y``: ``(pan + atan(du/fx), tilt - atan(dv/fy), vergence + atan(disparity / 2 fx))``; its first
+    two entries are the target's direction ``I`` of :func:`skills.stereo.hand_direction`. None before the first
+    joint state or when lost.
     """
 
     tick: int = Field(ge=0)
     target: str
     y: tuple[float, float, float] | None = None
     lost: bool
+    target_gaze: tuple[float, float, float] | None = None
 
 
 class GazeState(Message):

@@ -186,6 +186,15 @@ class ArmParams:
     """Forearm: elbow to the wrist centre, d_5 of Table A.2 [m]. Chosen (human-like)."""
     limits_deg: tuple[tuple[float, float], ...] = ARM_LIMITS_DEG
     """Joint limits of Table A.2 [deg]; :meth:`joints` converts them to radians."""
+    elbow_marker_position: Vec3 = (0.0, 0.0, -0.044)
+    """Centre of the cyan elbow marker sphere in the ``arm_4`` frame (MDH frame 4: origin on the elbow
+    axis, z4 = the elbow axis = -y3) [m]. Not in the thesis (it needs the elbow's image position, section
+    2.1.1; chosen here). On the elbow axis, so it does not move with q4 and stays at a fixed distance
+    (about l1) from the shoulder; standing out of the elbow housing's outer (lateral) end cap (the housing
+    is a cylinder of half length 0.036 m along the axis), where the eyes see it when the arm is in front of
+    the body. Off the upper-arm axis, so q3 moves it."""
+    elbow_marker_radius: float = 0.014
+    """Radius of the elbow marker sphere [m] (visual only: no collision, no mass)."""
 
     def joints(self) -> tuple[MDHJoint, ...]:
         """Table A.2 in SI units, joints ``arm_1`` .. ``arm_6``."""
@@ -392,7 +401,8 @@ class Physics:
 
 @dataclass(frozen=True)
 class Colours:
-    """RGBA in 0..1; the arm and the hand differ so vision can segment them, the marker is pure green."""
+    """RGBA in 0..1; the arm and the hand differ so vision can segment them, the hand marker is pure green,
+    the elbow marker pure cyan."""
 
     arm: RGBA = (0.35, 0.45, 0.60, 1.0)
     """Blue-grey: every arm link."""
@@ -400,6 +410,9 @@ class Colours:
     """Light grey-white: palm and fingers."""
     marker: RGBA = (0.0, 1.0, 0.0, 1.0)
     """Pure green: ``hand_marker``."""
+    elbow_marker: RGBA = (0.0, 1.0, 1.0, 1.0)
+    """Pure cyan: the elbow marker on ``arm_4`` (a hue no scene object uses: red, yellow, blue and magenta
+    are scene colours; segmented with :data:`skills.arm_features.CYAN`)."""
     head: RGBA = (0.12, 0.12, 0.14, 1.0)
     """Dark: neck, head, eyes."""
     torso: RGBA = (0.25, 0.25, 0.27, 1.0)

@@ -136,6 +136,8 @@ def link_shapes(params: RobotParams = DEFAULT) -> dict[str, list[Prim]]:
     ]
     shapes["arm_4"] = [  # frame 4 on the elbow axis; the forearm axis is y4 at x4 = -a2
         _capsule_between((-arm.a2, 0.0, 0), (-arm.a2, 0.05, 0), 0.032, c.arm),
+        Prim("sphere", (arm.elbow_marker_radius,), t(*arm.elbow_marker_position), c.elbow_marker,
+             collision=False, role="marker"),
     ]
     shapes["arm_5"] = [  # frame 5 at the wrist, z5 along the forearm (elbow -> wrist)
         _capsule_between((0, 0, -arm.l2 + 0.07), (0, 0, -0.035), 0.03, c.arm),

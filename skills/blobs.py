@@ -90,7 +90,8 @@ RED = ColorRange("red", (170, 100, 60), (10, 255, 255))  # hue wraps around 0
 YELLOW = ColorRange("yellow", (22, 100, 60), (38, 255, 255))
 BLUE = ColorRange("blue", (105, 100, 60), (130, 255, 255))
 MAGENTA = ColorRange("magenta", (140, 100, 60), (165, 255, 255))
-DEFAULT_RANGES: tuple[ColorRange, ...] = (GREEN, RED, YELLOW, BLUE, MAGENTA)
+CYAN = ColorRange("cyan", (80, 100, 60), (100, 255, 255))  # the robot's elbow marker (between green and blue)
+DEFAULT_RANGES: tuple[ColorRange, ...] = (GREEN, CYAN, RED, YELLOW, BLUE, MAGENTA)
 
 
 def _check_rgb(rgb: np.ndarray) -> None:

@@ -95,3 +95,16 @@ def fixation_point_head(baseline_m: float, vergence_from_forward_rad: float) -> 
         raise ValueError(f"symmetric vergence must be in (0, pi/2), got {vergence_from_forward_rad}")
     d = vergence_distance(baseline_m, psi_from_vergence(vergence_from_forward_rad))
     return (d, 0.0, 0.0)
+
+
+def hand_direction(pan: float, tilt: float, u_mean: float, v_mean: float,
+                   fx: float, fy: float, cx: float, cy: float) -> tuple[float, float]:
+    """The direction of an imaged point from the head base, ``I = (az, el)`` [rad]: the gaze plus the point's
+    angular offset in the image, ``az = pan + atan((u - cx)/fx)``, ``el = tilt - atan((v - cy)/fy)``.
+
+    ``u_mean, v_mean`` [px]: the point's mean position over both eyes (the first two stereo features); pan
+    positive to the robot's right, tilt positive up, ``v`` down. It is the thesis' "image position of the
+    wrist" (section 2.3.3) made independent of where the eyes look: while they foveate the hand it is the gaze,
+    and a fixed head would give the image coordinates times ``1/f``. The additive form ignores the small
+    coupling of pan and tilt away from the image centre; the learned maps absorb it."""
+    return (pan + math.atan2(u_mean - cx, fx), tilt - math.atan2(v_mean - cy, fy))

@@ -38,7 +38,7 @@ ZenohFileOpt = Annotated[Path | None, typer.Option("--zenoh-config", help="Zenoh
 
 @app.command()
 def run(
-    config: Annotated[Path, typer.Option(help="Run config (TOML); a bare name picks a shipped one.")] = Path("body"),
+    config: Annotated[Path, typer.Option(help="Run config (TOML); a bare name picks a shipped one.")] = Path("stage1"),
     duration: Annotated[float | None, typer.Option(help="Seconds to run; 0 = until Ctrl-C. Default: config.")] = None,
     port: Annotated[int | None, typer.Option(help="Router port on 127.0.0.1 (default: config, 7447).")] = None,
     listen: Annotated[str | None, typer.Option(help="Router endpoint, e.g. tls/0.0.0.0:7447.")] = None,
@@ -93,7 +93,9 @@ def _progress(sup) -> Group:
         table.add_column(col)
     for name, m in list(sup.actors.items()):
         table.add_row(name, m.spec.impl, m.state, str(m.restarts))
-    metrics = "  ".join(f"{k.removeprefix('metrics/')}={v:g}" for k, v in list(sup.metrics.items())[:6])
+    gate = [c.metric for c in sup.config.stages[sup.stage.index].advance]
+    keys = [k for k in gate if k in sup.metrics] + [k for k in sup.metrics if k not in gate]
+    metrics = "  ".join(f"{k.removeprefix('metrics/')}={sup.metrics[k]:.4g}" for k in keys[:8])
     elapsed = time.monotonic() - sup.started_at
     return Group(f"[bold]stage {sup.stage_name}[/]  {elapsed:5.1f} s  {metrics}", table)
 

@@ -64,6 +64,10 @@ class RunSpec(_Strict):
     out_dir: Path = Path("recordings")
     record: bool = True
     grpc_port: int = Field(9876, ge=1, le=65535, description="gRPC port of `run --serve` for a live viewer")
+    stop_at_stage: str | None = Field(None, description="end the run when this stage is entered")
+    stop_on: list[Condition] = Field(default_factory=list,
+                                     description="end the run when all of these hold (e.g. a protocol is done)")
+    linger_s: float = Field(2.0, ge=0, description="after stop_at_stage: time left for the last messages")
     recorder: dict[str, Any] = Field(default_factory=dict,
                                      description="recorder options, e.g. { eye_every = 2, exclude = ['bench/**'] }")
 
@@ -79,6 +83,8 @@ class SupervisorConfig(_Strict):
         names = [s.name for s in self.stages]
         if len(set(names)) != len(names):
             raise ValueError(f"stage names repeat: {names}")
+        if self.run.stop_at_stage is not None and self.run.stop_at_stage not in names:
+            raise ValueError(f"run.stop_at_stage {self.run.stop_at_stage!r} is not a stage: {names}")
         for stage in self.stages:
             for actor in stage.actors:
                 if actor not in self.actors:

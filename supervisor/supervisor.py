@@ -41,7 +41,7 @@ from schemas.wire import WireError, decode, encode
 from supervisor import processes
 from supervisor.config import SupervisorConfig
 from supervisor.processes import LaunchSpec, ManagedActor, RestartTracker
-from supervisor.stages import StageState, Transition, observe
+from supervisor.stages import StageState, Transition, holds, observe
 
 log = logging.getLogger("baltazar.supervisor")
 
@@ -81,6 +81,7 @@ class Supervisor:
         self.metrics: dict[str, float] = {}
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.stop_requested = threading.Event()
+        self.stop_at: float | None = None  # set when run.stop_at_stage is entered
         self.started_at = time.monotonic()
         self.seq = 0
         self.session: zenoh.Session | None = None
@@ -190,6 +191,8 @@ class Supervisor:
         ))
         self.say("stage", f"stage {previous + ' -> ' if previous else ''}{stage.name}: {reason}")
         self._announce_stage()
+        if stage.name == self.config.run.stop_at_stage and self.stop_at is None:
+            self.stop_at = time.monotonic() + self.config.run.linger_s
 
     def _announce_stage(self) -> None:
         stage = self.config.stages[self.stage.index]
@@ -203,6 +206,9 @@ class Supervisor:
         while not self.stop_requested.is_set():
             if deadline and time.monotonic() >= deadline:
                 self.say("info", f"duration of {duration:g} s reached")
+                break
+            if self.stop_at is not None and time.monotonic() >= self.stop_at:
+                self.say("info", f"stage {self.config.run.stop_at_stage} reached: the run is complete")
                 break
             try:
                 item = self.inbox.get(timeout=0.1)
@@ -240,6 +246,19 @@ class Supervisor:
         self.stage, transition = observe(self.config.stages, self.stage, key, msg.value)
         if transition:
             self._enter_stage(transition, transition.reason)
+        stop_on = self.config.run.stop_on
+        if stop_on and self.stop_at is None and all(holds(c, self.metrics) for c in stop_on):
+            self.stop_at = time.monotonic() + self.config.run.linger_s
+            self._say_gate()
+
+    def _say_gate(self) -> None:
+        """At a protocol's end: which conditions of the current stage's gate still fail, if any."""
+        stage = self.config.stages[self.stage.index]
+        failing = [c for c in stage.advance if not holds(c, self.metrics)]
+        for c in failing:
+            value = self.metrics.get(c.metric)
+            self.say("warn", f"stage {stage.name} gate not passed: {c.metric} = "
+                             f"{'none' if value is None else f'{value:.4g}'} (needs {c.op} {c.threshold:g})")
 
     def _watch_processes(self) -> None:
         now = time.monotonic()

@@ -213,6 +213,11 @@
       <origin xyz="-0.025 0.025 0" rpy="0 1.570796327 1.570796327"/>
       <geometry><capsule radius="0.032" length="0.05"/></geometry>
     </collision>
+    <visual name="arm_4_marker_1">
+      <origin xyz="0 0 -0.044" rpy="0 0 0"/>
+      <geometry><sphere radius="0.014"/></geometry>
+      <material name="elbow_marker"><color rgba="0 1 1 1"/></material>
+    </visual>
   </link>
   <link name="arm_5">
     <inertial>

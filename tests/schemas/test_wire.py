@@ -18,6 +18,14 @@ import schemas.all  # noqa: F401 - declares every key
 from schemas.base import Header, Message, NDArray
 from schemas.body import CommandRejected, EyeImage, JointState, MotorCommand, MotorState, Tick, TickAck, Touch
 from schemas.demo import Count, Image, Ping, Processed
+from schemas.learning import (
+    BabblingState,
+    ExperimentReport,
+    GazeGoal,
+    LearnerProgress,
+    ModelMessage,
+    ReachTrial,
+)
 from schemas.metrics import Metric
 from schemas.registry import KEYS
 from schemas.runtime import Ack, ActorStatus, Counters, HandlerFailed, Handover, Rejected
@@ -121,6 +129,17 @@ EXAMPLES: list[Message] = [
     GazeState(tick=4, pan=0.5, tilt=-0.95, vergence=0.063, mode="pursuit"),
     FixationPoint(tick=4, x=0.55, y=0.0, z=0.0, distance=0.55, valid=True),
     FixationPoint(tick=5, valid=False),
+    StereoFeatures(tick=6, target="green", y=(160.0, 120.0, 3.0), lost=False, target_gaze=(0.5, -0.9, 0.07)),
+    ModelMessage(map="min_order_smm", version=2, kind="lwr", samples=500, inputs=["az", "el", "arm_3", "arm_4"],
+                 outputs=["arm_1", "arm_2"], params_json='{"n_in": 4}'),
+    LearnerProgress(tick=10, samples=8, held_out=2, budget=2000, phase="babbling"),
+    BabblingState(tick=3, target=[-0.6, -0.4, -0.3, -1.3], joints=["arm_1", "arm_2", "arm_3", "arm_4"],
+                  exploring=True, retreats=0),
+    GazeGoal(hold=True, pan=0.4, tilt=-0.9, vergence=0.07),
+    GazeGoal(hold=False),
+    ReachTrial(trial=0, tick_target=10, tick_reached=70, target_gaze=(0.4, -0.9, 0.07), joints=["arm_1"],
+               predicted=[-0.6], in_left=True, in_right=False, in_fovea=False, image_error_rad=0.2),
+    ExperimentReport(name="fig-2.7", data_json='{"samples": 2000}'),
 ]
 
 

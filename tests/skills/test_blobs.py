@@ -97,7 +97,7 @@ def test_finds_green_disc_on_cluttered_background() -> None:
     img = cluttered_background()
     cv2.circle(img, (200, 110), 25, (0, 255, 0), -1)
     blobs = find_blobs(img, DEFAULT_RANGES, min_area=50)
-    assert set(blobs) == {"green", "red", "yellow", "blue", "magenta"}
+    assert set(blobs) == {r.name for r in DEFAULT_RANGES}  # every colour reported, found or None
     g = blobs["green"]
     assert g is not None and g.name == "green"
     assert abs(g.u - 200) < 0.5 and abs(g.v - 110) < 0.5
