@@ -20,8 +20,12 @@ held-out set. Every ``metric_every`` training samples the learner publishes, on 
 held-out predictions within 0.05 rad: the thesis' figure 2.7 criterion), ``smm_median_error`` [rad] and
 ``armhead_within_0_05``; and it keeps the learning curve. Every ``publish_every`` samples, and when the
 ``budget`` is reached, it publishes each map as a versioned :class:`~schemas.learning.ModelMessage` (re-sent on
-start, so a late or replacement actor gets the latest). Reaching the budget turns ``phase`` to ``ready``
-(the babbler stops, the reacher starts) and publishes the ``fig-2.7`` and ``learning-curve`` reports.
+start and whenever the supervisor announces the stage, i.e. when any actor comes alive: that is how a late or
+replacement actor fetches them). Each training sample first gives a :class:`~schemas.learning.HandPrediction`:
+where the arm-to-gaze map expected the hand, against where the eyes saw it. Reaching the budget turns ``phase``
+to ``ready`` (the babbler stops, the reacher starts) and publishes the ``fig-2.7`` and ``learning-curve`` reports. It
+also gathers, while babbling, the data of the full-arm, free-elbow and hand maps (:mod:`actors.body_maps`) and
+fits them at the budget: the ``table-2.1`` and ``hand-map`` reports and their model messages.
 
 The learner checkpoints once per tick (``checkpoint_on = "clock"``): killed and restarted, it resumes with
 every sample it had learned from.
@@ -38,22 +42,26 @@ from typing import Any
 import numpy as np
 from pydantic import Field, model_validator
 
+from actors.body_maps import BodyMaps
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.registry import register
 from schemas.base import Frozen, Message
-from schemas.body import JOINTS_KEY, JointState
+from schemas.body import EYE_KEYS, JOINTS_KEY, MOTORS_KEY, EyeImage, JointState, MotorState
 from schemas.learning import (
     MODEL_KEY,
+    PREDICTION_KEY,
     PROGRESS_KEY,
     REPORT_KEY,
     ExperimentReport,
+    HandPrediction,
     LearnerProgress,
     ModelMessage,
     model_key,
     report_key,
 )
 from schemas.metrics import METRIC_KEY, Metric, metric_key
-from schemas.vision import FEATURES_KEY, StereoFeatures
+from schemas.supervisor import CURRENT_KEY, StageInfo
+from schemas.vision import BLOBS_KEY, FEATURES_KEY, BlobFeatures, StereoFeatures
 from skills import lwr
 
 log = logging.getLogger(__name__)
@@ -88,6 +96,12 @@ class LearnerConfig(ActorConfig):
     metric_every: int = Field(50, ge=1)
     publish_every: int = Field(250, ge=1)
     learn_after_ready: bool = False
+    body_maps: bool = Field(True, description="also gather and fit the full-arm, free-elbow and hand maps")
+    hand_motors: list[str] = Field(default_factory=lambda: ["m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"])
+    hand_every: int = Field(3, ge=1, description="ticks between two hand images kept for the hand map")
+    baseline_m: float = Field(0.07, gt=0, description="innate head geometry: the eyes' baseline b [m]")
+    eye_offset_m: float = Field(0.15, ge=0, description="innate head geometry: tilt axis ahead of pan [m]")
+    seed: int = 0
 
     @model_validator(mode="after")
     def _partition(self) -> LearnerConfig:
@@ -141,8 +155,9 @@ class ArmLearner(Actor):
 
     name = "learner"
     impl = "lwr"
-    inputs = {JOINTS_KEY: "on_joints", FEATURES_KEY: "on_features"}
-    outputs = (PROGRESS_KEY, MODEL_KEY, METRIC_KEY, REPORT_KEY)
+    inputs = {JOINTS_KEY: "on_joints", FEATURES_KEY: "on_features", BLOBS_KEY: "on_blobs",
+              MOTORS_KEY: "on_motors", EYE_KEYS["left"]: "on_left", CURRENT_KEY: "on_stage"}
+    outputs = (PROGRESS_KEY, MODEL_KEY, METRIC_KEY, REPORT_KEY, PREDICTION_KEY)
     Config = LearnerConfig
     checkpoint_on = "clock"
 
@@ -163,6 +178,11 @@ class ArmLearner(Actor):
         }
         self.joints_at: dict[int, dict[str, float]] = {}
         self.features_at: dict[int, StereoFeatures] = {}
+        self.blobs_at: dict[int, BlobFeatures] = {}
+        self.motors_at: dict[int, dict[str, float]] = {}
+        self.left_at: dict[int, EyeImage] = {}
+        self.body = BodyMaps(list(c.arm_joints), list(c.hand_motors), baseline=c.baseline_m,
+                             eye_offset=c.eye_offset_m, seed=c.seed)
         self.samples = 0
         self.seen = 0  # valid samples, training and held out
         self.lost = 0
@@ -185,9 +205,27 @@ class ArmLearner(Actor):
         self.features_at[msg.tick] = msg
         return None
 
+    def on_blobs(self, msg: BlobFeatures) -> Outputs:
+        self.blobs_at[msg.tick] = msg
+        return None
+
+    def on_motors(self, msg: MotorState) -> Outputs:
+        self.motors_at[msg.tick] = dict(zip(msg.names, msg.position.to_numpy().tolist(), strict=False))
+        return None
+
+    def on_left(self, msg: EyeImage) -> Outputs:
+        if self.config.body_maps and self.phase == "babbling" and msg.tick % self.config.hand_every == 0:
+            self.left_at[msg.tick] = msg
+        return None
+
+    def on_stage(self, msg: StageInfo) -> Outputs:
+        # The supervisor announces the stage whenever an actor comes alive: the newcomer gets the maps.
+        return self.on_start()
+
     def on_start(self) -> Outputs:
         # A late subscriber (or a replacement actor) gets the latest published maps.
-        return [(model_key(m.name), self._model_message(m)) for m in self.maps.values() if m.version > 0]
+        out = [(model_key(m.name), self._model_message(m)) for m in self.maps.values() if m.version > 0]
+        return out + [(model_key(n), self._body_model_message(n, m)) for n, m in self.body.models.items()]
 
     # ------------------------------------------------------------------------------------------ samples
 
@@ -227,23 +265,39 @@ class ArmLearner(Actor):
             if s is not None:
                 self.seen += 1
                 out += self._learn(prev, s)
-        for d in (self.joints_at, self.features_at):
+        for d in (self.joints_at, self.features_at, self.blobs_at, self.motors_at, self.left_at):
             for t in [t for t in d if t <= prev]:
                 del d[t]
         out.append((PROGRESS_KEY, LearnerProgress(tick=tick, samples=self.samples, held_out=len(self.heldout),
                                                   budget=self.config.budget, phase=self.phase)))  # type: ignore[arg-type]
         return out
 
+    def _gather_body(self, tick: int, held_out: bool) -> None:
+        """The full-arm and hand maps' data of this tick (section 2.1: both markers in both eyes; 2.2: the hand)."""
+        b, q = self.blobs_at.get(tick), self.joints_at.get(tick)
+        if b is None or q is None or b.camera is None:
+            return
+        left = {o.name: (o.u, o.v) for o in b.left if not o.at_border}
+        right = {o.name: (o.u, o.v) for o in b.right if not o.at_border}
+        self.body.add_arm(q, left, right, b.camera, held_out)
+        img, motors = self.left_at.get(tick), self.motors_at.get(tick)
+        green = next((o for o in b.left if o.name == "green"), None)
+        if img is not None and motors is not None and green is not None:
+            self.body.add_hand(img.rgb.to_numpy(), (green.u, green.v), green.area, motors, held_out)
+
     def _learn(self, tick: int, s: dict[str, float]) -> list[tuple[str, Message]]:
         c = self.config
-        if (tick // c.block_ticks) % c.holdout_every == c.holdout_every - 1:
+        held_out = (tick // c.block_ticks) % c.holdout_every == c.holdout_every - 1
+        if c.body_maps:
+            self._gather_body(tick, held_out)
+        if held_out:
             self.heldout = (self.heldout + [s])[-c.holdout_max:]
             return []
+        out: list[tuple[str, Message]] = [(PREDICTION_KEY, self._prediction(tick, s))]
         for m in self.maps.values():
             x, y = self._xy(m, [s])
             m.state = lwr.update(m.state, x[0], y[0])
         self.samples += 1
-        out: list[tuple[str, Message]] = []
         if self.samples % c.metric_every == 0:
             out += self._metrics()
         if self.samples % c.publish_every == 0 or self.samples == c.budget:
@@ -253,8 +307,18 @@ class ArmLearner(Actor):
             if self.samples % c.metric_every:
                 out += self._metrics()
             out += self._reports()
+            if c.body_maps:
+                out += self._fit_body()
             log.info("learner: budget of %d samples reached; maps ready", c.budget)
         return out
+
+    def _prediction(self, tick: int, s: dict[str, float]) -> HandPrediction:
+        m = self.maps["head_arm"]
+        x, y = self._xy(m, [s])
+        p = lwr.predict(m.state, x[0])
+        err = float(np.hypot(*(p[:2] - y[0, :2])))
+        return HandPrediction(tick=tick, az=y[0, 0], el=y[0, 1], vergence=y[0, 2], az_pred=p[0], el_pred=p[1],
+                              vergence_pred=p[2], error_rad=err)
 
     # ------------------------------------------------------------------------------------------ outputs
 
@@ -313,6 +377,25 @@ class ArmLearner(Actor):
         return [(report_key(n), ExperimentReport(name=n, data_json=json.dumps(self.report(n))))
                 for n in ("fig-2.7", "learning-curve")]
 
+    def _fit_body(self) -> list[tuple[str, Message]]:
+        results = self.body.fit()
+        out: list[tuple[str, Message]] = [(report_key(n), ExperimentReport(name=n, data_json=json.dumps(r)))
+                                          for n, r in results.items()]
+        if "table-2.1" in results:
+            for j, v in results["table-2.1"]["mse_deg2"].items():
+                out.append(self._metric(f"full_arm_mse_{j}", v, "deg^2"))
+        if "hand-map" in results:
+            r = results["hand-map"]
+            out.append(self._metric("hand_map_rmse", float(np.mean(list(r["rmse_rad"].values()))), "rad"))
+        for name, m in self.body.models.items():
+            out.append((model_key(name), self._body_model_message(name, m)))
+        return out
+
+    def _body_model_message(self, name: str, m: dict[str, Any]) -> ModelMessage:
+        outputs = self.config.hand_motors if name == "hand_map" else self.config.arm_joints
+        return ModelMessage(map=name, version=1, kind=m["kind"], samples=self.samples, inputs=m["inputs"],
+                            outputs=list(outputs), params_json=json.dumps(m["params"]))
+
     # ------------------------------------------------------------------------------------------ state
 
     def state_dict(self) -> dict[str, Any]:
@@ -323,6 +406,7 @@ class ArmLearner(Actor):
             "last_tick": self.last_tick, "curve": self.curve,
             "heldout_keys": keys,
             "heldout": np.array([[s[k] for k in keys] for s in self.heldout], dtype=float),
+            "body": self.body.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -330,6 +414,7 @@ class ArmLearner(Actor):
             self.maps[n] = replace(self.maps[n], version=int(d["version"]), state=_state_from_arrays(d["state"]))
         self.samples, self.seen, self.lost = int(state["samples"]), int(state["seen"]), int(state["lost"])
         self.phase, self.last_tick, self.curve = state["phase"], int(state["last_tick"]), list(state["curve"])
+        self.body.load_state_dict(state["body"])
         keys = state["heldout_keys"]
         self.heldout = [dict(zip(keys, (float(v) for v in row), strict=True))
                         for row in np.asarray(state["heldout"]).reshape(-1, len(keys))]

@@ -15,8 +15,9 @@ the held gaze direction (``image_error_rad``; ``in_fovea`` below ``fovea_rad``).
 3-D distance from ground truth.
 
 **Redundancy optimisation (figure 2.8).** The hand's direction at a random posture is the target ``I*``; from
-another start posture the redundant joints descend the comfort cost ``||theta - mu||^2`` (``mu``: the centres of
-the babbling box, where the map is valid) along ``n = g(I*, r)`` (eq. 2.5, :func:`skills.redundancy.
+another start posture the redundant joints descend the secondary criterion chosen in the config (``criterion``):
+comfort ``||theta - mu||^2`` (``mu``: the centres of the babbling box, where the map is valid; section 2.3.3)
+or minimum norm ``||theta||^2`` (eq. 2.6) along ``n = g(I*, r)`` (eq. 2.5, :func:`skills.redundancy.
 optimise_redundant`); the arm moves to the result and the eyes measure the final image error, the angle
 between the hand's direction and ``I*``.
 
@@ -32,7 +33,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -57,7 +58,7 @@ from schemas.learning import (
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.vision import BLOBS_KEY, FEATURES_KEY, BlobFeatures, StereoFeatures
 from skills import lwr
-from skills.redundancy import ComfortCost, Partition, lwr_map, optimise_redundant
+from skills.redundancy import ComfortCost, Cost, MinNormCost, Partition, lwr_map, optimise_redundant
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +75,8 @@ class ReacherConfig(ActorConfig):
     settle_ticks: int = Field(30, ge=1)
     fovea_rad: float = Field(0.05, gt=0, description="radius of the fovea around the image centre [rad]")
     colour: str = "green"
+    criterion: Literal["comfort", "min_norm"] = Field(
+        "comfort", description="secondary criterion of eq. 2.5: comfort (box centres) or minimum norm (eq. 2.6)")
     step: float = Field(0.1, gt=0, description="gradient step of eq. 2.5 [rad per unit gradient]")
     iters: int = Field(60, ge=1)
     seed: int = 1
@@ -279,8 +282,9 @@ class Reacher(Actor):
         q_now = self.q_at.get(prev, {})
         r0 = np.array([q_now.get(j, self.current["q_start"][names.index(j)]) for j in r_names])
         g, dg_dr = lwr_map(self._lwr("min_order_smm"), 2)
-        mu = 0.5 * (self.lower + self.upper)
-        res = optimise_redundant(g, dg_dr, np.asarray(self.current["I_star"]), r0, ComfortCost(mu=mu),
+        cost: Cost = ComfortCost(mu=0.5 * (self.lower + self.upper)) if self.config.criterion == "comfort" \
+            else MinNormCost()
+        res = optimise_redundant(g, dg_dr, np.asarray(self.current["I_star"]), r0, cost,
                                  step=self.config.step, iters=self.config.iters,
                                  r_bounds=(self.lower[list(r_idx)], self.upper[list(r_idx)]),
                                  partition=Partition(n_idx, r_idx), tol=1e-4)
@@ -310,7 +314,8 @@ class Reacher(Actor):
         errs = [o["final_image_error_rad"] for o in self.optimised]
         ok = [e for e in errs if e is not None]
         first = self.optimised[0]
-        report = {"joint_names": list(self.config.joints), "cost": first["cost"], "joints_rad": first["joints_rad"],
+        report = {"criterion": self.config.criterion, "joint_names": list(self.config.joints),
+                  "cost": first["cost"], "joints_rad": first["joints_rad"],
                   "joint_travel_rad": first["joint_travel_rad"],
                   "cost_reduction": float(np.median([o["cost_reduction"] for o in self.optimised])),
                   "final_image_error_rad": float(np.median(ok)) if ok else None,

@@ -77,6 +77,7 @@ from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.registry import register
 from schemas.base import Message, NDArray
 from schemas.body import CommandRejected, EyeImage, JointState, MotorState, Touch
+from schemas.learning import ModelMessage
 from schemas.metrics import Metric
 from schemas.registry import key_matches
 from schemas.runtime import HandlerFailed, Rejected
@@ -332,6 +333,28 @@ def summary_text(msg: Message, limit: int = 300) -> str:
     return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
+def model_entries(key: str, msg: ModelMessage) -> list[Entry]:
+    """An LWR map's kernels in the plane of its first two inputs (for the SMMs: the hand direction az, el):
+    centres as points, and each receptive field as a box of one kernel width either side; plus one line."""
+    import json
+
+    text = f"{msg.map} v{msg.version} ({msg.kind}): {msg.samples} samples"
+    entries: list[Entry] = []
+    if msg.kind == "lwr":
+        d = json.loads(msg.params_json)
+        centres = np.asarray(d["centres"], dtype=float).reshape(-1, int(d["n_in"]))
+        width = 1.0 / np.sqrt(np.diag(np.asarray(d["W"], dtype=float)))
+        text += f", {len(centres)} kernels, widths {np.round(width, 3).tolist()} over {msg.inputs}"
+        if len(centres) and centres.shape[1] >= 2:
+            base = entity_path(key)
+            entries += [
+                (f"{base}/kernels", rr.Points2D(centres[:, :2], radii=0.004, labels=None)),
+                (f"{base}/receptive_fields", rr.Boxes2D(centers=centres[:, :2],
+                                                         half_sizes=np.tile(width[:2], (len(centres), 1)))),
+            ]
+    return [(entity_path(key), rr.TextLog(text)), *entries]
+
+
 def to_entries(key: str, msg: Message, groups: Mapping[str, str] | None = None) -> list[Entry]:
     """Everything the recorder logs on the timelines for one message received on ``key``.
 
@@ -348,6 +371,8 @@ def to_entries(key: str, msg: Message, groups: Mapping[str, str] | None = None) 
         return eye_entries(key, msg)
     if isinstance(msg, Poses):
         return pose_entries(msg, groups or {})
+    if isinstance(msg, ModelMessage):
+        return model_entries(key, msg)
     if isinstance(msg, SceneGeometry):
         shapes = sum(len(b.shapes) for b in msg.bodies)
         text = f"scene geometry: {len(msg.bodies)} bodies, {shapes} shapes"

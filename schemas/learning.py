@@ -80,6 +80,20 @@ class ReachTrial(Message):
     image_error_rad: float | None = Field(None, ge=0, allow_inf_nan=False)
 
 
+class HandPrediction(Message):
+    """Each training sample, before the learner updates on it: where the eyes saw the hand (the fixating gaze,
+    ``az, el, vergence``) and where the arm-to-gaze map predicted it from the joints (``*_pred``) [rad]."""
+
+    tick: int = Field(ge=0)
+    az: float = Field(allow_inf_nan=False)
+    el: float = Field(allow_inf_nan=False)
+    vergence: float = Field(allow_inf_nan=False)
+    az_pred: float = Field(allow_inf_nan=False)
+    el_pred: float = Field(allow_inf_nan=False)
+    vergence_pred: float = Field(allow_inf_nan=False)
+    error_rad: float = Field(ge=0, allow_inf_nan=False, description="angle between seen and predicted direction")
+
+
 class ExperimentReport(Message):
     """The result of a stage-1 experiment (``name`` as in ``baltazar experiment NAME``), as JSON."""
 
@@ -93,6 +107,7 @@ BABBLING_KEY = KEYS.declare("babbler/state", BabblingState)
 GAZE_GOAL_KEY = KEYS.declare("eyes/goal", GazeGoal)
 TRIAL_KEY = KEYS.declare("reacher/trial", ReachTrial)
 REPORT_KEY = KEYS.declare("experiment/report/*", ExperimentReport)
+PREDICTION_KEY = KEYS.declare("learner/prediction", HandPrediction)
 
 
 def model_key(name: str) -> str:

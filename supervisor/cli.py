@@ -252,6 +252,56 @@ def bench_body(
     bench.run(as_json, repeat=repeat)
 
 
+@app.command()
+def experiment(
+    name: Annotated[str, typer.Argument(help="table-2.1 | fig-2.7 | fig-2.8 | learning-curve | reach")],
+    seed: Annotated[int, typer.Option(help="Seed of the world, the babbling and the trials.")] = 0,
+    samples: Annotated[int, typer.Option(min=10, help="Babbling samples the learner trains on.")] = 2000,
+    trials: Annotated[int | None, typer.Option(min=1, help="Trials (fig-2.8: 3, reach: 100).")] = None,
+    out: Annotated[Path, typer.Option(help="Folder for NAME.json, NAME.png, NAME.rrd and the run.")] = Path("results"),
+    port: Annotated[int | None, typer.Option(help="Router port on 127.0.0.1 (default: config, 7447).")] = None,
+    config: Annotated[Path, typer.Option(help="Stage-1 config the experiment starts from.")] = Path("stage1"),
+) -> None:
+    """Run one of the thesis' chapter-2 experiments through the real actors in lockstep."""
+    from supervisor.experiment import ExperimentError, run_experiment
+    from supervisor.experiment_report import EXPERIMENTS, summary_lines
+
+    if name not in EXPERIMENTS:
+        raise UserError(f"unknown experiment {name!r}; choose one of: {', '.join(EXPERIMENTS)}")
+    styles = {"stage": "bold cyan", "warn": "yellow", "error": "bold red", "info": "dim"}
+
+    def on_event(level: str, text: str) -> None:
+        if level != "info" or text.startswith("experiment"):
+            console.print(f"[{styles.get(level, '')}]{time.strftime('%H:%M:%S')} {text}[/]", highlight=False)
+
+    try:
+        report, paths = run_experiment(name, seed=seed, samples=samples, trials=trials, out=out, port=port,
+                                       config=config, on_event=on_event)
+    except ExperimentError as e:
+        raise UserError(str(e)) from None
+    for line in summary_lines(name, report):
+        console.print(line, highlight=False)
+    console.print("wrote " + ", ".join(str(p) for p in paths) + f"; the run: {report['recording']}")
+
+
+@bench_app.command("learner")
+def bench_learner(
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    repeat: Annotated[int, typer.Option(min=1, help="Runs; every figure is the median.")] = 3,
+    seconds: Annotated[float, typer.Option(min=5, help="Measured window of each pipeline run [s].")] = 40.0,
+    samples: Annotated[int, typer.Option(min=5, help="LWR samples timed per kernel count.")] = 200,
+    kernels: Annotated[list[int] | None, typer.Option(help="Kernel counts (repeat the option).")] = None,
+    port: Annotated[int | None, typer.Option(help="Router port (default: a free one).")] = None,
+    pipeline: Annotated[bool, typer.Option(help="Also measure body, eyes, babbler and learner.")] = True,
+) -> None:
+    """LWR update/predict cost per sample against the number of kernels, and babbling samples/s through the
+    whole pipeline (body, eyes, babbler, learner) in lockstep against body and eyes alone."""
+    from supervisor import bench_learner as bench
+
+    bench.run(as_json, samples=samples, kernels=kernels or list(bench.KERNELS), repeat=repeat, seconds=seconds,
+              port=port, pipeline=pipeline)
+
+
 def main(argv: list[str] | None = None) -> int:
     from supervisor.config import ConfigError
     from supervisor.supervisor import SupervisorError

@@ -177,3 +177,23 @@ def test_recorder_options_are_checked_against_the_recorder(tmp_path: Path) -> No
     assert load_config(write(tmp_path, ok)).run.recorder == {"eye_every": 2}
     bad = GOOD.replace("port = 7500", "port = 7500\nrecorder = { eye_evry = 2 }")
     config_error(write(tmp_path, bad), "run.recorder.eye_evry")
+
+
+def test_stop_at_stage_must_be_a_stage(tmp_path: Path) -> None:
+    text = GOOD.replace("[run]", '[run]\nstop_at_stage = "three"')
+    config_error(write(tmp_path, text), "stop_at_stage", "'three'")
+
+
+def test_stop_on_conditions_parse(tmp_path: Path) -> None:
+    text = GOOD.replace("[run]", '[run]\nstop_on = [{ metric = "metrics/reacher/done", threshold = 1 }]')
+    cfg = load_config(write(tmp_path, text))
+    assert cfg.run.stop_on[0].metric == "metrics/reacher/done" and cfg.run.stop_on[0].op == ">="
+
+
+def test_stage1_is_the_default_run_and_gates_on_the_thesis_thresholds() -> None:
+    cfg = load_config(CONFIG_DIR / "stage1.toml")
+    gate = {c.metric: c.threshold for c in cfg.stages[0].advance}
+    assert gate == {"metrics/learner/smm_within_0_05": 0.9, "metrics/reacher/reach_in_view": 0.99,
+                    "metrics/evaluator/reach_within_8cm": 0.99}
+    assert cfg.run.stop_at_stage == cfg.stages[1].name
+    assert set(cfg.stages[0].participants) == {"eyes", "babbler", "learner", "reacher"}
