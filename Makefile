@@ -7,7 +7,7 @@ setup:
 	bash scripts/setup.sh
 
 run: setup
-	$(VENV)/bin/baltazar run --duration 30
+	$(VENV)/bin/baltazar run
 
 # Everything, integration and sim tests included. pytest's exit code is make's (5 = no tests = failure).
 test: setup
@@ -19,3 +19,5 @@ test-fast: setup
 
 bench: setup
 	$(VENV)/bin/baltazar bench transport
+	$(VENV)/bin/baltazar bench body --repeat 3
+	$(VENV)/bin/baltazar bench learner

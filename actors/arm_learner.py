@@ -407,14 +407,26 @@ class ArmLearner(Actor):
             "heldout_keys": keys,
             "heldout": np.array([[s[k] for k in keys] for s in self.heldout], dtype=float),
             "body": self.body.state_dict(),
+            # Inputs of ticks not learned from yet (not the images: a hand image is only a candidate sample).
+            "pending": {"joints": {str(t): q for t, q in self.joints_at.items()},
+                        "features": {str(t): f.model_dump_json() for t, f in self.features_at.items()},
+                        "blobs": {str(t): b.model_dump_json() for t, b in self.blobs_at.items()},
+                        "motors": {str(t): m for t, m in self.motors_at.items()}},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        keys = state["heldout_keys"]
+        rows = np.asarray(state["heldout"])
+        heldout = [dict(zip(keys, (float(v) for v in row), strict=True))
+                   for row in rows.reshape(-1, len(keys))] if keys else []
         for n, d in state["maps"].items():
             self.maps[n] = replace(self.maps[n], version=int(d["version"]), state=_state_from_arrays(d["state"]))
         self.samples, self.seen, self.lost = int(state["samples"]), int(state["seen"]), int(state["lost"])
         self.phase, self.last_tick, self.curve = state["phase"], int(state["last_tick"]), list(state["curve"])
         self.body.load_state_dict(state["body"])
-        keys = state["heldout_keys"]
-        self.heldout = [dict(zip(keys, (float(v) for v in row), strict=True))
-                        for row in np.asarray(state["heldout"]).reshape(-1, len(keys))]
+        self.heldout = heldout
+        p = state.get("pending", {})
+        self.joints_at = {int(t): dict(q) for t, q in p.get("joints", {}).items()}
+        self.features_at = {int(t): StereoFeatures.model_validate_json(f) for t, f in p.get("features", {}).items()}
+        self.blobs_at = {int(t): BlobFeatures.model_validate_json(b) for t, b in p.get("blobs", {}).items()}
+        self.motors_at = {int(t): dict(m) for t, m in p.get("motors", {}).items()}

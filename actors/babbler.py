@@ -159,7 +159,9 @@ class Babbler(Actor):
         self.step += 1
         assert self.start is not None and self.target is not None
         s = min_jerk(self.step / self.config.move_ticks)
-        q = np.clip(self.start + s * (self.target - self.start), self.lower, self.upper)
+        # Targets lie in the box; the path is not clipped, so the first move from a start posture outside
+        # the box (HOME) enters it smoothly instead of jumping to its edge.
+        q = self.start + s * (self.target - self.start)
         names = list(self.config.joints) + list(self.config.hand_motors)
         values = [float(x) for x in q] + self.hand_target
         out.append((COMMAND_KEY, MotorCommand(mode="position", names=names, values=values)))
@@ -175,6 +177,9 @@ class Babbler(Actor):
             "hand_target": self.hand_target, "step": self.step, "lost_run": self.lost_run,
             "last_seen": None if self.last_seen is None else self.last_seen.tolist(),
             "avoid": self.avoid, "retreats": self.retreats, "moves": self.moves,
+            # The inputs of ticks not acted on yet: a restart between two ticks continues identically.
+            "q_measured": {str(t): q.tolist() for t, q in self.q_measured.items()},
+            "lost_at": {str(t): v for t, v in self.lost_at.items()},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -187,3 +192,5 @@ class Babbler(Actor):
         self.hand_target = list(state["hand_target"])
         self.step, self.lost_run = int(state["step"]), int(state["lost_run"])
         self.avoid, self.retreats, self.moves = list(state["avoid"]), int(state["retreats"]), int(state["moves"])
+        self.q_measured = {int(t): np.asarray(q, dtype=float) for t, q in state.get("q_measured", {}).items()}
+        self.lost_at = {int(t): bool(v) for t, v in state.get("lost_at", {}).items()}

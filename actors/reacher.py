@@ -331,7 +331,10 @@ class Reacher(Actor):
         return {"rng": self.rng.bit_generator.state, "ready": self.ready, "step": self.step, "wait": self.wait,
                 "pending": self.pending, "next_pending": self.next_pending,
                 "trials": self.trials, "optimised": self.optimised, "current": self.current,
-                "models": {k: m.model_dump_json() for k, m in self.models.items()}}
+                "models": {k: m.model_dump_json() for k, m in self.models.items()},
+                "inputs": {"q": {str(t): q for t, q in self.q_at.items()},
+                            "f": {str(t): f.model_dump_json() for t, f in self.f_at.items()},
+                            "b": {str(t): b.model_dump_json() for t, b in self.b_at.items()}}}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.rng.bit_generator.state = state["rng"]
@@ -340,3 +343,7 @@ class Reacher(Actor):
         self.trials, self.optimised, self.current = state["trials"], state["optimised"], state["current"]
         self.models = {k: ModelMessage.model_validate_json(v) for k, v in state["models"].items()}
         self._states = {}
+        p = state.get("inputs", {})
+        self.q_at = {int(t): dict(q) for t, q in p.get("q", {}).items()}
+        self.f_at = {int(t): StereoFeatures.model_validate_json(f) for t, f in p.get("f", {}).items()}
+        self.b_at = {int(t): BlobFeatures.model_validate_json(b) for t, b in p.get("b", {}).items()}

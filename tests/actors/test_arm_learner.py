@@ -66,13 +66,15 @@ def babble(n: int, seed: int, lower: np.ndarray = LOWER, upper: np.ndarray = UPP
 
 def joint_state(tick: int, q4, names: tuple[str, ...] = ARM) -> JointState:
     q = np.asarray(q4, dtype=float)
-    return JointState(tick=tick, names=list(names), q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros_like(q)))
+    return JointState(tick=tick, names=list(names), q=NDArray.from_numpy(q),
+                      dq=NDArray.from_numpy(np.zeros_like(q)))
 
 
 def features(tick: int, gaze: tuple[float, float, float] | None, lost: bool = False) -> StereoFeatures:
     if lost or gaze is None:
         return StereoFeatures(tick=tick, target="green", y=None, lost=True, target_gaze=None)
-    return StereoFeatures(tick=tick, target="green", y=(160.0, 120.0, 0.0), lost=False, target_gaze=tuple(gaze))
+    return StereoFeatures(tick=tick, target="green", y=(160.0, 120.0, 0.0), lost=False,
+                          target_gaze=tuple(gaze))
 
 
 def feed(learner: ArmLearner, q: np.ndarray, start: int = 0) -> list[tuple[int, str, Message]]:
@@ -146,7 +148,7 @@ def test_models_are_versioned_and_rebuild_to_predict_heldout_joints(trained):
     # Fresh held-out babbling (another seed): what the rebuilt maps predict.
     q = babble(300, seed=99)
     g = np.array([sense(x) for x in q])
-    col = {"arm_1": q[:, 0], "arm_2": q[:, 1], "arm_3": q[:, 2], "arm_4": q[:, 3], "az": g[:, 0], "el": g[:, 1],
+    col = {**{j: q[:, i] for i, j in enumerate(ARM)}, "az": g[:, 0], "el": g[:, 1],
            "pan*": g[:, 0], "tilt*": g[:, 1], "vergence*": g[:, 2]}
     for name, bound, frac in (("min_order_smm", 0.05, 0.8), ("arm_head", 0.05, 0.8), ("head_arm", 0.02, 0.8)):
         m = by_map[name][-1]
@@ -168,7 +170,8 @@ def test_reports_have_the_experiment_report_keys(trained):
     reports = {m.name: json.loads(m.data_json) for _, _, m in of_type(out, ExperimentReport)}
     assert set(reports) == {"fig-2.7", "learning-curve"}
     fig = reports["fig-2.7"]
-    assert {"samples", "held_out", "joints", "true_rad", "predicted_rad", "fraction_within_0_05_rad"} <= set(fig)
+    keys = {"samples", "held_out", "joints", "true_rad", "predicted_rad", "fraction_within_0_05_rad"}
+    assert keys <= set(fig)
     assert fig["samples"] == BUDGET and fig["joints"] == ["arm_1", "arm_2"]
     for j in fig["joints"]:
         assert len(fig["true_rad"][j]) == len(fig["predicted_rad"][j]) == fig["held_out"] > 10
@@ -201,7 +204,8 @@ def test_lost_features_give_no_sample():
     # Features that say "not lost" but have no gaze give no sample either.
     before = learner.samples
     learner.on_joints(joint_state(40, q[0]))
-    learner.on_features(StereoFeatures(tick=40, target="green", y=(1.0, 2.0, 3.0), lost=False, target_gaze=None))
+    learner.on_features(StereoFeatures(tick=40, target="green", y=(1.0, 2.0, 3.0), lost=False,
+                                       target_gaze=None))
     learner.on_clock(41)
     assert learner.samples == before and learner.lost == 11
 
@@ -244,18 +248,19 @@ def test_checkpoint_restores_every_sample_and_prediction(tmp_path):
     again = Rig(path, cfg)
     new = again.host.actor
     assert new is not old
-    assert (new.samples, new.seen, len(new.heldout), new.last_tick) == (old.samples, old.seen, len(old.heldout),
-                                                                       old.last_tick)
+    def counts(a: ArmLearner) -> tuple[int, ...]:
+        return a.samples, a.seen, a.lost, len(a.heldout), a.last_tick, len(a.curve)
+
+    assert counts(new) == counts(old)
     x = np.column_stack([np.array([sense(v) for v in q[120:]])[:, :2], q[120:, 2:]])
     for name in ("min_order_smm", "arm_head", "head_arm"):
         assert new.maps[name].state.n_kernels == old.maps[name].state.n_kernels > 0
     np.testing.assert_allclose(lwr.predict(new.maps["min_order_smm"].state, x),
                                lwr.predict(old.maps["min_order_smm"].state, x), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(new.heldout_errors("arm_head")[1], old.heldout_errors("arm_head")[1], atol=1e-12)
+    np.testing.assert_allclose(new.heldout_errors("arm_head")[1], old.heldout_errors("arm_head")[1],
+                               atol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="state_dict omits the inputs of the tick not yet learned from: a restart "
-                   "between ticks loses that sample")
 def test_restart_between_ticks_loses_no_sample(tmp_path):
     q = babble(60, seed=6)
     cfg = config(budget=10_000, block_ticks=4)  # ticks 16..19 held out; tick 29 is a training sample
@@ -272,8 +277,6 @@ def test_restart_between_ticks_loses_no_sample(tmp_path):
     assert again.host.actor.samples == ref.samples
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason="load_state_dict cannot reshape an empty held-out "
-                   "set: reshape(-1, 0)")
 def test_state_round_trip_before_the_first_heldout_block():
     from runtime import checkpoint
 

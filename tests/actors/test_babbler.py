@@ -1,6 +1,7 @@
 """The babbler by direct calls (lockstep: on_clock(k) uses tick k - 1's messages); no simulator, no Zenoh.
 
-A fake body: the arm is where the babbler last commanded it (instantly), the eyes say whether the hand is lost.
+A fake body: the arm is where the babbler last commanded it (instantly); the eyes say whether the hand is
+lost.
 """
 
 from __future__ import annotations
@@ -29,13 +30,15 @@ HEAD = ("head_pan", "head_tilt", "eye_left_verge", "eye_right_verge")
 def joints(tick: int, q4) -> JointState:
     names = [*ARM, *HEAD]
     q = np.array([*q4, *(HOME[j] for j in HEAD)], dtype=float)
-    return JointState(tick=tick, names=names, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(len(q))))
+    return JointState(tick=tick, names=names, q=NDArray.from_numpy(q),
+                      dq=NDArray.from_numpy(np.zeros(len(q))))
 
 
 def features(tick: int, lost: bool) -> StereoFeatures:
     if lost:
         return StereoFeatures(tick=tick, target="green", lost=True)
-    return StereoFeatures(tick=tick, target="green", y=(160.0, 120.0, 0.0), lost=False, target_gaze=(0.5, -0.9, 0.06))
+    return StereoFeatures(tick=tick, target="green", y=(160.0, 120.0, 0.0), lost=False,
+                          target_gaze=(0.5, -0.9, 0.06))
 
 
 class Run:
@@ -69,7 +72,8 @@ class Run:
         return self
 
     def arm(self) -> np.ndarray:
-        return np.array([[dict(zip(m.names, m.values, strict=True))[j] for j in ARM] for _, m in self.commands])
+        rows = [dict(zip(m.names, m.values, strict=True)) for _, m in self.commands]
+        return np.array([[row[j] for j in ARM] for row in rows])
 
 
 def test_min_jerk_profile():
@@ -107,11 +111,9 @@ def test_commands_stay_in_the_box_and_move_smoothly():
     assert len({tuple(h) for h in hands}) == len(r.states)
 
 
-@pytest.mark.xfail(strict=True, reason="the first move starts at the measured posture but every command is clipped "
-                   "to the box: from HOME (arm_3 = -0.84, box from -0.535) the first command jumps 0.3 rad")
 def test_first_move_from_home_is_smooth():
     home = np.array([HOME[j] for j in ARM])
-    r = Run(Babbler(), q0=home).run(range(60))
+    r = Run(Babbler(), q0=home).run(range(1 + 3 * CFG.move_ticks))  # three whole moves, HOME -> box first
     q = np.vstack([home, r.arm()])
     bound = 1.875 * np.abs(q.max(axis=0) - q.min(axis=0)) / CFG.move_ticks + 1e-9
     assert np.all(np.abs(np.diff(q, axis=0)) <= bound)
@@ -197,8 +199,6 @@ def test_state_round_trip_continues_identically():
     assert (b.b.retreats, b.b.moves, b.b.avoid) == (a.b.retreats, a.b.moves, a.b.avoid)
 
 
-@pytest.mark.xfail(strict=True, reason="state_dict omits the joints and features of the last tick, which the next "
-                   "on_clock needs: a babbler restored between two ticks skips a command and runs a tick late")
 def test_restored_between_ticks_continues_identically():
     a = Run(Babbler()).run(range(40))
     state = checkpoint.loads(checkpoint.dumps(a.b.state_dict()))  # checkpointed after tick 39's messages

@@ -22,6 +22,7 @@ from schemas.learning import (
     BabblingState,
     ExperimentReport,
     GazeGoal,
+    HandPrediction,
     LearnerProgress,
     ModelMessage,
     ReachTrial,
@@ -140,6 +141,8 @@ EXAMPLES: list[Message] = [
     ReachTrial(trial=0, tick_target=10, tick_reached=70, target_gaze=(0.4, -0.9, 0.07), joints=["arm_1"],
                predicted=[-0.6], in_left=True, in_right=False, in_fovea=False, image_error_rad=0.2),
     ExperimentReport(name="fig-2.7", data_json='{"samples": 2000}'),
+    HandPrediction(tick=3, az=0.5, el=-0.9, vergence=0.07, az_pred=0.51, el_pred=-0.9, vergence_pred=0.07,
+                   error_rad=0.01),
 ]
 
 
