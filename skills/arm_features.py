@@ -36,6 +36,8 @@ from __future__ import annotations
 import numpy as np
 
 from skills.arm_smm import arm_features
+from skills.arm_smm import rot_y as _ry
+from skills.arm_smm import rot_z as _rz
 from skills.blobs import CYAN
 
 __all__ = ["CYAN", "fit_sphere_centre", "full_arm_features", "triangulate"]
@@ -44,16 +46,6 @@ __all__ = ["CYAN", "fit_sphere_centre", "full_arm_features", "triangulate"]
 in it."""
 
 
-def _rz(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
-
-
-def _ry(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
 
 
 def eye_rays(

@@ -12,16 +12,9 @@ from sim.params import DEFAULT
 from sim.urdf_gen import link_shapes
 from skills.arm_features import CYAN
 from skills.blobs import DEFAULT_RANGES, find_blobs
+from tests.sim.test_body_sim import _project
 
 pytestmark = pytest.mark.sim
-
-
-def _project(sim: BodySim, eye: str, point: np.ndarray) -> np.ndarray:
-    q = sim.qpos()
-    cam = kin.head_fk([q[j] for j in rb.HEAD_JOINTS])[f"eye_{eye}_cam"]
-    x, y, z = (np.linalg.inv(cam) @ np.array([*point, 1.0]))[:3]
-    fx, fy, cx, cy = sim.intrinsics
-    return np.array([cx - fx * y / x, cy - fy * z / x])
 
 
 def test_elbow_marker_is_a_visual_only_cyan_sphere_on_the_elbow_axis() -> None:
