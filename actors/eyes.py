@@ -19,6 +19,9 @@ A :class:`~schemas.learning.GazeGoal` on ``eyes/goal`` with ``hold`` makes the e
 ``holding``: no reflex) until a goal without ``hold`` releases them: the open-loop reach test looks where the
 target was while the hand arrives (section 3.1.3).
 
+Every ``metric_every`` pairs it publishes ``metrics/eyes/target_lost_fraction`` and ``fixating_fraction``
+(cumulative).
+
 A target missing from either eye is reported lost (``StereoFeatures.lost``, gaze mode ``searching``) and no
 command is sent. Commands are absolute position targets (measured angle + correction) on
 ``body/command/eyes``. Gaze and fixation need a :class:`~schemas.body.JointState` with the four head joints;
@@ -38,6 +41,7 @@ from runtime.registry import register
 from schemas.base import Frozen, Message
 from schemas.body import EYE_KEYS, JOINTS_KEY, EyeImage, JointState, MotorCommand, command_key
 from schemas.learning import GAZE_GOAL_KEY, GazeGoal
+from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.vision import (
     BLOBS_KEY,
     FEATURES_KEY,
@@ -78,6 +82,7 @@ class EyesConfig(ActorConfig):
     baseline_m: float = Field(0.07, gt=0, description="interocular distance b [m]")
     gains: Gains = Gains()
     min_area: int = Field(20, ge=1, description="smallest blob [px] after the clean-up")
+    metric_every: int = Field(30, ge=1, description="image pairs between two metric messages")
 
     @field_validator("target")
     @classmethod
@@ -107,7 +112,7 @@ class Eyes(Actor):
     name = "eyes"
     inputs = {EYE_KEYS["left"]: "on_eye", EYE_KEYS["right"]: "on_eye", JOINTS_KEY: "on_joints",
               GAZE_GOAL_KEY: "on_goal"}
-    outputs = (BLOBS_KEY, FEATURES_KEY, GAZE_KEY, FIXATION_KEY, COMMAND_KEY)
+    outputs = (BLOBS_KEY, FEATURES_KEY, GAZE_KEY, FIXATION_KEY, COMMAND_KEY, METRIC_KEY)
     Config = EyesConfig
 
     def __init__(self, config: EyesConfig | None = None) -> None:
@@ -118,6 +123,8 @@ class Eyes(Actor):
         self._hold: GazeGoal | None = None
         self.pairs_handled = 0
         self.pairs_dropped = 0
+        self.target_lost = 0  # pairs where the target was missing from an eye
+        self.fixating = 0
 
     # ------------------------------------------------------------------------------------------ inputs
 
@@ -210,6 +217,14 @@ class Eyes(Actor):
         out.append((FIXATION_KEY, self._fixation(tick)))
         if command is not None:
             out.append((COMMAND_KEY, command))
+        self.target_lost += y is None
+        self.fixating += mode == "fixating"
+        if self.pairs_handled % self.config.metric_every == 0:
+            n = self.pairs_handled
+            out += [(metric_key(self.name, "target_lost_fraction"),
+                     Metric(name="target_lost_fraction", value=self.target_lost / n)),
+                    (metric_key(self.name, "fixating_fraction"),
+                     Metric(name="fixating_fraction", value=self.fixating / n))]
         return out
 
     def _target_gaze(self, left: EyeImage, right: EyeImage, y: tuple[float, float, float]) -> tuple[float, ...]:

@@ -228,3 +228,28 @@ def test_non_finite_values_are_refused():
         FixationPoint(tick=1, x=math.inf, valid=True)
     with pytest.raises(ValueError):
         GazeState(tick=1, pan=math.nan, tilt=0.0, vergence=0.0, mode="fixating")
+
+
+def test_a_held_gaze_goal_overrides_the_reflexes_until_released():
+    from schemas.learning import GAZE_GOAL_KEY, GazeGoal
+
+    rig = Rig()
+    rig.send(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=0.4, tilt=-0.7, vergence=0.09))
+    rig.frame(0, (250, 120), (240, 120))  # far off centre: the reflex would saccade
+    assert rig.out(GAZE_KEY)[-1].mode == "holding"
+    assert rig.out(COMMAND_KEY)[-1].values == pytest.approx([0.4, -0.7, 0.09, 0.09])
+    (f,) = rig.out(FEATURES_KEY)
+    # The target's own gaze is still reported: the measured gaze plus its image offset.
+    assert f.target_gaze is not None and f.target_gaze[0] > 0.1
+    rig.send(GAZE_GOAL_KEY, GazeGoal(hold=False))
+    rig.frame(1, (250, 120), (240, 120))
+    assert rig.out(GAZE_KEY)[-1].mode == "saccade"
+
+
+def test_lost_and_fixating_fractions_are_published_as_metrics():
+    rig = Rig(EyesConfig(metric_every=4))
+    for k in range(4):
+        rig.frame(k, (int(CX), int(CY)) if k % 2 else None, (int(CX), int(CY)))
+    metrics = {m.name: m.value for m in rig.out("metrics/eyes/target_lost_fraction")
+               + rig.out("metrics/eyes/fixating_fraction")}
+    assert metrics == {"target_lost_fraction": 0.5, "fixating_fraction": 0.5}
