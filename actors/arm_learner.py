@@ -18,14 +18,17 @@ every ``holdout_every``-th block is kept out of training; the newest ``holdout_m
 held-out set. Every ``metric_every`` training samples the learner publishes, on ``metrics/learner/*``:
 ``samples``, ``kernels``, ``smm_within_0_05`` (the smallest, over the non-redundant joints, fraction of
 held-out predictions within 0.05 rad: the thesis' figure 2.7 criterion), ``smm_median_error`` [rad] and
-``armhead_within_0_05``; and it keeps the learning curve. Every ``publish_every`` samples, and when the
-``budget`` is reached, it publishes each map as a versioned :class:`~schemas.learning.ModelMessage` (re-sent on
-start and whenever the supervisor announces the stage, i.e. when any actor comes alive: that is how a late or
-replacement actor fetches them). Each training sample first gives a :class:`~schemas.learning.HandPrediction`:
-where the arm-to-gaze map expected the hand, against where the eyes saw it. Reaching the budget turns ``phase``
-to ``ready`` (the babbler stops, the reacher starts) and publishes the ``fig-2.7`` and ``learning-curve`` reports. It
-also gathers, while babbling, the data of the full-arm, free-elbow and hand maps (:mod:`actors.body_maps`) and
-fits them at the budget: the ``table-2.1`` and ``hand-map`` reports and their model messages.
+``armhead_within_0_05``; and it keeps the online learning curve (the ``learning-curve`` report replays the
+training samples against the final held-out set, :meth:`ArmLearner.replay_curve`).
+
+Every ``publish_every`` samples, and when the ``budget`` is reached, it publishes each map as a versioned
+:class:`~schemas.learning.ModelMessage`, re-sent on start and whenever the supervisor announces the stage (when
+any actor comes alive): that is how a late or replacement actor fetches them. Each training sample first gives a
+:class:`~schemas.learning.HandPrediction`: where the arm-to-gaze map expected the hand, against where the eyes
+saw it. Reaching the budget turns ``phase`` to ``ready`` (the babbler stops, the reacher starts) and publishes
+the ``fig-2.7`` and ``learning-curve`` reports. While babbling it also gathers the data of the full-arm,
+free-elbow and hand maps (:mod:`actors.body_maps`) and fits them at the budget: the ``table-2.1`` and
+``hand-map`` reports and their model messages.
 
 The learner checkpoints once per tick (``checkpoint_on = "clock"``): killed and restarted, it resumes with
 every sample it had learned from.
@@ -35,6 +38,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any
@@ -188,6 +192,7 @@ class ArmLearner(Actor):
         self.lost = 0
         self.heldout: list[dict[str, float]] = []
         self.curve: list[dict[str, Any]] = []
+        self.train: list[list[float]] = []  # the min-order SMM's training samples, in order (for the replay)
         self.phase = "babbling"
         self.last_tick = -1
 
@@ -294,6 +299,8 @@ class ArmLearner(Actor):
             self.heldout = (self.heldout + [s])[-c.holdout_max:]
             return []
         out: list[tuple[str, Message]] = [(PREDICTION_KEY, self._prediction(tick, s))]
+        m0 = self.maps["min_order_smm"]
+        self.train.append([s[k] for k in (*m0.inputs, *m0.outputs)])
         for m in self.maps.values():
             x, y = self._xy(m, [s])
             m.state = lwr.update(m.state, x[0], y[0])
@@ -368,10 +375,33 @@ class ArmLearner(Actor):
                     "fraction_within_0_05_rad": dict(zip(m.outputs, frac.tolist(), strict=True)),
                     "kernels": m.state.n_kernels}
         if name == "learning-curve":
-            return {"samples": [p["samples"] for p in self.curve],
-                    "fraction_within_0_05_rad": {j: [p["fraction"][j] for p in self.curve] for j in m.outputs},
-                    "median_error_rad": {j: [p["median"][j] for p in self.curve] for j in m.outputs}}
+            return {**self.replay_curve(),
+                    "online": {"samples": [p["samples"] for p in self.curve],
+                               "fraction_within_0_05_rad": {j: [p["fraction"][j] for p in self.curve]
+                                                            for j in m.outputs},
+                               "median_error_rad": {j: [p["median"][j] for p in self.curve] for j in m.outputs}}}
         raise KeyError(name)
+
+    def replay_curve(self) -> dict[str, Any]:
+        """Accuracy against the number of samples, every ``metric_every``: the training samples replayed in
+        their order into a fresh model with the same hyper-parameters, each stage scored on the *final* held-out
+        set (the whole explored box). The online curve, scored on the held-out samples seen so far, flatters
+        the first hundred samples (few held-out samples, all near the start)."""
+        m = self.maps["min_order_smm"]
+        n_in = len(m.inputs)
+        x_test, y_test = self._xy(m, self.heldout)
+        state = _lwr_init(self.config.min_order, n_in, len(m.outputs))
+        samples, frac, med = [], [], []
+        for i, row in enumerate(self.train, 1):
+            state = lwr.update(state, np.asarray(row[:n_in]), np.asarray(row[n_in:]))
+            if i % self.config.metric_every == 0 or i == len(self.train):
+                err = lwr.predict(state, x_test) - y_test if len(x_test) else np.zeros((0, len(m.outputs)))
+                samples.append(i)
+                frac.append(fractions_within(err).tolist())
+                med.append(np.median(np.abs(err), axis=0).tolist() if len(err) else [math.nan] * len(m.outputs))
+        return {"samples": samples, "held_out": len(x_test),
+                "fraction_within_0_05_rad": {j: [f[k] for f in frac] for k, j in enumerate(m.outputs)},
+                "median_error_rad": {j: [v[k] for v in med] for k, j in enumerate(m.outputs)}}
 
     def _reports(self) -> list[tuple[str, Message]]:
         return [(report_key(n), ExperimentReport(name=n, data_json=json.dumps(self.report(n))))
@@ -403,7 +433,7 @@ class ArmLearner(Actor):
         return {
             "maps": {n: {"version": m.version, "state": _state_arrays(m.state)} for n, m in self.maps.items()},
             "samples": self.samples, "seen": self.seen, "lost": self.lost, "phase": self.phase,
-            "last_tick": self.last_tick, "curve": self.curve,
+            "last_tick": self.last_tick, "curve": self.curve, "train": np.array(self.train, dtype=float),
             "heldout_keys": keys,
             "heldout": np.array([[s[k] for k in keys] for s in self.heldout], dtype=float),
             "body": self.body.state_dict(),
@@ -423,6 +453,7 @@ class ArmLearner(Actor):
             self.maps[n] = replace(self.maps[n], version=int(d["version"]), state=_state_from_arrays(d["state"]))
         self.samples, self.seen, self.lost = int(state["samples"]), int(state["seen"]), int(state["lost"])
         self.phase, self.last_tick, self.curve = state["phase"], int(state["last_tick"]), list(state["curve"])
+        self.train = np.asarray(state.get("train", np.zeros((0, 0)))).tolist()
         self.body.load_state_dict(state["body"])
         self.heldout = heldout
         p = state.get("pending", {})

@@ -58,7 +58,7 @@ def experiment_config(base: SupervisorConfig, name: str, *, seed: int, samples: 
     first = base.stages[0].model_copy(update={"advance": []})
     run = base.run.model_copy(update={
         "duration_s": 0.0, "stop_at_stage": None, "stop_on": [], "out_dir": out,
-        "recorder": {**base.run.recorder, "eye_every": 4},
+        "recorder": {**base.run.recorder, "eye_every": 6, "eye_jpeg_quality": 80},
         **({"port": port} if port is not None else {}),
     })
     return base.model_copy(update={"actors": actors, "stages": [first], "run": run})

@@ -182,6 +182,12 @@ def test_reports_have_the_experiment_report_keys(trained):
     assert n >= 5 and curve["samples"] == sorted(curve["samples"]) and curve["samples"][-1] == BUDGET
     for j in ("arm_1", "arm_2"):
         assert len(curve["fraction_within_0_05_rad"][j]) == len(curve["median_error_rad"][j]) == n
+        # The replay scores every stage on the final held-out set: the last stage is the final model, which
+        # fig-2.7 scores on the same set; more samples give a better model than the first few.
+        assert curve["fraction_within_0_05_rad"][j][-1] == pytest.approx(fig["fraction_within_0_05_rad"][j])
+        assert curve["median_error_rad"][j][-1] < curve["median_error_rad"][j][0]
+    assert curve["held_out"] == fig["held_out"]
+    assert curve["online"]["samples"] and curve["online"]["samples"][-1] == BUDGET
     assert learner.report("fig-2.7")["samples"] == BUDGET
     with pytest.raises(KeyError):
         learner.report("no-such-report")
