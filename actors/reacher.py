@@ -313,7 +313,8 @@ class Reacher(Actor):
         self.step = "target" if self.config.trials else "done"
         errs = [o["final_image_error_rad"] for o in self.optimised]
         ok = [e for e in errs if e is not None]
-        first = self.optimised[0]
+        # The figure shows the trial with the median cost reduction, so its curve and the reported medians agree.
+        first = sorted(self.optimised, key=lambda o: o["cost_reduction"])[len(self.optimised) // 2]
         report = {"criterion": self.config.criterion, "joint_names": list(self.config.joints),
                   "cost": first["cost"], "joints_rad": first["joints_rad"],
                   "joint_travel_rad": first["joint_travel_rad"],
