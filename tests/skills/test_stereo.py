@@ -84,3 +84,13 @@ def test_vergence_edge_cases() -> None:
         fixation_point_head(0.07, 0.0)
     with pytest.raises(ValueError):
         triangulate_gaze(0.07, 0.1, -0.1)  # diverging
+
+
+def test_hand_direction_is_the_gaze_plus_the_image_offset() -> None:
+    import math
+
+    from skills.stereo import hand_direction
+
+    assert hand_direction(0.4, -0.8, 160.0, 120.0, 200.0, 200.0, 160.0, 120.0) == (0.4, -0.8)  # foveated
+    az, el = hand_direction(0.4, -0.8, 360.0, 320.0, 200.0, 200.0, 160.0, 120.0)  # right of and below centre
+    assert az == pytest.approx(0.4 + math.pi / 4) and el == pytest.approx(-0.8 - math.pi / 4)
