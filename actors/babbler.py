@@ -11,7 +11,7 @@ hand shapes from many viewpoints. The eyes keep foveating the hand (their innate
 What it senses steers it: when the eyes report the hand lost for ``lost_ticks`` consecutive ticks, the current
 target is abandoned and the arm *retreats* halfway back to the last posture where the hand was seen; postures
 it had to retreat from are remembered (up to ``max_avoid``) and later targets within ``avoid_radius`` of them
-are redrawn. So exploration covers the part of the box the eyes can see without ever consulting ground truth.
+are redrawn. So exploration covers the part of the box the eyes can see without ever consulting the simulator's poses.
 
 Babbling stops when the learner says it is ``ready`` (its sample budget is reached); the babbler then stops
 commanding the arm. Lockstep: decisions at tick ``k`` use only messages of ticks before ``k`` (they have all

@@ -1,7 +1,7 @@
 """Stage-1 trials with the learned maps: open-loop reaches (section 3.1.3) and redundancy optimisation (2.3.3).
 
 It starts when the learner is ``ready`` and both maps it needs have arrived as model messages (it rebuilds
-them with :mod:`skills.lwr`; it never sees kinematics or ground truth).
+them with :mod:`skills.lwr`; it never sees kinematics or the simulator's poses).
 
 The redundancy optimisation trials run first, then the reaches (whose metrics open the stage gate).
 
@@ -12,7 +12,7 @@ the posture for ``g*`` with the free redundant joint kept where it is, ``q = [ar
 hold ``g*`` (:class:`~schemas.learning.GazeGoal`) while the arm moves there in one open-loop command; after
 ``settle_ticks`` the trial records whether the hand is in view of each eye, and its angular distance from
 the held gaze direction (``image_error_rad``; ``in_fovea`` below ``fovea_rad``). The evaluator adds the
-3-D distance from ground truth.
+3-D distance, measured in the simulator.
 
 **Redundancy optimisation (figure 2.8).** The hand's direction at a random posture is the target ``I*``; from
 another start posture the redundant joints descend the secondary criterion chosen in the config (``criterion``):
