@@ -117,7 +117,8 @@ def test_view_missing_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -
 
 
 @pytest.mark.parametrize("command", [[], ["run"], ["status"], ["swap"], ["view"], ["actor"], ["bench"],
-                                     ["bench", "transport"]], ids=lambda c: " ".join(c) or "baltazar")
+                                     ["bench", "transport"], ["bench", "body"], ["bench", "learner"],
+                                     ["experiment"]], ids=lambda c: " ".join(c) or "baltazar")
 def test_help(capsys: pytest.CaptureFixture[str], command: list[str]) -> None:
     code = main([*command, "--help"])
     captured = capsys.readouterr()
@@ -129,5 +130,13 @@ def test_help(capsys: pytest.CaptureFixture[str], command: list[str]) -> None:
 def test_top_level_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    for command in ("run", "status", "swap", "view", "actor", "bench"):
+    for command in ("run", "status", "swap", "view", "actor", "bench", "experiment"):
         assert command in out
+
+
+def test_unknown_experiment(capsys: pytest.CaptureFixture[str]) -> None:
+    one_error_line(capsys, ["experiment", "fig-9.9"], "fig-9.9", "table-2.1", "fig-2.7", "reach")
+
+
+def test_experiment_needs_a_sample_budget(capsys: pytest.CaptureFixture[str]) -> None:
+    one_error_line(capsys, ["experiment", "fig-2.7", "--samples", "5"], "--samples")
