@@ -98,7 +98,7 @@ class SupervisorConfig(_Strict):
 def _first_error(e: ValidationError, prefix: str = "") -> str:
     """pydantic's first complaint as ``where: what`` on one line."""
     err = e.errors()[0]
-    where = prefix + ".".join(str(p) for p in err["loc"])
+    where = (prefix + ".".join(str(p) for p in err["loc"])).rstrip(".")  # a model-level error has no loc
     return f"{where}: {err['msg']}" if where else err["msg"]
 
 

@@ -197,3 +197,10 @@ def test_stage1_is_the_default_run_and_gates_on_the_thesis_thresholds() -> None:
                     "metrics/evaluator/reach_within_8cm": 0.99}
     assert cfg.run.stop_at_stage == cfg.stages[1].name
     assert set(cfg.stages[0].participants) == {"eyes", "babbler", "learner", "reacher"}
+
+
+def test_a_stage1_actor_config_error_is_one_line_without_a_dangling_dot(tmp_path: Path) -> None:
+    text = (CONFIG_DIR / "stage1.toml").read_text().replace("config = { seed = 0 }",
+                                                            "config = { seed = 0, box_lower = [1.0] }", 1)
+    message = config_error(write(tmp_path, text), "actors.babbler.config:", "box_lower")
+    assert "config.:" not in message
