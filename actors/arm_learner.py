@@ -102,7 +102,7 @@ class LearnerConfig(ActorConfig):
     learn_after_ready: bool = False
     body_maps: bool = Field(True, description="also gather and fit the full-arm, free-elbow and hand maps")
     hand_motors: list[str] = Field(default_factory=lambda: ["m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"])
-    hand_every: int = Field(3, ge=1, description="ticks between two hand images kept for the hand map")
+    hand_every: int = Field(2, ge=1, description="ticks between two hand images kept for the hand map")
     baseline_m: float = Field(0.07, gt=0, description="innate head geometry: the eyes' baseline b [m]")
     eye_offset_m: float = Field(0.15, ge=0, description="innate head geometry: tilt axis ahead of pan [m]")
     seed: int = 0

@@ -8,11 +8,11 @@ the fit when the sample budget is reached. Not an actor: :class:`~actors.arm_lea
   ``[elbow - shoulder, wrist - shoulder]`` -> ``arm_1..arm_4`` by one 5-hidden-unit MLP per joint, learned
   joint by joint (:class:`skills.arm_smm.SequentialSMM`); the free-elbow SMM takes the hand only and the
   chosen upper-arm rotation (:class:`skills.arm_smm.FreeElbowSMM`).
-* **Hand map** (2.2): every ``hand_every`` ticks the left image's hand, segmented around its marker and
-  scale-normalised (:func:`skills.hand_segment.hand_vector`), with the four hand motor positions; PCA to 15
-  components and one MLP per motor (:class:`skills.hand_map.HandMap`). The robot's hand has four tendon motors
-  (sim/README.md), so the map outputs motor angles, each the common angle of the finger joints its tendon
-  drives.
+* **Hand map** (2.2): every ``hand_every`` ticks (default 2, at most 1200 images) the left image's hand,
+  segmented around its marker and scale-normalised (:func:`skills.hand_segment.hand_vector`), with the four
+  hand motor positions; PCA to 15 components and one MLP per motor (:class:`skills.hand_map.HandMap`). The
+  robot's hand has four tendon motors (sim/README.md), so the map outputs motor angles, each the common angle
+  of the finger joints its tendon drives.
 
 Samples carry the learner's held-out flag; the fits train on the others and report held-out errors.
 Arrays are kept compact (float32, hand vectors float16) so the per-tick checkpoint stays small.
@@ -37,7 +37,7 @@ HAND_SIZE = (16, 16)
 
 class BodyMaps:
     def __init__(self, arm_joints: list[str], hand_motors: list[str], *, baseline: float, eye_offset: float,
-                 max_arm: int = 3000, max_hand: int = 600, seed: int = 0) -> None:
+                 max_arm: int = 3000, max_hand: int = 1200, seed: int = 0) -> None:
         self.arm_joints, self.hand_motors = list(arm_joints), list(hand_motors)
         self.baseline, self.eye_offset = baseline, eye_offset
         self.max_arm, self.max_hand, self.seed = max_arm, max_hand, seed
@@ -81,10 +81,12 @@ class BodyMaps:
     def fit(self) -> dict[str, Any]:
         """Fit what has enough data; returns ``{"table-2.1": report, "hand-map": report}`` (those fitted)."""
         out: dict[str, Any] = {}
-        if len(self.arm) >= 50:
-            out["table-2.1"] = self._fit_arm()
         if len(self.hand) >= 30:
             out["hand-map"] = self._fit_hand()
+        if len(self.arm) >= 50:
+            out["table-2.1"] = self._fit_arm()
+            if "hand-map" in out:  # the hand map's figures travel with Table 2.1's experiment too
+                out["table-2.1"]["hand_map"] = out["hand-map"]
         self.results = out
         return out
 
