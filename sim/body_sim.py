@@ -31,11 +31,25 @@ Position mode sets the target (held until the next command: no drift); velocity 
 ``v * dt`` at every physics step of the next control period only.
 
 Deterministic: the same config (seed) and the same commands before the same ticks give the same states
-(PhysX on the CPU with one thread is deterministic for one sequence of calls; nothing reads a wall clock).
+(PhysX on the CPU with one thread is deterministic for one sequence of calls; nothing reads a wall clock),
+in this process or another one.
+
+Exact snapshot and restore (:meth:`BodySim.snapshot`, :meth:`BodySim.restore`, :meth:`BodySim.from_snapshot`):
+a snapshot is the config, the tick and the log of every motor command since tick 0
+(:mod:`sim.command_log`), plus the state reached, for checking; a restore builds nothing itself, it takes
+a freshly built BodySim of the same config and re-simulates the logged commands without rendering, then
+requires every recorded state array to be bit-identical (else :class:`SnapshotMismatch`). Writing the
+state back into PhysX instead is not exact (its contact and articulation caches cannot be set; see
+:mod:`sim.command_log`), and replay is cheap: 1.0-1.3 s per 1000 ticks here (physics only, grasp
+scene with the demonstrator, 2 shared cores). Only :meth:`BodySim.apply_command` and
+:meth:`BodySim.step_control` are logged: changing the scene any other way (``world.reset``,
+``demonstrator.play`` ...) makes a later restore fail its check. There is no random number generator
+after the build (placement draws from ``seed`` once).
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -46,6 +60,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.truth import BodyGeometry
 from sim import robot as rb
+from sim.command_log import MODES, CommandLog
 from sim.params import DEFAULT, RobotParams
 
 if TYPE_CHECKING:
@@ -60,6 +75,14 @@ SENSORS: tuple[str, ...] = tuple(rb.TOUCH_SENSORS)
 
 ADAPTIVE_MOTORS: tuple[str, ...] = ("m_index", "m_thumb_close", "m_fingers")
 """Tendon motors whose joints stop at contact (``m_thumb_rot`` turns the thumb; it is not a tendon)."""
+
+
+SNAPSHOT_FORMAT = "baltazar.body_sim.replay/1"
+"""``format`` of :meth:`BodySim.snapshot`: the command log replayed from tick 0."""
+
+
+class SnapshotMismatch(RuntimeError):
+    """A restore that did not reach the snapshot's state bit for bit (or a snapshot of another config)."""
 
 
 class BodySimConfig(BaseModel):
@@ -246,6 +269,7 @@ class BodySim:
         self.tick = 0
         self.sim_time = 0.0
         self._steps = 0
+        self._log = CommandLog(len(self.motor_names))
         if self.demonstrator is not None:
             self.demonstrator.step(0.0)
 
@@ -264,6 +288,9 @@ class BodySim:
             raise ValueError(f"{len(idx)} motors but {vals.size} values")
         if not np.all(np.isfinite(vals)):
             raise ValueError("non-finite motor values")
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}")
+        self._log.append(self.tick, mode, idx, vals)
         clamped: list[str] = []
         for i, v in zip(idx, vals, strict=True):
             lo, hi = self._motor_lo[i], self._motor_hi[i]
@@ -272,13 +299,11 @@ class BodySim:
                 self._velocity[i] = 0.0
                 if v < lo or v > hi:
                     clamped.append(self.motor_names[i])
-            elif mode == "velocity":
+            else:
                 self._velocity[i] = v
                 end = self.target[i] + v * self.config.control_dt
                 if end < lo or end > hi:
                     clamped.append(self.motor_names[i])
-            else:
-                raise ValueError(f"unknown mode {mode!r}")
         return clamped
 
     # ------------------------------------------------------------------ stepping
@@ -388,6 +413,96 @@ class BodySim:
             cam.take_picture()
             out.append(np.ascontiguousarray(cam.get_picture("Color")[..., :3]))
         return out[0], out[1]
+
+    # ------------------------------------------------------------------ snapshot and restore
+
+    def snapshot(self) -> dict[str, Any]:
+        """Everything a fresh BodySim of the same config needs to continue exactly from here (see the module
+        docstring). Keys: ``format`` (:data:`SNAPSHOT_FORMAT`), ``config`` and ``scene_config`` (JSON dicts),
+        ``params_digest`` (sha256 of the robot parameters), ``tick``, ``steps`` (physics steps), ``sim_time``
+        [s], ``cmd_tick``/``cmd_mode``/``cmd_values`` (:meth:`sim.command_log.CommandLog.arrays`), and
+        ``state``: a flat dict of arrays (:meth:`state_arrays`) that :meth:`restore` checks. Values are numpy
+        arrays, str, int, float, bool, None, lists and dicts; the arrays are copies."""
+        return {"format": SNAPSHOT_FORMAT, "config": self.config.model_dump(mode="json"),
+                "scene_config": self.scene_config.model_dump(mode="json"), "params_digest": self._params_digest(),
+                "tick": self.tick, "steps": self._steps, "sim_time": self.sim_time, **self._log.arrays(),
+                "state": self.state_arrays()}
+
+    @classmethod
+    def from_snapshot(cls, snapshot: dict[str, Any], params: RobotParams = DEFAULT) -> BodySim:
+        """A new BodySim of the snapshot's config and scene, restored to it (:meth:`restore`)."""
+        from sim.world import SceneConfig
+
+        sim = cls(BodySimConfig.model_validate(snapshot["config"]), params,
+                  scene_config=SceneConfig.model_validate(snapshot["scene_config"]))
+        sim.restore(snapshot)
+        return sim
+
+    def restore(self, snapshot: dict[str, Any]) -> None:
+        """Put this freshly built BodySim (tick 0, no command yet; same config, scene and robot parameters as
+        the snapshot's, in any process) in the snapshot's state: replay the logged commands tick by tick
+        without rendering, then check :meth:`state_arrays` against the snapshot's bit for bit. Raises
+        ValueError for a BodySim that is not fresh or a snapshot of another format, :class:`SnapshotMismatch`
+        for another config or a state that differs."""
+        if snapshot.get("format") != SNAPSHOT_FORMAT:
+            raise ValueError(f"not a BodySim snapshot: format {snapshot.get('format')!r}, want {SNAPSHOT_FORMAT!r}")
+        if self.tick != 0 or len(self._log):
+            raise ValueError(f"restore needs a freshly built BodySim (this one is at tick {self.tick} with "
+                             f"{len(self._log)} commands)")
+        ours = {"config": self.config.model_dump(mode="json"),
+                "scene_config": self.scene_config.model_dump(mode="json"), "params_digest": self._params_digest()}
+        other = [k for k, v in ours.items() if snapshot[k] != v]
+        if other:
+            raise SnapshotMismatch(f"snapshot of another BodySim: {', '.join(other)} differ")
+        log = CommandLog.from_arrays(snapshot["cmd_tick"], snapshot["cmd_mode"], snapshot["cmd_values"])
+        ticks = int(snapshot["tick"])
+        pending = list(log.by_tick())
+        i = 0
+        for k in range(ticks + 1):
+            while i < len(pending) and pending[i][0] == k:
+                _, mode, idx, vals = pending[i]
+                self.apply_command(mode, [self.motor_names[j] for j in idx], vals)  # type: ignore[arg-type]
+                i += 1
+            if k < ticks:
+                self.step_control()
+        if i != len(pending):
+            raise SnapshotMismatch(f"{len(pending) - i} logged commands lie after tick {ticks}")
+        reached = self.state_arrays()
+        want = snapshot["state"]
+        bad = sorted(set(want) ^ set(reached)) + [
+            k for k in want if k in reached and not np.array_equal(
+                np.asarray(want[k]), reached[k], equal_nan=reached[k].dtype.kind == "f")]
+        if bad or self._steps != int(snapshot["steps"]) or self.sim_time != float(snapshot["sim_time"]):
+            raise SnapshotMismatch(f"restore at tick {ticks} did not reach the snapshot's state: "
+                                   f"{', '.join(bad) or 'time'} differ (was the scene changed other than by "
+                                   "apply_command?)")
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """The state a restore must reproduce: robot ``qpos``/``qvel`` (float32 as PhysX has them, SAPIEN order),
+        motor ``target``/``velocity`` and ``joint_target`` [rad, rad/s], the hand controller's ``held`` angles
+        (NaN: free) and ``link_force`` [N], ``touch`` [N], ``object_pose`` (N x 7: position, quaternion w x y z,
+        world) and ``object_velocity`` (N x 6: linear [m/s], angular [rad/s]) of the world's objects, and the
+        demonstrator's ``demo_q`` (its joint vector [rad]) and ``demo_held`` (per object: 1 held, 0 not)."""
+        objects = list(self.world.objects)
+        pose = np.zeros((len(objects), 7))
+        vel = np.zeros((len(objects), 6))
+        for r, name in enumerate(objects):
+            p = self.world.objects[name].get_pose()
+            body = self.world.bodies[name]
+            pose[r, :3], pose[r, 3:] = p.p, p.q
+            vel[r, :3], vel[r, 3:] = body.get_linear_velocity(), body.get_angular_velocity()
+        demo = self.demonstrator
+        held = set() if demo is None else {h.name for h in demo.held.values()}
+        return {"qpos": self.robot.get_qpos().copy(), "qvel": self.robot.get_qvel().copy(),
+                "target": self.target.copy(), "velocity": self._velocity.copy(),
+                "joint_target": self.joint_target.copy(), "held": self._held.copy(),
+                "link_force": self._link_force.copy(), "touch": self._touch.copy(),
+                "object_pose": pose, "object_velocity": vel,
+                "demo_q": np.zeros(0) if demo is None else demo.q.copy(),
+                "demo_held": np.array([name in held for name in objects], dtype=np.int8)}
+
+    def _params_digest(self) -> str:
+        return hashlib.sha256(repr(self.params).encode()).hexdigest()
 
     # ------------------------------------------------------------------ truth
 

@@ -1,0 +1,73 @@
+"""The log of motor commands a :class:`sim.body_sim.BodySim` was given, tick by tick, for exact restores.
+
+PhysX keeps state that no API reads back (contact manifolds and friction anchors, the articulation's link
+velocities derived from the joint ones): a scene whose positions, velocities and drive targets are set to
+the values read from another one does not continue bit for bit like it (measured: it differs after one
+physics step, 2e-7 rad without contacts, 1e-4 rad with them). A replay of the same calls from tick 0 is
+exact, so a BodySim snapshot carries its commands and a restore re-simulates them.
+
+One row per motor command, in the order they were applied: the tick it was applied before (``BodySim.tick``
+at the time of the call, so it acts in the physics steps of that tick), the mode (0 position, 1 velocity)
+and one value per motor (``motor_names`` order), NaN for the motors the command did not name. Applying the
+named motors of a row in motor order is the same as applying the original call: motors are independent
+and a repeated name within one call keeps its last value, as the original does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+
+MODES: tuple[str, ...] = ("position", "velocity")
+"""Mode codes: the index into this tuple."""
+
+
+class CommandLog:
+    """Commands by tick; ``n_motors`` values per row."""
+
+    def __init__(self, n_motors: int) -> None:
+        self.n_motors = n_motors
+        self._ticks: list[int] = []
+        self._modes: list[int] = []
+        self._rows: list[np.ndarray] = []
+
+    def __len__(self) -> int:
+        return len(self._ticks)
+
+    def append(self, tick: int, mode: str, index: Sequence[int], values: np.ndarray) -> None:
+        """One command: motor indices and their (float64) values, as given (unclamped)."""
+        row = np.full(self.n_motors, np.nan)
+        row[np.asarray(index, dtype=np.int64)] = values
+        self._ticks.append(int(tick))
+        self._modes.append(MODES.index(mode))
+        self._rows.append(row)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """``cmd_tick`` (R,) int64, ``cmd_mode`` (R,) int8, ``cmd_values`` (R, n_motors) float64."""
+        values = np.array(self._rows, dtype=np.float64).reshape(len(self._rows), self.n_motors)
+        return {"cmd_tick": np.array(self._ticks, dtype=np.int64),
+                "cmd_mode": np.array(self._modes, dtype=np.int8),
+                "cmd_values": values}
+
+    @classmethod
+    def from_arrays(cls, cmd_tick: np.ndarray, cmd_mode: np.ndarray, cmd_values: np.ndarray) -> CommandLog:
+        values = np.asarray(cmd_values, dtype=np.float64)
+        ticks = np.asarray(cmd_tick, dtype=np.int64)
+        modes = np.asarray(cmd_mode, dtype=np.int64)
+        if values.ndim != 2 or ticks.shape != (values.shape[0],) or modes.shape != ticks.shape:
+            raise ValueError(f"command log arrays disagree: ticks {ticks.shape}, modes {modes.shape}, "
+                             f"values {values.shape}")
+        if np.any(np.diff(ticks) < 0) or np.any((modes < 0) | (modes >= len(MODES))):
+            raise ValueError("command log: ticks must not decrease and modes must be 0 or 1")
+        log = cls(values.shape[1])
+        log._ticks = [int(t) for t in ticks]
+        log._modes = [int(m) for m in modes]
+        log._rows = list(values)
+        return log
+
+    def by_tick(self) -> Iterator[tuple[int, str, np.ndarray, np.ndarray]]:
+        """(tick, mode, motor indices, values) per command, in order."""
+        for tick, mode, row in zip(self._ticks, self._modes, self._rows, strict=True):
+            idx = np.flatnonzero(~np.isnan(row))
+            yield tick, MODES[mode], idx, row[idx]
