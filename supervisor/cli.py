@@ -26,6 +26,11 @@ app.add_typer(bench_app, name="bench")
 
 console = Console(stderr=True, soft_wrap=True)  # soft wrap: log lines stay whole when piped
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
+PROGRESS_EVERY_S = 10.0  # a progress line this often when the console is no terminal (no live display)
+
+
+def _progress_every() -> float | None:
+    return None if console.is_terminal else PROGRESS_EVERY_S
 
 
 class UserError(Exception):
@@ -60,8 +65,8 @@ def run(
         if f is not None and not f.exists():
             raise UserError(f"Zenoh config file {f} does not exist")
     options = Options(listen=listen, zenoh_file=zenoh_config, actor_zenoh_file=actor_zenoh_config or zenoh_config,
-                      serve=serve, run_id=run_id, duration_s=duration)
-    styles = {"stage": "bold cyan", "warn": "yellow", "error": "bold red", "info": "dim"}
+                      serve=serve, run_id=run_id, duration_s=duration, progress_every_s=_progress_every())
+    styles = {"stage": "bold cyan", "warn": "yellow", "error": "bold red", "info": "dim", "progress": "default"}
 
     def on_event(level: str, text: str) -> None:
         console.print(f"[{styles.get(level, '')}]{time.strftime('%H:%M:%S')} {text}[/]", highlight=False)
@@ -254,34 +259,36 @@ def bench_body(
 
 @app.command()
 def experiment(
-    name: Annotated[str, typer.Argument(help="table-2.1 | fig-2.7 | fig-2.8 | learning-curve | reach")],
+    name: Annotated[str, typer.Argument(help="e.g. table-2.1, fig-2.7, fig-2.8 (an unknown name lists them all)")],
     seed: Annotated[int, typer.Option(help="Seed of the world, the babbling and the trials.")] = 0,
     samples: Annotated[int, typer.Option(min=10, help="Babbling samples the learner trains on.")] = 2000,
-    trials: Annotated[int | None, typer.Option(min=1, help="Trials (fig-2.8: 3, reach: 100).")] = None,
+    trials: Annotated[int | None, typer.Option(min=1, help="Trials (default: the experiment's; fig-2.8 3).")] = None,
     out: Annotated[Path, typer.Option(help="Folder for NAME.json, NAME.png, NAME.rrd and the run.")] = Path("results"),
     port: Annotated[int | None, typer.Option(help="Router port on 127.0.0.1 (default: config, 7447).")] = None,
     config: Annotated[Path, typer.Option(help="Stage-1 config the experiment starts from.")] = Path("stage1"),
 ) -> None:
     """Run one of the thesis' chapter-2 experiments through the real actors in lockstep."""
-    from supervisor.experiment import ExperimentError, run_experiment
-    from supervisor.experiment_report import EXPERIMENTS, summary_lines
+    from experiments.base import UnknownExperiment, lookup
+    from experiments.runner import ExperimentError, run_experiment
 
-    if name not in EXPERIMENTS:
-        raise UserError(f"unknown experiment {name!r}; choose one of: {', '.join(EXPERIMENTS)}")
-    styles = {"stage": "bold cyan", "warn": "yellow", "error": "bold red", "info": "dim"}
+    try:
+        lookup(name)
+    except UnknownExperiment as e:
+        raise UserError(str(e)) from None
+    styles = {"stage": "bold cyan", "warn": "yellow", "error": "bold red", "info": "dim", "progress": "default"}
 
     def on_event(level: str, text: str) -> None:
         if level != "info" or text.startswith("experiment"):
             console.print(f"[{styles.get(level, '')}]{time.strftime('%H:%M:%S')} {text}[/]", highlight=False)
 
     try:
-        report, paths = run_experiment(name, seed=seed, samples=samples, trials=trials, out=out, port=port,
-                                       config=config, on_event=on_event)
+        result = run_experiment(name, seed=seed, samples=samples, trials=trials, out=out, port=port, config=config,
+                                progress_every_s=_progress_every(), on_event=on_event)
     except ExperimentError as e:
         raise UserError(str(e)) from None
-    for line in summary_lines(name, report):
+    for line in result.experiment.summary(result.report):
         console.print(line, highlight=False)
-    console.print("wrote " + ", ".join(str(p) for p in paths) + f"; the run: {report['recording']}")
+    console.print("wrote " + ", ".join(str(p) for p in result.paths) + f"; the run: {result.run.recording}")
 
 
 @bench_app.command("learner")

@@ -23,6 +23,7 @@ from runtime.transport import Payload, Reply
 from runtime.zenoh_config import router_config
 from runtime.zenoh_transport import ZenohTransport
 from schemas.base import Header, Message
+from schemas.learning import PROGRESS_KEY
 from schemas.metrics import Metric
 from schemas.runtime import ActorStatus, Handover, Rejected, alive_key, control_key
 from schemas.supervisor import (
@@ -41,6 +42,7 @@ from schemas.wire import WireError, decode, encode
 from supervisor import processes
 from supervisor.config import SupervisorConfig
 from supervisor.processes import LaunchSpec, ManagedActor, RestartTracker
+from supervisor.progress import progress_line
 from supervisor.stages import StageState, Transition, holds, observe
 
 log = logging.getLogger("baltazar.supervisor")
@@ -64,6 +66,7 @@ class Options:
     serve: bool = False
     run_id: str | None = None
     duration_s: float | None = None
+    progress_every_s: float | None = None  # say a "progress" line this often (for output that is no terminal)
 
 
 class Supervisor:
@@ -83,6 +86,8 @@ class Supervisor:
         self.stop_requested = threading.Event()
         self.stop_at: float | None = None  # set when run.stop_at_stage is entered
         self.started_at = time.monotonic()
+        self.progress_at = self.started_at + (options.progress_every_s or 0.0)  # next progress line
+        self.learner_progress: bytes | None = None  # the last learner/progress payload, decoded when said
         self.seq = 0
         self.session: zenoh.Session | None = None
         self.bus: ZenohTransport | None = None
@@ -117,6 +122,8 @@ class Supervisor:
         self.bus = ZenohTransport(session=self.session)
         self.bus.subscribe("metrics/**", self._enqueue("metric"))
         self.bus.subscribe("rt/rejected/*", self._enqueue("rejected"))
+        if self.options.progress_every_s:
+            self.bus.subscribe(PROGRESS_KEY, lambda key, payload: setattr(self, "learner_progress", bytes(payload)))
         self.bus.watch_alive("rt/alive/**", lambda key, alive: self.inbox.put(("alive", key, alive)))
         # Queries are answered from the main loop: a router callback must never block.
         self.bus.serve("supervisor/status", self._on_status_query)
@@ -217,7 +224,23 @@ class Supervisor:
             if item is not None:
                 self._handle(item)
             self._watch_processes()
+            self._say_progress(time.monotonic())
         return 0
+
+    def _say_progress(self, now: float) -> None:
+        """Every ``progress_every_s``: one ``progress`` line (:func:`supervisor.progress.progress_line`)."""
+        every = self.options.progress_every_s
+        if not every or now < self.progress_at:
+            return
+        self.progress_at = now + every
+        learner = None
+        if self.learner_progress is not None:
+            try:
+                learner = decode(PROGRESS_KEY, self.learner_progress)
+            except WireError:
+                pass
+        self.say("progress", progress_line(now - self.started_at, self.stage_name, learner, self.metrics,
+                                           self.config.stages[self.stage.index].advance))
 
     def _handle(self, item: tuple) -> None:
         kind = item[0]
