@@ -58,6 +58,9 @@ def experiment_config(base: SupervisorConfig, exp: Experiment, *, seed: int, sam
             raise ExperimentError(f"experiment {exp.name} sets actor {actor!r}, which the config does not have")
         actors[actor] = actors[actor].model_copy(update={"config": {**actors[actor].config, **update}})
     first = base.stages[0].model_copy(update={"advance": []})
+    if exp.reporter not in first.actors:
+        raise ExperimentError(f"experiment {exp.name} is reported by {exp.reporter!r}, which the config's first stage "
+                              f"does not run ({', '.join(first.actors)})")
     run = base.run.model_copy(update={
         "duration_s": 0.0, "stop_at_stage": None, "stop_on": [], "out_dir": out,
         "recorder": {**base.run.recorder, "eye_every": 6, "eye_jpeg_quality": 80},

@@ -46,6 +46,11 @@ def test_an_override_of_an_actor_the_config_lacks_is_an_error(base, tmp_path):
     no_reacher = base.model_copy(update={"actors": {k: v for k, v in base.actors.items() if k != "reacher"}})
     with pytest.raises(ExperimentError, match="'reacher'"):
         experiment_config(no_reacher, exp, seed=0, samples=100, trials=None, out=tmp_path)
+    first = base.stages[0]
+    no_evaluator = base.model_copy(update={"stages": [first.model_copy(update={
+        "actors": [a for a in first.actors if a != "evaluator"]})]})
+    with pytest.raises(ExperimentError, match="reported by 'evaluator'"):
+        experiment_config(no_evaluator, exp, seed=0, samples=100, trials=None, out=tmp_path)
 
 
 @pytest.mark.integration
