@@ -1,7 +1,7 @@
 """The arm-map learner: stage 1's sensory-motor maps, learned online from babbling (thesis 2.3, 3.1.2).
 
-Each lockstep tick ``k`` it takes the sample of tick ``k - 1`` (all its messages are in): the measured arm
-joints (:class:`~schemas.body.JointState`) and what the eyes made of the hand marker
+Each lockstep tick ``k`` its tick frame holds tick ``k``'s sample: the measured arm joints
+(:class:`~schemas.body.JointState`) and what the eyes made of the hand marker
 (:class:`~schemas.vision.StereoFeatures`: ``target_gaze = (pan*, tilt*, vergence*)``, the gaze that fixates
 the hand, whose first two entries are the hand direction ``I = (az, el)``). Ticks where the eyes lost the hand
 give no sample. From those samples, by locally weighted regression (:mod:`skills.lwr`, eqs. 2.9-2.13):
@@ -21,17 +21,25 @@ held-out predictions within 0.05 rad: the thesis' figure 2.7 criterion), ``smm_m
 ``armhead_within_0_05``; and it keeps the online learning curve (the ``learning-curve`` report replays the
 training samples against the final held-out set, :meth:`ArmLearner.replay_curve`).
 
-Every ``publish_every`` samples, and when the ``budget`` is reached, it publishes each map as a versioned
+**When it has learned** (``stop``): with ``budget`` (the thesis' experiments, ``--samples N``) it learns exactly
+``budget`` samples; with ``learned`` (the developmental run, performance-driven as the thesis' chapter 5 asks) it
+learns until every map meets its own criterion for ``window`` consecutive metric evaluations, between
+``min_samples`` and ``max_samples``: the minimum-order SMM and the arm-head map their held-out fractions within
+0.05 rad (``smm_within``, the stage gate's 0.9, and ``armhead_within``), the batch-fitted full-arm, free-elbow
+and hand maps enough data (``min_arm_samples`` triangulated samples, ``min_hand_images`` hand images).
+
+Every ``publish_every`` samples, and when it is done, it publishes each map as a versioned
 :class:`~schemas.learning.ModelMessage`, re-sent on start and whenever the supervisor announces the stage (when
 any actor comes alive): that is how a late or replacement actor fetches them. Each training sample first gives a
 :class:`~schemas.learning.HandPrediction`: where the arm-to-gaze map expected the hand, against where the eyes
-saw it. Reaching the budget turns ``phase`` to ``ready`` (the babbler stops, the reacher starts) and publishes
+saw it. Being done turns ``phase`` to ``ready`` (the babbler stops, the reacher starts) and publishes
 the ``fig-2.7`` and ``learning-curve`` reports. While babbling it also gathers the data of the full-arm,
-free-elbow and hand maps (:mod:`actors.body_maps`) and fits them at the budget: the ``table-2.1`` and
+free-elbow and hand maps (:mod:`actors.body_maps`) and fits them then: the ``table-2.1`` and
 ``hand-map`` reports and their model messages.
 
-The learner checkpoints once per tick (``checkpoint_on = "clock"``): killed and restarted, it resumes with
-every sample it had learned from.
+Everything it learned is its :class:`LearnerState`, which the host checkpoints after every tick
+(``checkpoint_on = "clock"``): killed and restarted, it resumes with every sample it had learned from and re-runs
+the interrupted tick.
 """
 
 from __future__ import annotations
@@ -40,15 +48,18 @@ import json
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields, replace
-from typing import Any
+from dataclasses import fields
+from enum import StrEnum
+from typing import Annotated, Any
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import BeforeValidator, Field, PlainSerializer, model_validator
 
-from actors.body_maps import BodyMaps
+from actors.body_maps import BodyMaps, BodyMapsState
 from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import TickFrame, port
 from runtime.registry import register
+from runtime.state import ActorState, Array
 from schemas.base import Frozen, Message
 from schemas.body import EYE_KEYS, JOINTS_KEY, MOTORS_KEY, EyeImage, JointState, MotorState
 from schemas.learning import (
@@ -83,6 +94,16 @@ class LwrParams(Frozen):
     max_kernels: int = Field(400, ge=1)
 
 
+class StopRule(StrEnum):
+    BUDGET = "budget"
+    LEARNED = "learned"
+
+
+class Phase(StrEnum):
+    BABBLING = "babbling"
+    READY = "ready"
+
+
 class LearnerConfig(ActorConfig):
     non_redundant: list[str] = Field(default_factory=lambda: ["arm_1", "arm_2"], min_length=1)
     redundant: list[str] = Field(default_factory=lambda: ["arm_3", "arm_4"])
@@ -93,7 +114,19 @@ class LearnerConfig(ActorConfig):
     min_order: LwrParams = LwrParams(width=[0.12, 0.12, 0.15, 0.15], threshold=1.0)
     arm_head: LwrParams = LwrParams(width=[0.1, 0.1, 0.012, 0.15], threshold=1.0)
     head_arm: LwrParams = LwrParams(width=[0.15], threshold=1.0)
-    budget: int = Field(2000, ge=1, description="training samples before the maps are declared ready")
+    stop: StopRule = Field(StopRule.BUDGET, description="budget: exactly `budget` samples (the thesis' "
+                           "experiments); learned: until the held-out criteria hold for `window` evaluations")
+    budget: int = Field(2000, ge=1, description="stop=budget: training samples before the maps are ready")
+    min_samples: int = Field(200, ge=1, description="stop=learned: never ready before this many samples")
+    max_samples: int = Field(2000, ge=1, description="stop=learned: ready at this many samples whatever the metrics")
+    window: int = Field(3, ge=1, description="stop=learned: consecutive metric evaluations the criteria must hold")
+    smm_within: float = Field(0.9, ge=0, le=1, description="criterion: fraction of held-out SMM predictions "
+                              "within 0.05 rad (the stage gate's threshold, section 2.3.3)")
+    armhead_within: float = Field(0.8, ge=0, le=1, description="criterion: the same for the arm-head map (reaches)")
+    min_heldout: int = Field(50, ge=10, description="criterion: held-out samples before metrics count")
+    min_arm_samples: int = Field(400, ge=50, description="criterion of the full-arm and free-elbow SMMs: "
+                                 "triangulated elbow-and-hand samples gathered")
+    min_hand_images: int = Field(400, ge=30, description="criterion of the hand map: hand images gathered")
     block_ticks: int = Field(24, ge=1)
     holdout_every: int = Field(5, ge=2, description="every n-th block of ticks is held out")
     holdout_max: int = Field(500, ge=10)
@@ -122,15 +155,46 @@ class LearnerConfig(ActorConfig):
         return self
 
 
-@dataclass
-class MapSpec:
+def _lwr_in(v: Any) -> lwr.LwrState:
+    if isinstance(v, lwr.LwrState):
+        return v
+    return lwr.LwrState(**{k: (np.asarray(x, dtype=float) if k in ("centres", "R", "Q", "B", "W") else x)
+                           for k, x in v.items()})
+
+
+def _lwr_out(s: lwr.LwrState) -> dict[str, Any]:
+    return {f.name: getattr(s, f.name) for f in fields(s)}
+
+
+LwrModel = Annotated[lwr.LwrState, BeforeValidator(_lwr_in), PlainSerializer(_lwr_out)]
+
+
+class MapSpec(ActorState):
     """One learned map: which sample columns go in and out, its LWR state, and its publication version."""
 
     name: str
     inputs: list[str]
     outputs: list[str]
-    state: lwr.LwrState
+    lwr: LwrModel
     version: int = 0
+
+
+class LearnerState(ActorState):
+    maps: dict[str, MapSpec]
+    body: BodyMapsState
+    samples: int = 0
+    seen: int = 0
+    """Valid samples, training and held out."""
+    lost: int = 0
+    heldout_keys: list[str] = []
+    heldout: Array = np.zeros((0, 0))
+    """Held-out samples, one row each, columns ``heldout_keys``."""
+    curve: list[dict[str, Any]] = []
+    train: Array = np.zeros((0, 0))
+    """The min-order SMM's training samples, one row each (inputs then outputs), in order (for the replay)."""
+    phase: Phase = Phase.BABBLING
+    streak: int = 0
+    """stop=learned: consecutive metric evaluations meeting the criteria."""
 
 
 def _lwr_init(p: LwrParams, n_in: int, n_out: int) -> lwr.LwrState:
@@ -139,18 +203,17 @@ def _lwr_init(p: LwrParams, n_in: int, n_out: int) -> lwr.LwrState:
                     max_kernels=p.max_kernels)
 
 
-def _state_arrays(s: lwr.LwrState) -> dict[str, Any]:
-    return {f.name: getattr(s, f.name) for f in fields(s)}
-
-
-def _state_from_arrays(d: dict[str, Any]) -> lwr.LwrState:
-    return lwr.LwrState(**{k: (np.asarray(v, dtype=float) if k in ("centres", "R", "Q", "B", "W") else v)
-                           for k, v in d.items()})
-
-
 def fractions_within(errors: np.ndarray, bound: float = WITHIN_RAD) -> np.ndarray:
     """errors (N, n_joints) [rad] -> fraction of |error| <= bound per joint, (n_joints,)."""
     return np.mean(np.abs(errors) <= bound, axis=0) if len(errors) else np.zeros(errors.shape[1])
+
+
+class LearnerFrame(TickFrame):
+    joints: JointState | None = port(JOINTS_KEY)
+    features: StereoFeatures | None = port(FEATURES_KEY)
+    blobs: BlobFeatures | None = port(BLOBS_KEY)
+    motors: MotorState | None = port(MOTORS_KEY)
+    left: EyeImage | None = port(EYE_KEYS["left"])
 
 
 @register
@@ -159,8 +222,10 @@ class ArmLearner(Actor):
 
     name = "learner"
     impl = "lwr"
-    inputs = {JOINTS_KEY: "on_joints", FEATURES_KEY: "on_features", BLOBS_KEY: "on_blobs",
-              MOTORS_KEY: "on_motors", EYE_KEYS["left"]: "on_left", CURRENT_KEY: "on_stage"}
+    inputs = {CURRENT_KEY: "on_stage"}
+    Frame = LearnerFrame
+    State = LearnerState
+    state: LearnerState
     outputs = (PROGRESS_KEY, MODEL_KEY, METRIC_KEY, REPORT_KEY, PREDICTION_KEY)
     Config = LearnerConfig
     checkpoint_on = "clock"
@@ -172,56 +237,45 @@ class ArmLearner(Actor):
         r, free = c.redundant, c.arm_head_free
         gaze = ["pan*", "tilt*", "vergence*"]
         others = [j for j in c.arm_joints if j not in free]
-        self.maps: dict[str, MapSpec] = {
-            "min_order_smm": MapSpec("min_order_smm", ["az", "el", *r], list(c.non_redundant),
-                                     _lwr_init(c.min_order, 2 + len(r), len(c.non_redundant))),
-            "arm_head": MapSpec("arm_head", [*gaze, *free], others,
-                                _lwr_init(c.arm_head, 3 + len(free), len(others))),
-            "head_arm": MapSpec("head_arm", list(c.arm_joints), gaze,
-                                _lwr_init(c.head_arm, len(c.arm_joints), 3)),
+        maps = {
+            "min_order_smm": MapSpec(name="min_order_smm", inputs=["az", "el", *r], outputs=list(c.non_redundant),
+                                     lwr=_lwr_init(c.min_order, 2 + len(r), len(c.non_redundant))),
+            "arm_head": MapSpec(name="arm_head", inputs=[*gaze, *free], outputs=others,
+                                lwr=_lwr_init(c.arm_head, 3 + len(free), len(others))),
+            "head_arm": MapSpec(name="head_arm", inputs=list(c.arm_joints), outputs=gaze,
+                                lwr=_lwr_init(c.head_arm, len(c.arm_joints), 3)),
         }
-        self.joints_at: dict[int, dict[str, float]] = {}
-        self.features_at: dict[int, StereoFeatures] = {}
-        self.blobs_at: dict[int, BlobFeatures] = {}
-        self.motors_at: dict[int, dict[str, float]] = {}
-        self.left_at: dict[int, EyeImage] = {}
-        self.body = BodyMaps(list(c.arm_joints), list(c.hand_motors), baseline=c.baseline_m,
-                             eye_offset=c.eye_offset_m, seed=c.seed)
-        self.samples = 0
-        self.seen = 0  # valid samples, training and held out
-        self.lost = 0
-        self.heldout: list[dict[str, float]] = []
-        self.curve: list[dict[str, Any]] = []
-        self.train: list[list[float]] = []  # the min-order SMM's training samples, in order (for the replay)
-        self.phase = "babbling"
-        self.last_tick = -1
+        self.state = LearnerState(maps=maps, body=BodyMapsState.empty(len(c.arm_joints), len(c.hand_motors)))
+
+    @property
+    def maps(self) -> dict[str, MapSpec]:
+        return self.state.maps
+
+    @property
+    def body(self) -> BodyMaps:
+        c = self.config
+        return BodyMaps(list(c.arm_joints), list(c.hand_motors), self.state.body, baseline=c.baseline_m,
+                        eye_offset=c.eye_offset_m, seed=c.seed)
+
+    @property
+    def samples(self) -> int:
+        return self.state.samples
+
+    @property
+    def phase(self) -> Phase:
+        return self.state.phase
+
+    @property
+    def heldout(self) -> list[dict[str, float]]:
+        keys, rows = self.state.heldout_keys, self.state.heldout
+        return [dict(zip(keys, (float(v) for v in row), strict=True)) for row in rows] if keys else []
+
+    @property
+    def budget(self) -> int:
+        c = self.config
+        return c.budget if c.stop == StopRule.BUDGET else c.max_samples
 
     # ------------------------------------------------------------------------------------------ inputs
-
-    def on_joints(self, msg: JointState) -> Outputs:
-        q = msg.q.to_numpy()
-        if q.ndim != 1 or len(q) != len(msg.names):
-            log.warning("learner: joint state with %d names and q of shape %s ignored", len(msg.names), q.shape)
-            return None
-        self.joints_at[msg.tick] = dict(zip(msg.names, (float(x) for x in q), strict=True))
-        return None
-
-    def on_features(self, msg: StereoFeatures) -> Outputs:
-        self.features_at[msg.tick] = msg
-        return None
-
-    def on_blobs(self, msg: BlobFeatures) -> Outputs:
-        self.blobs_at[msg.tick] = msg
-        return None
-
-    def on_motors(self, msg: MotorState) -> Outputs:
-        self.motors_at[msg.tick] = dict(zip(msg.names, msg.position.to_numpy().tolist(), strict=False))
-        return None
-
-    def on_left(self, msg: EyeImage) -> Outputs:
-        if self.config.body_maps and self.phase == "babbling" and msg.tick % self.config.hand_every == 0:
-            self.left_at[msg.tick] = msg
-        return None
 
     def on_stage(self, msg: StageInfo) -> Outputs:
         # The supervisor announces the stage whenever an actor comes alive: the newcomer gets the maps.
@@ -230,16 +284,25 @@ class ArmLearner(Actor):
     def on_start(self) -> Outputs:
         # A late subscriber (or a replacement actor) gets the latest published maps.
         out = [(model_key(m.name), self._model_message(m)) for m in self.maps.values() if m.version > 0]
-        return out + [(model_key(n), self._body_model_message(n, m)) for n, m in self.body.models.items()]
+        return out + [(model_key(n), self._body_model_message(n, m)) for n, m in self.state.body.models.items()]
 
     # ------------------------------------------------------------------------------------------ samples
 
-    def _sample(self, tick: int) -> dict[str, float] | None:
-        q, f = self.joints_at.get(tick), self.features_at.get(tick)
+    @staticmethod
+    def _joints(msg: JointState | None) -> dict[str, float] | None:
+        if msg is None:
+            return None
+        q = msg.q.to_numpy()
+        if q.ndim != 1 or len(q) != len(msg.names):
+            log.warning("learner: joint state with %d names and q of shape %s ignored", len(msg.names), q.shape)
+            return None
+        return dict(zip(msg.names, (float(x) for x in q), strict=True))
+
+    def _sample(self, q: dict[str, float] | None, f: StereoFeatures | None) -> dict[str, float] | None:
         if q is None or f is None:
             return None
         if f.lost or f.target_gaze is None:
-            self.lost += 1
+            self.state.lost += 1
             return None
         if not all(j in q for j in self.config.arm_joints):
             return None
@@ -258,71 +321,108 @@ class ArmLearner(Actor):
         """(true, predicted), each (N, n_out) [rad], of map ``name`` on the held-out samples."""
         m = self.maps[name]
         x, y = self._xy(m, self.heldout)
-        return y, (lwr.predict(m.state, x) if len(x) else np.zeros_like(y))
+        return y, (lwr.predict(m.lwr, x) if len(x) else np.zeros_like(y))
 
-    def on_clock(self, tick: int) -> Outputs:
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        """Tick k's sample: joints and what the eyes made of the hand in tick k (and the images for the hand map)."""
+        assert isinstance(frame, LearnerFrame)
+        st = self.state
         out: list[tuple[str, Message]] = []
-        prev = tick - 1
-        learning = self.phase == "babbling" or self.config.learn_after_ready
-        if prev > self.last_tick and learning:
-            self.last_tick = prev
-            s = self._sample(prev)
+        if st.phase == Phase.BABBLING or self.config.learn_after_ready:
+            q = self._joints(frame.joints)
+            s = self._sample(q, frame.features)
             if s is not None:
-                self.seen += 1
-                out += self._learn(prev, s)
-        for d in (self.joints_at, self.features_at, self.blobs_at, self.motors_at, self.left_at):
-            for t in [t for t in d if t <= prev]:
-                del d[t]
-        out.append((PROGRESS_KEY, LearnerProgress(tick=tick, samples=self.samples, held_out=len(self.heldout),
-                                                  budget=self.config.budget, phase=self.phase)))  # type: ignore[arg-type]
+                st.seen += 1
+                out += self._learn(tick, s, q or {}, frame)
+        out.append((PROGRESS_KEY, LearnerProgress(tick=tick, samples=st.samples, held_out=len(st.heldout),
+                                                  budget=self.budget, phase=st.phase.value)))
         return out
 
-    def _gather_body(self, tick: int, held_out: bool) -> None:
+    def _gather_body(self, q: dict[str, float], frame: LearnerFrame, held_out: bool) -> None:
         """The full-arm and hand maps' data of this tick (section 2.1: both markers in both eyes; 2.2: the hand)."""
-        b, q = self.blobs_at.get(tick), self.joints_at.get(tick)
-        if b is None or q is None or b.camera is None:
+        b = frame.blobs
+        if b is None or b.camera is None:
             return
+        body = self.body
         left = {o.name: (o.u, o.v) for o in b.left if not o.at_border}
         right = {o.name: (o.u, o.v) for o in b.right if not o.at_border}
-        self.body.add_arm(q, left, right, b.camera, held_out)
-        img, motors = self.left_at.get(tick), self.motors_at.get(tick)
+        body.add_arm(q, left, right, b.camera, held_out)
+        img = frame.left if frame.tick % self.config.hand_every == 0 else None
+        motors = None if frame.motors is None else \
+            dict(zip(frame.motors.names, frame.motors.position.to_numpy().tolist(), strict=False))
         green = next((o for o in b.left if o.name == "green"), None)
         if img is not None and motors is not None and green is not None:
-            self.body.add_hand(img.rgb.to_numpy(), (green.u, green.v), green.area, motors, held_out)
+            body.add_hand(img.rgb.to_numpy(), (green.u, green.v), green.area, motors, held_out)
 
-    def _learn(self, tick: int, s: dict[str, float]) -> list[tuple[str, Message]]:
-        c = self.config
+    def _add_heldout(self, s: dict[str, float]) -> None:
+        st = self.state
+        if not st.heldout_keys:
+            st.heldout_keys = sorted(s)
+            st.heldout = np.zeros((0, len(st.heldout_keys)))
+        row = np.array([[s[k] for k in st.heldout_keys]], dtype=float)
+        st.heldout = np.vstack([st.heldout, row])[-self.config.holdout_max:]
+
+    def _learn(self, tick: int, s: dict[str, float], q: dict[str, float],
+               frame: LearnerFrame) -> list[tuple[str, Message]]:
+        c, st = self.config, self.state
         held_out = (tick // c.block_ticks) % c.holdout_every == c.holdout_every - 1
         if c.body_maps:
-            self._gather_body(tick, held_out)
+            self._gather_body(q, frame, held_out)
         if held_out:
-            self.heldout = (self.heldout + [s])[-c.holdout_max:]
+            self._add_heldout(s)
             return []
         out: list[tuple[str, Message]] = [(PREDICTION_KEY, self._prediction(tick, s))]
         m0 = self.maps["min_order_smm"]
-        self.train.append([s[k] for k in (*m0.inputs, *m0.outputs)])
+        row = np.array([[s[k] for k in (*m0.inputs, *m0.outputs)]], dtype=float)
+        st.train = np.vstack([st.train, row]) if st.train.size else row
         for m in self.maps.values():
             x, y = self._xy(m, [s])
-            m.state = lwr.update(m.state, x[0], y[0])
-        self.samples += 1
-        if self.samples % c.metric_every == 0:
+            m.lwr = lwr.update(m.lwr, x[0], y[0])
+        st.samples += 1
+        evaluated = st.samples % c.metric_every == 0
+        if evaluated:
             out += self._metrics()
-        if self.samples % c.publish_every == 0 or self.samples == c.budget:
+        done = self._done(evaluated)
+        if st.samples % c.publish_every == 0 or done:
             out += self._publish_models()
-        if self.samples >= c.budget and self.phase == "babbling":
-            self.phase = "ready"
-            if self.samples % c.metric_every:
+        if done and st.phase == Phase.BABBLING:
+            st.phase = Phase.READY
+            if not evaluated:
                 out += self._metrics()
             out += self._reports()
             if c.body_maps:
                 out += self._fit_body()
-            log.info("learner: budget of %d samples reached; maps ready", c.budget)
+            log.info("learner: maps ready after %d samples (%s)", st.samples, c.stop.value)
         return out
+
+    def _done(self, evaluated: bool) -> bool:
+        """stop=budget: at the budget. stop=learned: the held-out criteria of every map held for ``window``
+        evaluations (after ``min_samples``), or ``max_samples``."""
+        c, st = self.config, self.state
+        if c.stop == StopRule.BUDGET:
+            return st.samples >= c.budget
+        if st.samples >= c.max_samples:
+            return True
+        if evaluated:
+            st.streak = st.streak + 1 if self._criteria_hold() else 0
+        return st.samples >= c.min_samples and st.streak >= c.window
+
+    def _criteria_hold(self) -> bool:
+        c, st = self.config, self.state
+        if len(st.heldout) < c.min_heldout or not st.curve:
+            return False
+        last = st.curve[-1]
+        smm_ok = min(last["fraction"].values()) >= c.smm_within
+        armhead_ok = last.get("armhead", 0.0) >= c.armhead_within
+        body = self.body
+        body_ok = not c.body_maps or (len(body.arm) >= min(c.min_arm_samples, body.max_arm)
+                                      and len(body.hand) >= min(c.min_hand_images, body.max_hand))
+        return smm_ok and armhead_ok and body_ok
 
     def _prediction(self, tick: int, s: dict[str, float]) -> HandPrediction:
         m = self.maps["head_arm"]
         x, y = self._xy(m, [s])
-        p = lwr.predict(m.state, x[0])
+        p = lwr.predict(m.lwr, x[0])
         err = float(np.hypot(*(p[:2] - y[0, :2])))
         return HandPrediction(tick=tick, az=y[0, 0], el=y[0, 1], vergence=y[0, 2], az_pred=p[0], el_pred=p[1],
                               vergence_pred=p[2], error_rad=err)
@@ -334,8 +434,9 @@ class ArmLearner(Actor):
 
     def _metrics(self) -> list[tuple[str, Message]]:
         m = self.maps["min_order_smm"]
-        out = [self._metric("samples", self.samples), self._metric("kernels", m.state.n_kernels),
-               self._metric("lost_fraction", self.lost / max(1, self.lost + self.seen))]
+        st = self.state
+        out = [self._metric("samples", st.samples), self._metric("kernels", m.lwr.n_kernels),
+               self._metric("lost_fraction", st.lost / max(1, st.lost + st.seen))]
         if len(self.heldout) < 10:
             return out
         y, yhat = self.heldout_errors("min_order_smm")
@@ -344,9 +445,9 @@ class ArmLearner(Actor):
         med = np.median(np.abs(err), axis=0)
         ya, yahat = self.heldout_errors("arm_head")
         frac_ah = fractions_within(yahat - ya)
-        self.curve.append({"samples": self.samples,
-                           "fraction": dict(zip(m.outputs, frac.tolist(), strict=True)),
-                           "median": dict(zip(m.outputs, med.tolist(), strict=True))})
+        st.curve.append({"samples": st.samples, "armhead": float(frac_ah.min()),
+                         "fraction": dict(zip(m.outputs, frac.tolist(), strict=True)),
+                         "median": dict(zip(m.outputs, med.tolist(), strict=True))})
         out += [self._metric("smm_within_0_05", float(frac.min())),
                 self._metric("smm_median_error", float(med.max()), "rad"),
                 self._metric("armhead_within_0_05", float(frac_ah.min()))]
@@ -354,7 +455,7 @@ class ArmLearner(Actor):
 
     def _model_message(self, m: MapSpec) -> ModelMessage:
         return ModelMessage(map=m.name, version=m.version, kind="lwr", samples=self.samples, inputs=m.inputs,
-                            outputs=m.outputs, params_json=json.dumps(lwr.to_dict(m.state)))
+                            outputs=m.outputs, params_json=json.dumps(lwr.to_dict(m.lwr)))
 
     def _publish_models(self) -> list[tuple[str, Message]]:
         out: list[tuple[str, Message]] = []
@@ -373,13 +474,14 @@ class ArmLearner(Actor):
                     "true_rad": {j: y[:, i].tolist() for i, j in enumerate(m.outputs)},
                     "predicted_rad": {j: yhat[:, i].tolist() for i, j in enumerate(m.outputs)},
                     "fraction_within_0_05_rad": dict(zip(m.outputs, frac.tolist(), strict=True)),
-                    "kernels": m.state.n_kernels}
+                    "kernels": m.lwr.n_kernels}
         if name == "learning-curve":
             return {**self.replay_curve(),
-                    "online": {"samples": [p["samples"] for p in self.curve],
-                               "fraction_within_0_05_rad": {j: [p["fraction"][j] for p in self.curve]
+                    "online": {"samples": [p["samples"] for p in self.state.curve],
+                               "fraction_within_0_05_rad": {j: [p["fraction"][j] for p in self.state.curve]
                                                             for j in m.outputs},
-                               "median_error_rad": {j: [p["median"][j] for p in self.curve] for j in m.outputs}}}
+                               "median_error_rad": {j: [p["median"][j] for p in self.state.curve]
+                                                    for j in m.outputs}}}
         raise KeyError(name)
 
     def replay_curve(self) -> dict[str, Any]:
@@ -392,9 +494,9 @@ class ArmLearner(Actor):
         x_test, y_test = self._xy(m, self.heldout)
         state = _lwr_init(self.config.min_order, n_in, len(m.outputs))
         samples, frac, med = [], [], []
-        for i, row in enumerate(self.train, 1):
+        for i, row in enumerate(self.state.train, 1):
             state = lwr.update(state, np.asarray(row[:n_in]), np.asarray(row[n_in:]))
-            if i % self.config.metric_every == 0 or i == len(self.train):
+            if i % self.config.metric_every == 0 or i == len(self.state.train):
                 err = lwr.predict(state, x_test) - y_test if len(x_test) else np.zeros((0, len(m.outputs)))
                 samples.append(i)
                 frac.append(fractions_within(err).tolist())
@@ -417,7 +519,7 @@ class ArmLearner(Actor):
         if "hand-map" in results:
             r = results["hand-map"]
             out.append(self._metric("hand_map_rmse", float(np.mean(list(r["rmse_rad"].values()))), "rad"))
-        for name, m in self.body.models.items():
+        for name, m in self.state.body.models.items():
             out.append((model_key(name), self._body_model_message(name, m)))
         return out
 
@@ -425,39 +527,3 @@ class ArmLearner(Actor):
         outputs = self.config.hand_motors if name == "hand_map" else self.config.arm_joints
         return ModelMessage(map=name, version=1, kind=m["kind"], samples=self.samples, inputs=m["inputs"],
                             outputs=list(outputs), params_json=json.dumps(m["params"]))
-
-    # ------------------------------------------------------------------------------------------ state
-
-    def state_dict(self) -> dict[str, Any]:
-        keys = sorted({k for s in self.heldout for k in s})
-        return {
-            "maps": {n: {"version": m.version, "state": _state_arrays(m.state)} for n, m in self.maps.items()},
-            "samples": self.samples, "seen": self.seen, "lost": self.lost, "phase": self.phase,
-            "last_tick": self.last_tick, "curve": self.curve, "train": np.array(self.train, dtype=float),
-            "heldout_keys": keys,
-            "heldout": np.array([[s[k] for k in keys] for s in self.heldout], dtype=float),
-            "body": self.body.state_dict(),
-            # Inputs of ticks not learned from yet (not the images: a hand image is only a candidate sample).
-            "pending": {"joints": {str(t): q for t, q in self.joints_at.items()},
-                        "features": {str(t): f.model_dump_json() for t, f in self.features_at.items()},
-                        "blobs": {str(t): b.model_dump_json() for t, b in self.blobs_at.items()},
-                        "motors": {str(t): m for t, m in self.motors_at.items()}},
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        keys = state["heldout_keys"]
-        rows = np.asarray(state["heldout"])
-        heldout = [dict(zip(keys, (float(v) for v in row), strict=True))
-                   for row in rows.reshape(-1, len(keys))] if keys else []
-        for n, d in state["maps"].items():
-            self.maps[n] = replace(self.maps[n], version=int(d["version"]), state=_state_from_arrays(d["state"]))
-        self.samples, self.seen, self.lost = int(state["samples"]), int(state["seen"]), int(state["lost"])
-        self.phase, self.last_tick, self.curve = state["phase"], int(state["last_tick"]), list(state["curve"])
-        self.train = np.asarray(state.get("train", np.zeros((0, 0)))).tolist()
-        self.body.load_state_dict(state["body"])
-        self.heldout = heldout
-        p = state.get("pending", {})
-        self.joints_at = {int(t): dict(q) for t, q in p.get("joints", {}).items()}
-        self.features_at = {int(t): StereoFeatures.model_validate_json(f) for t, f in p.get("features", {}).items()}
-        self.blobs_at = {int(t): BlobFeatures.model_validate_json(b) for t, b in p.get("blobs", {}).items()}
-        self.motors_at = {int(t): dict(m) for t, m in p.get("motors", {}).items()}

@@ -13,9 +13,9 @@ target is abandoned and the arm *retreats* halfway back to the last posture wher
 it had to retreat from are remembered (up to ``max_avoid``) and later targets within ``avoid_radius`` of them
 are redrawn. So exploration covers the part of the box the eyes can see without ever consulting the simulator's poses.
 
-Babbling stops when the learner says it is ``ready`` (its sample budget is reached); the babbler then stops
-commanding the arm. Lockstep: decisions at tick ``k`` use only messages of ticks before ``k`` (they have all
-arrived), so the same seed gives the same motions.
+Babbling stops when the learner says it is ``ready`` (it has learned); the babbler then stops commanding the
+arm. Lockstep: the decision of tick ``k`` uses its tick frame (joints and eye features of tick ``k``, the
+learner's progress of ``k - 1``), so the same seed gives the same motions.
 """
 
 from __future__ import annotations
@@ -27,7 +27,9 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import TickFrame, port
 from runtime.registry import register
+from runtime.state import ActorState, RngScope, new_rng_state
 from schemas.body import JOINTS_KEY, JointState, MotorCommand, command_key
 from schemas.learning import BABBLING_KEY, PROGRESS_KEY, BabblingState, LearnerProgress
 from schemas.vision import FEATURES_KEY, StereoFeatures
@@ -67,12 +69,35 @@ def min_jerk(s: float) -> float:
     return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
 
 
+class BabblerState(ActorState):
+    rng: dict[str, Any]
+    ready: bool = False
+    start: list[float] | None = None
+    """The current move's start and target postures [rad], in ``joints`` order."""
+    target: list[float] | None = None
+    hand_target: list[float] = []
+    step: int = 0
+    lost_run: int = 0
+    last_seen: list[float] | None = None
+    avoid: list[list[float]] = []
+    retreats: int = 0
+    moves: int = 0
+
+
+class BabblerFrame(TickFrame):
+    joints: JointState | None = port(JOINTS_KEY)
+    features: StereoFeatures | None = port(FEATURES_KEY)
+    progress: LearnerProgress | None = port(PROGRESS_KEY, lag=1)
+
+
 @register
 class Babbler(Actor):
     """Random minimum-jerk moves in a joint box, retreating from where the eyes lose the hand."""
 
     name = "babbler"
-    inputs = {JOINTS_KEY: "on_joints", FEATURES_KEY: "on_features", PROGRESS_KEY: "on_progress"}
+    Frame = BabblerFrame
+    State = BabblerState
+    state: BabblerState
     outputs = (COMMAND_KEY, BABBLING_KEY)
     Config = BabblerConfig
 
@@ -81,116 +106,65 @@ class Babbler(Actor):
         self.config: BabblerConfig
         c = self.config
         self.lower, self.upper = np.array(c.box_lower), np.array(c.box_upper)
-        self.rng = np.random.default_rng(c.seed)
-        self.q_measured: dict[int, np.ndarray] = {}
-        self.lost_at: dict[int, bool] = {}
-        self.ready = False
-        self.start: np.ndarray | None = None  # the move's start and target postures
-        self.target: np.ndarray | None = None
-        self.hand_target: list[float] = [0.0] * len(c.hand_motors)
-        self.step = 0
-        self.lost_run = 0
-        self.last_seen: np.ndarray | None = None
-        self.avoid: list[list[float]] = []
-        self.retreats = 0
-        self.moves = 0
-
-    # ------------------------------------------------------------------------------------------ inputs
-
-    def on_joints(self, msg: JointState) -> Outputs:
-        q = dict(zip(msg.names, msg.q.to_numpy().tolist(), strict=False))
-        if all(j in q for j in self.config.joints):
-            self.q_measured[msg.tick] = np.array([q[j] for j in self.config.joints])
-        return None
-
-    def on_features(self, msg: StereoFeatures) -> Outputs:
-        self.lost_at[msg.tick] = msg.lost
-        return None
-
-    def on_progress(self, msg: LearnerProgress) -> Outputs:
-        self.ready = self.ready or msg.phase == "ready"
-        return None
+        self.state = BabblerState(rng=new_rng_state(c.seed), hand_target=[0.0] * len(c.hand_motors))
 
     # ------------------------------------------------------------------------------------------ the work
 
-    def _draw(self) -> np.ndarray:
+    def _draw(self, rng: np.random.Generator) -> np.ndarray:
         for _ in range(50):
-            q = self.lower + self.rng.random(len(self.lower)) * (self.upper - self.lower)
-            if all(np.linalg.norm(q - np.asarray(a)) > self.config.avoid_radius for a in self.avoid):
+            q = self.lower + rng.random(len(self.lower)) * (self.upper - self.lower)
+            if all(np.linalg.norm(q - np.asarray(a)) > self.config.avoid_radius for a in self.state.avoid):
                 return q
         return q
 
-    def _new_move(self, tick: int, start: np.ndarray, target: np.ndarray, exploring: bool) -> Outputs:
-        self.start, self.target, self.step = start, target, 0
-        self.moves += 1
+    def _new_move(self, tick: int, rng: np.random.Generator, start: np.ndarray, target: np.ndarray,
+                  exploring: bool) -> Outputs:
+        st = self.state
+        st.start, st.target, st.step = [float(x) for x in start], [float(x) for x in target], 0
+        st.moves += 1
         lo, hi = self.config.hand_range
-        self.hand_target = [float(x) for x in lo + self.rng.random(len(self.config.hand_motors)) * (hi - lo)]
-        return [(BABBLING_KEY, BabblingState(tick=tick, target=[float(x) for x in target],
-                                             joints=list(self.config.joints), exploring=exploring,
-                                             retreats=self.retreats))]
+        st.hand_target = [float(x) for x in lo + rng.random(len(self.config.hand_motors)) * (hi - lo)]
+        return [(BABBLING_KEY, BabblingState(tick=tick, target=st.target, joints=list(self.config.joints),
+                                             exploring=exploring, retreats=st.retreats))]
 
-    def on_clock(self, tick: int) -> Outputs:
-        prev = tick - 1
-        # Only ticks before this one: all their messages are in (lockstep), whatever the wall clock did.
-        for d in (self.q_measured, self.lost_at):
-            for t in [t for t in d if t < prev - 2]:
-                del d[t]
-        if self.ready and self.config.stop_when_ready:
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        """Tick k: what the joints and the eyes said of tick k (and the learner of k - 1) -> the command."""
+        assert isinstance(frame, BabblerFrame)
+        st = self.state
+        if frame.progress is not None and frame.progress.phase == "ready":
+            st.ready = True
+        if st.ready and self.config.stop_when_ready:
             return None
-        q_prev = self.q_measured.get(prev)
-        if q_prev is None:
+        if frame.joints is None:
             return None
+        q = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=False))
+        if not all(j in q for j in self.config.joints):
+            return None
+        q_now = np.array([q[j] for j in self.config.joints])
         out: list[Any] = []
-        lost = self.lost_at.get(prev, True)
-        self.lost_run = self.lost_run + 1 if lost else 0
+        lost = frame.features is None or frame.features.lost
+        st.lost_run = st.lost_run + 1 if lost else 0
         if not lost:
-            self.last_seen = q_prev
-        if self.target is None:
-            out += self._new_move(tick, q_prev, self._draw(), True)
-        elif self.lost_run >= self.config.lost_ticks and self.last_seen is not None and self.step > 0:
-            # The eyes lost the hand: remember where, and go back towards where it was seen.
-            self.retreats += 1
-            self.avoid = (self.avoid + [[float(x) for x in self.target]])[-self.config.max_avoid:] \
-                if self.config.max_avoid else []
-            out += self._new_move(tick, q_prev, 0.5 * (self.last_seen + q_prev), False)
-            self.lost_run = 0
-        elif self.step >= self.config.move_ticks:
-            out += self._new_move(tick, self.target, self._draw(), True)
-        self.step += 1
-        assert self.start is not None and self.target is not None
-        s = min_jerk(self.step / self.config.move_ticks)
+            st.last_seen = [float(x) for x in q_now]
+        with RngScope(st) as rng:
+            if st.target is None:
+                out += self._new_move(tick, rng, q_now, self._draw(rng), True)
+            elif st.lost_run >= self.config.lost_ticks and st.last_seen is not None and st.step > 0:
+                # The eyes lost the hand: remember where, and go back towards where it was seen.
+                st.retreats += 1
+                st.avoid = (st.avoid + [list(st.target)])[-self.config.max_avoid:] if self.config.max_avoid else []
+                out += self._new_move(tick, rng, q_now, 0.5 * (np.asarray(st.last_seen) + q_now), False)
+                st.lost_run = 0
+            elif st.step >= self.config.move_ticks:
+                out += self._new_move(tick, rng, np.asarray(st.target), self._draw(rng), True)
+        st.step += 1
+        assert st.start is not None and st.target is not None
+        s = min_jerk(st.step / self.config.move_ticks)
         # Targets lie in the box; the path is not clipped, so the first move from a start posture outside
         # the box (HOME) enters it smoothly instead of jumping to its edge.
-        q = self.start + s * (self.target - self.start)
+        start = np.asarray(st.start)
+        cmd = start + s * (np.asarray(st.target) - start)
         names = list(self.config.joints) + list(self.config.hand_motors)
-        values = [float(x) for x in q] + self.hand_target
+        values = [float(x) for x in cmd] + st.hand_target
         out.append((COMMAND_KEY, MotorCommand(mode="position", names=names, values=values)))
         return out
-
-    # ------------------------------------------------------------------------------------------ state
-
-    def state_dict(self) -> dict[str, Any]:
-        return {
-            "rng": self.rng.bit_generator.state, "ready": self.ready,
-            "start": None if self.start is None else self.start.tolist(),
-            "target": None if self.target is None else self.target.tolist(),
-            "hand_target": self.hand_target, "step": self.step, "lost_run": self.lost_run,
-            "last_seen": None if self.last_seen is None else self.last_seen.tolist(),
-            "avoid": self.avoid, "retreats": self.retreats, "moves": self.moves,
-            # The inputs of ticks not acted on yet: a restart between two ticks continues identically.
-            "q_measured": {str(t): q.tolist() for t, q in self.q_measured.items()},
-            "lost_at": {str(t): v for t, v in self.lost_at.items()},
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.rng.bit_generator.state = state["rng"]
-        self.ready = bool(state["ready"])
-        def arr(v: Any) -> np.ndarray | None:
-            return None if v is None else np.asarray(v, dtype=float)
-
-        self.start, self.target, self.last_seen = arr(state["start"]), arr(state["target"]), arr(state["last_seen"])
-        self.hand_target = list(state["hand_target"])
-        self.step, self.lost_run = int(state["step"]), int(state["lost_run"])
-        self.avoid, self.retreats, self.moves = list(state["avoid"]), int(state["retreats"]), int(state["moves"])
-        self.q_measured = {int(t): np.asarray(q, dtype=float) for t, q in state.get("q_measured", {}).items()}
-        self.lost_at = {int(t): bool(v) for t, v in state.get("lost_at", {}).items()}

@@ -1,27 +1,27 @@
 """The body: the simulated robot (SAPIEN, :class:`sim.body_sim.BodySim`) as an actor, and the lockstep clock.
 
-Every control tick ``k`` (sim time ``k * substeps / physics_hz``) it publishes, in this order:
+Its host runs the clock (:mod:`runtime.lockstep`, :class:`~runtime.lockstep.Barrier`); the body itself only
+steps the world and says what it senses. ``on_clock(k, frame)`` applies the commands the participants sent
+for tick ``k - 1`` (the frame), steps one control period and returns tick ``k``'s messages, in this order:
 ``body/joints``, ``body/motors``, ``body/eyes/left``, ``body/eyes/right``, ``body/touch``, ``truth/poses``
-(when ``publish_truth``) and last ``clock/tick`` with ``Tick(tick=k, participants)``. ``truth/geometry`` is
-published before tick 0 and again on every :class:`~schemas.supervisor.StageInfo` (a newcomer, e.g. a
-restarted recorder, gets it).
+(when ``publish_truth``); the host then publishes ``clock/tick`` with ``Tick(tick=k, participants)`` and waits
+for their acknowledgements. ``truth/geometry`` is published before tick 0 and again on every
+:class:`~schemas.supervisor.StageInfo` (a newcomer, e.g. a restarted recorder, gets it). Tick ``k`` is stamped
+``k * substeps / physics_hz`` seconds of sim time.
 
-Commands (``body/command/<sender>``, :class:`~schemas.body.MotorCommand`) set motor targets at once:
-position targets [rad] are held until the next command (PD drives hold them, no drift); a velocity
-command [rad/s] moves the target for one control period (servoing sends one per tick; silence holds).
-A command with a NaN or infinite value, or naming an unknown motor, is refused whole: one warning and a
-:class:`~schemas.body.CommandRejected` on ``body/command_rejected``. Values beyond a joint's limits are
-clamped; the clamped motors are listed in the next ``MotorState.clamped``.
+Commands (``body/command/<sender>``, :class:`~schemas.body.MotorCommand`): position targets [rad] are held
+until the next command (PD drives hold them, no drift); a velocity command [rad/s] moves the target for one
+control period (servoing sends one per tick; silence holds). A command with a NaN or infinite value, or naming
+an unknown motor, is refused whole: one warning and a :class:`~schemas.body.CommandRejected` on
+``body/command_rejected``. Values beyond a joint's limits are clamped; the clamped motors are listed in the
+next ``MotorState.clamped``. Commands of one tick are applied in the order of their senders' names.
 
-Clocks (``clock``):
+State: after every step the body keeps the simulator's snapshot (:meth:`sim.body_sim.BodySim.snapshot`: joint
+positions and velocities, drive targets, objects, demonstrator, RNG, tick), which the host checkpoints; killed
+and restarted, it restores it and the host replays the tick it stopped at, so the run goes on exactly.
 
-* ``lockstep`` (default): before tick 0 the body waits for the first ``supervisor/current`` (at most
-  ``stage_timeout_s``) so that it knows whom to wait for. After publishing tick ``k`` it waits until every
-  participant has acknowledged ``k`` on ``clock/ack/<name>`` (the host does that after the participant's
-  outputs for ``k``, so its commands are in before its ack), then steps to ``k + 1``. A participant
-  silent for ``ack_timeout_s`` is reported in one warning and the clock goes on. Without participants it
-  steps as fast as it can. Same seed and same commands per tick: the same run, whatever the wall clock.
-* ``realtime``: one control period per ``period`` of wall time (the host's periodic tick), acks ignored.
+Clocks (``clock``): *lockstep* (default; the same seed and the same commands per tick give the same run,
+whatever the wall clock) or *realtime* (one control period per period of wall time, acknowledgements ignored).
 
 ``demo_motion`` (for ``baltazar run`` without learners) plays ``motion``: keyframes of motor targets,
 linearly interpolated and looped, as data in the config.
@@ -31,29 +31,28 @@ from __future__ import annotations
 
 import logging
 import math
-import time
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import ClockSettings, TickFrame, port
 from runtime.registry import register
+from runtime.state import ActorState
 from schemas.base import NDArray
 from schemas.body import (
+    COMMAND_KEY,
     COMMAND_REJECTED_KEY,
     EYE_KEYS,
     JOINTS_KEY,
     MOTORS_KEY,
-    TICK_KEY,
     TOUCH_KEY,
     CommandRejected,
     EyeImage,
     JointState,
     MotorCommand,
     MotorState,
-    Tick,
     Touch,
 )
 from schemas.supervisor import CURRENT_KEY, StageInfo
@@ -167,50 +166,48 @@ def _interpolate(motion: tuple[Keyframe, ...], t: float) -> dict[str, float]:
     return out
 
 
+class BodyState(ActorState):
+    sim: dict[str, Any] | None = None
+    """The simulator's snapshot after the last step (None before the first)."""
+    clamped: list[str] = []
+    rejected: int = 0
+
+
+class BodyFrame(TickFrame):
+    commands: tuple[MotorCommand, ...] = port(COMMAND_KEY, many=True)
+
+
 @register
 class Body(Actor):
     name = "body"
     impl = "default"
     version = "1"
     is_clock = True
-    inputs = {
-        "body/command/*": "on_command",
-        "clock/ack/*": "on_ack",
-        CURRENT_KEY: "on_stage",
-    }
+    inputs = {CURRENT_KEY: "on_stage"}
+    Frame = BodyFrame
+    State = BodyState
+    state: BodyState
     outputs = (
         JOINTS_KEY, MOTORS_KEY, EYE_KEYS["left"], EYE_KEYS["right"], TOUCH_KEY, COMMAND_REJECTED_KEY,
-        TICK_KEY, POSES_KEY, GEOMETRY_KEY,
+        POSES_KEY, GEOMETRY_KEY,
     )
     Config = BodyConfig
 
-    def __init__(self, config: BodyConfig | None = None, *,
-                 now: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, config: BodyConfig | None = None) -> None:
         super().__init__(config)
-        cfg: BodyConfig = self.config  # type: ignore[assignment]
-        self.cfg = cfg
-        self.now = now
-        # The host polls on_tick at this period: the control period in real time, quickly in lockstep.
-        self.period_s = cfg.poll_s if cfg.clock == "lockstep" else cfg.control_dt
+        self.cfg: BodyConfig = self.config  # type: ignore[assignment]
         self.sim: BodySim | None = None
-        self.sim_time = 0.0
-        """Read by the host when it stamps headers: tick k is stamped k * control period."""
         self.tick = -1
-        """The last tick published (-1: none yet)."""
-        self.participants: list[str] | None = None
-        """Of the current stage (None until the first StageInfo)."""
-        self.tick_participants: list[str] = []
-        self.acks: dict[str, int] = {}
-        self.clamped: list[str] = []
-        self.rejected = 0
-        self.timeouts = 0
-        self.lagging: set[str] = set()
-        """Participants that missed an ack deadline: not waited for until they acknowledge a current tick."""
-        self._started_at = 0.0
-        self._tick_published_at = 0.0
-        self._wall_at_tick0 = 0.0
-        self._lag_warned = False
+        """The last tick stepped to (-1: none yet)."""
         self._geometry_due = True
+
+    def clock_settings(self) -> ClockSettings:
+        c = self.cfg
+        return ClockSettings(mode=c.clock, period_s=c.control_dt, ack_timeout_s=c.ack_timeout_s,
+                             stage_timeout_s=c.stage_timeout_s, start_timeout_s=c.start_timeout_s, poll_s=c.poll_s)
+
+    def tick_time(self, tick: int) -> float:
+        return tick * self.cfg.control_dt
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -227,7 +224,10 @@ class Body(Actor):
     def on_start(self) -> Outputs:
         if self.sim is None:
             self.sim = self.make_sim()
-        self._started_at = self.now()
+        if self.state.sim is not None:
+            self.sim.restore(self.state.sim)  # restarted: exactly where the checkpoint left it
+            self.tick = self.sim.tick
+            log.info("body: resumed at tick %d", self.tick)
         c = self.cfg
         log.info("body: scene %s seed %d, %dx%d eyes, control period %.4f s, clock %s",
                  c.scene, c.seed, c.width, c.height, c.control_dt, c.clock)
@@ -235,120 +235,67 @@ class Body(Actor):
 
     def on_stop(self) -> Outputs:
         if self.sim is not None:
-            wall = self.now() - self._started_at
-            log.info("body: stopped at tick %d (sim time %.2f s, %.1f s since start), %d ack timeouts, "
-                     "%d commands rejected", self.tick, self.sim.sim_time, wall, self.timeouts, self.rejected)
+            log.info("body: stopped at tick %d (sim time %.2f s), %d commands rejected", self.tick,
+                     self.sim.sim_time, self.state.rejected)
             self.sim.close()
+            self.sim = None
         return None
 
     # ------------------------------------------------------------------ inputs
 
-    def on_command(self, key: str, msg: MotorCommand) -> Outputs:
-        sender = key.rsplit("/", 1)[-1]
+    def _apply(self, msg: MotorCommand) -> str | None:
+        """Apply one command; the reason it was refused, if it was."""
         sim = self.sim
-        if sim is None:
-            return None
+        assert sim is not None
         bad = [n for n, v in zip(msg.names, msg.values, strict=True) if not math.isfinite(v)]
         unknown = [n for n in msg.names if n not in sim.motor_index]
         if bad or unknown:
-            reason = (f"non-finite values for {', '.join(bad)}" if bad else
-                      f"unknown motors {', '.join(unknown)} (motors: {', '.join(sim.motor_names)})")
-            self.rejected += 1
-            log.warning("body rejected a command from %s: %s", sender, reason)
-            source = msg.header.source or sender
-            return [(COMMAND_REJECTED_KEY, CommandRejected(reason=reason, command_source=source))]
-        clamped = sim.apply_command(msg.mode, msg.names, msg.values)
-        for n in clamped:
-            if n not in self.clamped:
-                self.clamped.append(n)
-        return None
-
-    def on_ack(self, key: str, msg: Any) -> Outputs:
-        who = key.rsplit("/", 1)[-1]
-        awaited = who in self._missing()
-        self.acks[who] = max(self.acks.get(who, -1), msg.tick)
-        if who in self.lagging and msg.tick >= self.tick:
-            self.lagging.discard(who)
-            log.info("body: %s caught up at tick %d; waiting for it again", who, msg.tick)
-        if awaited and self.cfg.clock == "lockstep" and not self._missing():
-            return self._step_and_publish()  # the last awaited ack: step now rather than at the next poll
+            return (f"non-finite values for {', '.join(bad)}" if bad else
+                    f"unknown motors {', '.join(unknown)} (motors: {', '.join(sim.motor_names)})")
+        for n in sim.apply_command(msg.mode, msg.names, msg.values):
+            if n not in self.state.clamped:
+                self.state.clamped.append(n)
         return None
 
     def on_stage(self, msg: StageInfo) -> Outputs:
-        """A stage transition or an actor came alive: note the participants, republish the geometry, and
-        repeat the pending tick to participants that have not acknowledged it (one that just started missed
-        it; Tick.participants names only those, so the others do not answer twice)."""
-        new = list(msg.participants)
-        if new != self.participants:
-            log.info("body: stage %s, lockstep participants %s", msg.stage, new or "none")
-        self.participants = new
-        self.lagging &= set(new)
-        out: list = []
+        """A stage transition or an actor came alive: republish the geometry (the host repeats the tick)."""
         if self.tick >= 0 and self.cfg.publish_truth and self.sim is not None:
-            out.append((GEOMETRY_KEY, SceneGeometry(bodies=self.sim.truth_geometry())))
-        missing = self._missing() if self.cfg.clock == "lockstep" and self.tick >= 0 else []
-        if missing:
-            out.append((TICK_KEY, Tick(tick=self.tick, participants=missing)))
-        return out
+            return [(GEOMETRY_KEY, SceneGeometry(bodies=self.sim.truth_geometry()))]
+        return None
 
     # ------------------------------------------------------------------ the clock
 
-    def on_tick(self, sim_time: float) -> Outputs:
-        if self.sim is None:
-            return None
-        if self.cfg.clock == "realtime":
-            if self.tick < 0:
-                self._wall_at_tick0 = self.now()
-                return self._publish_tick()
-            behind = (self.now() - self._wall_at_tick0) - self.sim.sim_time
-            if behind > 1.0 and not self._lag_warned:
-                self._lag_warned = True
-                log.warning("body: %.1f s behind real time at tick %d: a tick takes longer here than the "
-                            "control period (%.4f s); running as fast as it can", behind, self.tick,
-                            self.cfg.control_dt)
-            return self._step_and_publish()
-        if self.tick < 0:
-            if self.participants is None:
-                if self.now() - self._started_at < self.cfg.stage_timeout_s:
-                    return None
-                log.warning("body: no supervisor/current within %.1f s; starting the clock without "
-                            "participants", self.cfg.stage_timeout_s)
-                self.participants = []
-            return self._publish_tick()
-        missing = self._missing()
-        if missing:
-            timeout = self.cfg.start_timeout_s if self.tick == 0 else self.cfg.ack_timeout_s
-            if self.now() - self._tick_published_at < timeout:
-                return None
-            self.timeouts += 1
-            self.lagging |= set(missing)
-            log.warning("body: tick %d not acknowledged within %.1f s by %s; going on without waiting for "
-                        "them until they catch up", self.tick, timeout, ", ".join(missing))
-        return self._step_and_publish()
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        assert isinstance(frame, BodyFrame)
+        sim = self.sim
+        assert sim is not None
+        out: list = []
+        rejected = []
+        for msg in frame.commands:
+            reason = self._apply(msg)
+            if reason is not None:
+                self.state.rejected += 1
+                log.warning("body rejected a command from %s: %s", msg.header.source, reason)
+                rejected.append((msg.header.source, reason))
+        if rejected:
+            out.append((COMMAND_REJECTED_KEY, CommandRejected(reason="; ".join(r for _, r in rejected),
+                                                              command_source=",".join(s for s, _ in rejected))))
+        if tick > 0:
+            if self.cfg.demo_motion:
+                targets = _interpolate(self.cfg.motion, sim.sim_time)
+                names = [n for n in targets if n in sim.motor_index]
+                if names:
+                    sim.apply_command("position", names, [targets[n] for n in names])
+            sim.step_control()
+        self.tick = sim.tick
+        out += self._sense()
+        self.state.sim = sim.snapshot()
+        return out
 
-    def _missing(self) -> list[str]:
-        """Participants of the published tick (still in the stage, not lagging) that have not acknowledged
-        it."""
-        current = set(self.participants or ()) - self.lagging
-        return [p for p in self.tick_participants if p in current and self.acks.get(p, -1) < self.tick]
-
-    def _step_and_publish(self) -> Outputs:
-        assert self.sim is not None
-        if self.cfg.demo_motion:
-            targets = _interpolate(self.cfg.motion, self.sim.sim_time)
-            names = [n for n in targets if n in self.sim.motor_index]
-            if names:
-                self.sim.apply_command("position", names, [targets[n] for n in names])
-        self.sim.step_control()
-        return self._publish_tick()
-
-    def _publish_tick(self) -> Outputs:
+    def _sense(self) -> Outputs:
         sim = self.sim
         assert sim is not None
         k = sim.tick
-        self.tick = k
-        self.sim_time = sim.sim_time
-        self.tick_participants = list(self.participants or [])
         out: list = []
         if self._geometry_due and self.cfg.publish_truth:
             out.append((GEOMETRY_KEY, SceneGeometry(bodies=sim.truth_geometry())))
@@ -359,9 +306,9 @@ class Body(Actor):
         pos, target, effort = sim.read_motors()
         out.append((MOTORS_KEY, MotorState(
             tick=k, names=list(sim.motor_names), position=NDArray.from_numpy(pos),
-            target=NDArray.from_numpy(target), effort=NDArray.from_numpy(effort), clamped=self.clamped,
+            target=NDArray.from_numpy(target), effort=NDArray.from_numpy(effort), clamped=self.state.clamped,
         )))
-        self.clamped = []
+        self.state.clamped = []
         left, right = sim.render_eyes()
         fx, fy, cx, cy = sim.intrinsics
         for eye, img in (("left", left), ("right", right)):
@@ -375,6 +322,4 @@ class Body(Actor):
             pnames, ppos, pquat = sim.truth_poses()
             out.append((POSES_KEY, Poses(tick=k, names=pnames, position=NDArray.from_numpy(ppos),
                                          quaternion=NDArray.from_numpy(pquat))))
-        out.append((TICK_KEY, Tick(tick=k, participants=self.tick_participants)))
-        self._tick_published_at = self.now()
         return out

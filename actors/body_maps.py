@@ -16,6 +16,7 @@ the fit when the sample budget is reached. Not an actor: :class:`~actors.arm_lea
 
 Samples carry the learner's held-out flag; the fits train on the others and report held-out errors.
 Arrays are kept compact (float32, hand vectors float16) so the per-tick checkpoint stays small.
+Its data lives in a :class:`BodyMapsState` inside the learner's state (checkpointed by the host).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from runtime.state import ActorState, Array
 from skills.arm_features import fit_sphere_centre, full_arm_features, triangulate
 from skills.arm_smm import FreeElbowSMM, SequentialSMM
 from skills.hand_map import HandMap
@@ -35,17 +37,46 @@ log = logging.getLogger(__name__)
 HAND_SIZE = (16, 16)
 
 
+class BodyMapsState(ActorState):
+    """What the body maps gathered, and their fits: part of the learner's state."""
+
+    arm: Array
+    """(N, 6 + n_joints + 1) float32: elbow and wrist [m, head frame], joints [rad], held-out flag."""
+    hand: Array
+    """(N, 256) float16: the scale-normalised 16x16 hand images."""
+    hand_q: Array
+    """(N, n_motors + 1) float32: hand motor positions [rad], held-out flag."""
+    results: dict[str, Any] = {}
+    models: dict[str, dict[str, Any]] = {}
+
+    @classmethod
+    def empty(cls, n_joints: int, n_motors: int) -> BodyMapsState:
+        return cls(arm=np.zeros((0, 6 + n_joints + 1), dtype=np.float32),
+                   hand=np.zeros((0, HAND_SIZE[0] * HAND_SIZE[1]), dtype=np.float16),
+                   hand_q=np.zeros((0, n_motors + 1), dtype=np.float32))
+
+
 class BodyMaps:
-    def __init__(self, arm_joints: list[str], hand_motors: list[str], *, baseline: float, eye_offset: float,
-                 max_arm: int = 3000, max_hand: int = 1200, seed: int = 0) -> None:
+    """Gathering and fitting over a :class:`BodyMapsState` (owned by the learner's state)."""
+
+    def __init__(self, arm_joints: list[str], hand_motors: list[str], state: BodyMapsState, *, baseline: float,
+                 eye_offset: float, max_arm: int = 3000, max_hand: int = 1200, seed: int = 0) -> None:
         self.arm_joints, self.hand_motors = list(arm_joints), list(hand_motors)
         self.baseline, self.eye_offset = baseline, eye_offset
         self.max_arm, self.max_hand, self.seed = max_arm, max_hand, seed
-        self.arm = np.zeros((0, 6 + len(arm_joints) + 1), dtype=np.float32)  # elbow, wrist, joints, held out
-        self.hand = np.zeros((0, HAND_SIZE[0] * HAND_SIZE[1]), dtype=np.float16)
-        self.hand_q = np.zeros((0, len(hand_motors) + 1), dtype=np.float32)  # motors, held out
-        self.results: dict[str, Any] = {}
-        self.models: dict[str, dict[str, Any]] = {}
+        self.s = state
+
+    @property
+    def arm(self) -> np.ndarray:
+        return self.s.arm
+
+    @property
+    def hand(self) -> np.ndarray:
+        return self.s.hand
+
+    @property
+    def models(self) -> dict[str, dict[str, Any]]:
+        return self.s.models
 
     # ------------------------------------------------------------------------------------------ gathering
 
@@ -61,7 +92,7 @@ class BodyMaps:
         if not all(np.all(np.isfinite(p)) for p in pts):
             return False
         row = np.concatenate([pts[0], pts[1], [q[j] for j in self.arm_joints], [float(held_out)]])
-        self.arm = np.vstack([self.arm, row.astype(np.float32)[None]])
+        self.s.arm = np.vstack([self.s.arm, row.astype(np.float32)[None]])
         return True
 
     def add_hand(self, rgb: np.ndarray, uv: tuple[float, float], area: float, motors: dict[str, float],
@@ -71,9 +102,9 @@ class BodyMaps:
         v = hand_vector(rgb, uv, area, size=HAND_SIZE)
         if v is None:
             return False
-        self.hand = np.vstack([self.hand, v.astype(np.float16)[None]])
+        self.s.hand = np.vstack([self.s.hand, v.astype(np.float16)[None]])
         row = [motors[m] for m in self.hand_motors] + [float(held_out)]
-        self.hand_q = np.vstack([self.hand_q, np.array(row, dtype=np.float32)[None]])
+        self.s.hand_q = np.vstack([self.s.hand_q, np.array(row, dtype=np.float32)[None]])
         return True
 
     # ------------------------------------------------------------------------------------------ fitting
@@ -87,7 +118,7 @@ class BodyMaps:
             out["table-2.1"] = self._fit_arm()
             if "hand-map" in out:  # the hand map's figures travel with Table 2.1's experiment too
                 out["table-2.1"]["hand_map"] = out["hand-map"]
-        self.results = out
+        self.s.results = out
         return out
 
     def _fit_arm(self) -> dict[str, Any]:
@@ -101,9 +132,9 @@ class BodyMaps:
         mse = smm.mse_per_joint(f[test], q[test])
         q_free = free.predict(f[test, 3:6], q[test, free.free_joint])
         mse_free = np.mean(np.degrees(q_free - q[test]) ** 2, axis=0)
-        self.models["full_arm_smm"] = {"kind": "sequential_mlp", "inputs": ["elbow-shoulder", "wrist-shoulder"],
+        self.s.models["full_arm_smm"] = {"kind": "sequential_mlp", "inputs": ["elbow-shoulder", "wrist-shoulder"],
                                        "params": {"smm": smm.to_dict(), "shoulder_head_m": shoulder.tolist()}}
-        self.models["free_elbow_smm"] = {"kind": "free_elbow_mlp", "inputs": ["wrist-shoulder", self.arm_joints[2]],
+        self.s.models["free_elbow_smm"] = {"kind": "free_elbow_mlp", "inputs": ["wrist-shoulder", self.arm_joints[2]],
                                          "params": {"smm": free.to_dict(), "shoulder_head_m": shoulder.tolist()}}
         return {"samples": int(len(a)), "train": int((~held).sum()), "test": int(test.sum()),
                 "joints": self.arm_joints, "mse_deg2": dict(zip(self.arm_joints, mse.tolist(), strict=True)),
@@ -111,7 +142,7 @@ class BodyMaps:
                 "shoulder_head_m": shoulder.tolist(), "upper_arm_radius_m": float(radius)}
 
     def _fit_hand(self) -> dict[str, Any]:
-        v, q = self.hand.astype(float), self.hand_q.astype(float)
+        v, q = self.s.hand.astype(float), self.s.hand_q.astype(float)
         held = q[:, -1] > 0.5
         q = q[:, :-1]
         hm = HandMap(size=HAND_SIZE, seed=self.seed).fit(v[~held], q[~held])
@@ -119,19 +150,7 @@ class BodyMaps:
         err = hm.predict(v[test]) - q[test]
         rmse = np.sqrt(np.mean(err**2, axis=0))
         base = np.sqrt(np.mean((q[test] - q[~held].mean(axis=0)) ** 2, axis=0))
-        self.models["hand_map"] = {"kind": "hand_map", "inputs": ["hand_image_16x16"], "params": hm.to_dict()}
+        self.s.models["hand_map"] = {"kind": "hand_map", "inputs": ["hand_image_16x16"], "params": hm.to_dict()}
         return {"samples": int(len(v)), "train": int((~held).sum()), "test": int(test.sum()),
                 "motors": self.hand_motors, "rmse_rad": dict(zip(self.hand_motors, rmse.tolist(), strict=True)),
                 "mean_predictor_rmse_rad": dict(zip(self.hand_motors, base.tolist(), strict=True))}
-
-    # ------------------------------------------------------------------------------------------ state
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"arm": self.arm, "hand": self.hand, "hand_q": self.hand_q, "results": self.results,
-                "models": self.models}
-
-    def load_state_dict(self, s: dict[str, Any]) -> None:
-        self.arm = np.asarray(s["arm"], dtype=np.float32).reshape(-1, self.arm.shape[1])
-        self.hand = np.asarray(s["hand"], dtype=np.float16).reshape(-1, self.hand.shape[1])
-        self.hand_q = np.asarray(s["hand_q"], dtype=np.float32).reshape(-1, self.hand_q.shape[1])
-        self.results, self.models = dict(s["results"]), dict(s["models"])

@@ -7,12 +7,12 @@ stage machine uses to advance; ``echo`` serves the transport benchmark.
 from __future__ import annotations
 
 import os
-from typing import Any
 
 from pydantic import Field
 
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.registry import register
+from runtime.state import ActorState
 from schemas.demo import (
     COUNT_KEY,
     IMAGE_ACK_KEY,
@@ -33,6 +33,14 @@ class CounterConfig(ActorConfig):
     sim_dt: float = Field(0.05, gt=0.0, description="simulated seconds per tick")
 
 
+class CounterState(ActorState):
+    value: int = 0
+
+
+class WorkerState(ActorState):
+    handled: int = 0
+
+
 @register
 class Counter(Actor):
     """Source: one :class:`Count` per tick; its count is checkpointed so a restart continues it."""
@@ -40,21 +48,20 @@ class Counter(Actor):
     name = "counter"
     outputs = (COUNT_KEY,)
     Config = CounterConfig
+    State = CounterState
+    state: CounterState
 
     def __init__(self, config: CounterConfig | None = None) -> None:
         super().__init__(config)
-        self.value = 0
         self.period_s = self.config.period_s  # instance attribute read by the host
 
+    @property
+    def value(self) -> int:
+        return self.state.value
+
     def on_tick(self, sim_time: float) -> Outputs:
-        self.value += 1
-        return [(COUNT_KEY, Count(value=self.value))]
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"value": self.value}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.value = int(state["value"])
+        self.state.value += 1
+        return [(COUNT_KEY, Count(value=self.state.value))]
 
 
 class WorkerConfig(ActorConfig):
@@ -70,10 +77,12 @@ class _Worker(Actor):
     inputs = {COUNT_KEY: "on_count"}
     outputs = (PROCESSED_KEY, metric_key("worker", "handled"))
     Config = WorkerConfig
+    State = WorkerState
+    state: WorkerState
 
-    def __init__(self, config: WorkerConfig | None = None) -> None:
-        super().__init__(config)
-        self.handled = 0
+    @property
+    def handled(self) -> int:
+        return self.state.handled
 
     def transform(self, value: int) -> float:
         raise TypeError(f"{type(self).__name__} must define transform")
@@ -85,18 +94,12 @@ class _Worker(Actor):
             self.config.crash_after is not None and self.handled >= self.config.crash_after
         ):
             os._exit(3)  # a hard crash, as a segfault in a learner would be: nothing is flushed
-        self.handled += 1
+        self.state.handled += 1
         return [
             (PROCESSED_KEY, Processed(input_seq=msg.header.seq, input_source=msg.header.source,
                                       value=self.transform(msg.value), impl=self.impl)),
             (metric_key("worker", "handled"), Metric(name="handled", value=self.handled, unit="messages")),
         ]
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"handled": self.handled}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.handled = int(state["handled"])
 
 
 @register

@@ -18,7 +18,9 @@ import numpy as np
 from pydantic import Field
 
 from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import TickFrame, port
 from runtime.registry import register
+from runtime.state import ActorState, Array
 from schemas.base import Message
 from schemas.learning import REPORT_KEY, TRIAL_KEY, ExperimentReport, ReachTrial, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
@@ -33,44 +35,84 @@ class EvaluatorConfig(ActorConfig):
     keep_ticks: int = Field(600, ge=10, description="hand positions kept (a trial spans < 100 ticks)")
 
 
+class EvaluatorState(ActorState):
+    ticks: Array = np.zeros(0, dtype=np.int64)
+    """Ticks of the kept hand positions, ascending."""
+    hand: Array = np.zeros((0, 3))
+    """(N, 3) world position of the hand marker [m] at those ticks."""
+    trials: list[dict[str, Any]] = []
+    waiting: list[ReachTrial] = []
+    """Trials whose ticks' poses have not arrived yet."""
+
+
+class EvaluatorFrame(TickFrame):
+    poses: Poses | None = port(POSES_KEY)
+
+
 @register
 class ReachEvaluator(Actor):
     name = "evaluator"
-    inputs = {POSES_KEY: "on_poses", TRIAL_KEY: "on_trial"}
+    inputs = {TRIAL_KEY: "on_trial"}
+    Frame = EvaluatorFrame
+    State = EvaluatorState
+    state: EvaluatorState
     outputs = (METRIC_KEY, REPORT_KEY)
     Config = EvaluatorConfig
 
     def __init__(self, config: EvaluatorConfig | None = None) -> None:
         super().__init__(config)
         self.config: EvaluatorConfig
-        self.hand_at: dict[int, list[float]] = {}
-        self.trials: list[dict[str, Any]] = []
 
-    def on_poses(self, msg: Poses) -> Outputs:
-        if self.config.link in msg.names:
-            p = msg.position.to_numpy().reshape(-1, 3)[msg.names.index(self.config.link)]
-            self.hand_at[msg.tick] = [float(x) for x in p]
-            if len(self.hand_at) > self.config.keep_ticks:
-                del self.hand_at[min(self.hand_at)]
+    @property
+    def trials(self) -> list[dict[str, Any]]:
+        return self.state.trials
+
+    def _hand_at(self, tick: int) -> list[float] | None:
+        i = np.searchsorted(self.state.ticks, tick)
+        if i < len(self.state.ticks) and self.state.ticks[i] == tick:
+            return [float(x) for x in self.state.hand[i]]
         return None
 
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        assert isinstance(frame, EvaluatorFrame)
+        msg, st = frame.poses, self.state
+        if msg is not None and self.config.link in msg.names:
+            p = msg.position.to_numpy().reshape(-1, 3)[msg.names.index(self.config.link)]
+            keep = self.config.keep_ticks - 1
+            st.ticks = np.append(st.ticks[-keep:], np.int64(tick))
+            st.hand = np.vstack([st.hand[-keep:], p[None].astype(float)])
+        out: list[tuple[str, Message]] = []
+        waiting, st.waiting = st.waiting, []
+        for trial in waiting:
+            out += self.on_trial(trial) or []
+        return self._last_per_key(out)
+
+    @staticmethod
+    def _last_per_key(out: list[tuple[str, Message]]) -> list[tuple[str, Message]]:
+        """One message per key and tick (the newest figures)."""
+        return list({k: (k, m) for k, m in out}.values())
+
     def on_trial(self, msg: ReachTrial) -> Outputs:
-        target, reached = self.hand_at.get(msg.tick_target), self.hand_at.get(msg.tick_reached)
+        target, reached = self._hand_at(msg.tick_target), self._hand_at(msg.tick_reached)
         if target is None or reached is None:
-            log.warning("evaluator: no hand position for trial %d (ticks %d, %d)", msg.trial, msg.tick_target,
-                        msg.tick_reached)
+            if self.state.ticks.size and msg.tick_reached < self.state.ticks[0]:
+                log.warning("evaluator: no hand position for trial %d (ticks %d, %d)", msg.trial, msg.tick_target,
+                            msg.tick_reached)
+                return None
+            self.state.waiting.append(msg)  # its poses are still to come
             return None
         d = float(np.linalg.norm(np.subtract(reached, target)))
-        self.trials.append({"trial": msg.trial, "distance_m": d, "in_view": msg.in_left and msg.in_right,
-                            "in_fovea": msg.in_fovea, "image_error_rad": msg.image_error_rad,
-                            "target_m": target, "reached_m": reached})
-        dist = [t["distance_m"] for t in self.trials]
+        self.state.trials.append({"trial": msg.trial, "distance_m": d, "in_view": msg.in_left and msg.in_right,
+                                  "in_fovea": msg.in_fovea, "image_error_rad": msg.image_error_rad,
+                                  "target_m": target, "reached_m": reached})
+        trials = self.state.trials
+        dist = [t["distance_m"] for t in trials]
         within = float(np.mean([x <= self.config.within_m for x in dist]))
-        report = {"trials": len(self.trials), "distance_m": dist,
-                  "in_view_fraction": float(np.mean([t["in_view"] for t in self.trials])),
-                  "in_fovea_fraction": float(np.mean([t["in_fovea"] for t in self.trials])),
+        report = {"trials": len(trials), "distance_m": dist,
+                  "in_view_fraction": float(np.mean([t["in_view"] for t in trials])),
+                  "in_fovea_fraction": float(np.mean([t["in_fovea"] for t in trials])),
                   "within_m": self.config.within_m, "within_fraction": within,
-                  "image_error_rad": [t["image_error_rad"] for t in self.trials], "per_trial": self.trials}
+                  "image_error_rad": [t["image_error_rad"] for t in trials], "per_trial": trials}
         out: list[tuple[str, Message]] = [
             (metric_key(self.name, "reach_trials"), Metric(name="reach_trials", value=len(dist))),
             (metric_key(self.name, "reach_within_8cm"), Metric(name="reach_within_8cm", value=within)),
@@ -79,13 +121,3 @@ class ReachEvaluator(Actor):
             (report_key("reach"), ExperimentReport(name="reach", data_json=json.dumps(report))),
         ]
         return out
-
-    def state_dict(self) -> dict[str, Any]:
-        ticks = sorted(self.hand_at)
-        return {"ticks": np.array(ticks, dtype=np.int64),
-                "hand": np.array([self.hand_at[t] for t in ticks], dtype=float).reshape(-1, 3),
-                "trials": self.trials}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.hand_at = {int(t): [float(x) for x in p] for t, p in zip(state["ticks"], state["hand"], strict=True)}
-        self.trials = list(state["trials"])

@@ -37,7 +37,10 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.inbox import KeepLatest
+from runtime.lockstep import TickFrame, port
 from runtime.registry import register
+from runtime.state import ActorState
 from schemas.base import Frozen, Message
 from schemas.body import EYE_KEYS, JOINTS_KEY, EyeImage, JointState, MotorCommand, command_key
 from schemas.learning import GAZE_GOAL_KEY, GazeGoal
@@ -61,8 +64,6 @@ log = logging.getLogger(__name__)
 
 HEAD_JOINTS = ("head_pan", "head_tilt", "eye_left_verge", "eye_right_verge")
 COMMAND_KEY = command_key("eyes")
-_MAX_PENDING = 4
-"""Incomplete image pairs kept at most (oldest dropped): a lost image must not grow memory."""
 _MIN_VERGENCE = 1e-6
 """Below this mean vergence [rad] the optical axes are taken as parallel: no fixation point."""
 
@@ -105,30 +106,44 @@ def _valid_rgb(msg: EyeImage) -> np.ndarray | None:
     return rgb
 
 
+class EyesState(ActorState):
+    hold: GazeGoal | None = None
+    """The gaze to hold (the open-loop reach test), None: the reflexes run."""
+    pairs_handled: int = 0
+    pairs_dropped: int = 0
+    target_lost: int = 0
+    """Pairs where the target was missing from an eye."""
+    fixating: int = 0
+
+
+class EyesFrame(TickFrame):
+    left: EyeImage | None = port(EYE_KEYS["left"])
+    right: EyeImage | None = port(EYE_KEYS["right"])
+    joints: JointState | None = port(JOINTS_KEY)
+
+
 @register
 class Eyes(Actor):
     """Blob and stereo features of both eyes, and the saccade / pursuit / vergence reflexes."""
 
     name = "eyes"
-    inputs = {EYE_KEYS["left"]: "on_eye", EYE_KEYS["right"]: "on_eye", JOINTS_KEY: "on_joints",
-              GAZE_GOAL_KEY: "on_goal"}
+    inputs = {GAZE_GOAL_KEY: "on_goal"}
+    Frame = EyesFrame
+    State = EyesState
+    state: EyesState
+    # Out of lockstep, a slow eye keeps only the newest images (in lockstep at most one per eye waits).
+    queue = {EYE_KEYS["left"]: KeepLatest(4), EYE_KEYS["right"]: KeepLatest(4)}
     outputs = (BLOBS_KEY, FEATURES_KEY, GAZE_KEY, FIXATION_KEY, COMMAND_KEY, METRIC_KEY)
     Config = EyesConfig
 
     def __init__(self, config: EyesConfig | None = None) -> None:
         super().__init__(config)
         self.config: EyesConfig
-        self._pending: dict[int, dict[str, EyeImage]] = {}
         self._joints: dict[str, float] | None = None
-        self._hold: GazeGoal | None = None
-        self.pairs_handled = 0
-        self.pairs_dropped = 0
-        self.target_lost = 0  # pairs where the target was missing from an eye
-        self.fixating = 0
 
     # ------------------------------------------------------------------------------------------ inputs
 
-    def on_joints(self, msg: JointState) -> Outputs:
+    def _read_joints(self, msg: JointState) -> dict[str, float] | None:
         q = msg.q.to_numpy()
         if q.ndim != 1 or len(q) != len(msg.names):
             log.warning("eyes: joint state with %d names and q of shape %s ignored", len(msg.names), q.shape)
@@ -138,38 +153,23 @@ class Eyes(Actor):
         if missing or not all(math.isfinite(by_name[j]) for j in HEAD_JOINTS):
             log.warning("eyes: joint state without finite %s ignored", missing or HEAD_JOINTS)
             return None
-        self._joints = {j: by_name[j] for j in HEAD_JOINTS}
-        return None
+        return {j: by_name[j] for j in HEAD_JOINTS}
 
     def on_goal(self, msg: GazeGoal) -> Outputs:
-        self._hold = msg if msg.hold else None
+        self.state.hold = msg if msg.hold else None
         return None
 
-    def on_eye(self, key: str, msg: EyeImage) -> Outputs:
-        if key != EYE_KEYS[msg.eye]:
-            log.warning("eyes: %s image published on %s ignored", msg.eye, key)
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        """Tick k's images and joints: features, gaze and the reflex command; an incomplete pair gives none."""
+        assert isinstance(frame, EyesFrame)
+        self._joints = self._read_joints(frame.joints) if frame.joints is not None else None
+        left, right = frame.left, frame.right
+        if left is None or right is None or left.eye != "left" or right.eye != "right":
+            self.state.pairs_dropped += 1
+            log.warning("eyes: tick %d has no complete image pair (%s); no features for it", tick,
+                        ", ".join(frame.missing) or "an image of the wrong eye")
             return None
-        slot = self._pending.setdefault(msg.tick, {})
-        slot[msg.eye] = msg
-        if len(slot) < 2:
-            while len(self._pending) > _MAX_PENDING:
-                self._drop(min(self._pending))
-            return None
-        del self._pending[msg.tick]
-        for old in [t for t in self._pending if t < msg.tick]:
-            self._drop(old)
-        return self.process(slot["left"], slot["right"])
-
-    def on_clock(self, tick: int) -> Outputs:
-        """Lockstep: every pair of this tick has been handled; an incomplete one will not complete."""
-        for old in [t for t in self._pending if t <= tick]:
-            self._drop(old)
-        return None
-
-    def _drop(self, tick: int) -> None:
-        eyes = sorted(self._pending.pop(tick, {}))
-        self.pairs_dropped += 1
-        log.warning("eyes: tick %d has only the %s image; no features for it", tick, "/".join(eyes) or "no")
+        return self.process(left, right)
 
     # ------------------------------------------------------------------------------------------ the work
 
@@ -179,9 +179,9 @@ class Eyes(Actor):
         rgb_l, rgb_r = _valid_rgb(left), _valid_rgb(right)
         if rgb_l is None or rgb_r is None:
             log.warning("eyes: tick %d has an image that is not H x W x 3 uint8; no features", tick)
-            self.pairs_dropped += 1
+            self.state.pairs_dropped += 1
             return []
-        self.pairs_handled += 1
+        self.state.pairs_handled += 1
         blobs_l = find_blobs(rgb_l, DEFAULT_RANGES, min_area=self.config.min_area)
         blobs_r = find_blobs(rgb_r, DEFAULT_RANGES, min_area=self.config.min_area)
         names = list(dict.fromkeys([*blobs_l, *blobs_r]))
@@ -203,8 +203,8 @@ class Eyes(Actor):
             return out
         mode: GazeMode = "searching"
         command = None
-        if self._hold is not None:
-            h = self._hold
+        if self.state.hold is not None:
+            h = self.state.hold
             mode = "holding"
             command = MotorCommand(mode="position", names=list(HEAD_JOINTS),
                                    values=[h.pan, h.tilt, h.vergence, h.vergence])
@@ -217,14 +217,14 @@ class Eyes(Actor):
         out.append((FIXATION_KEY, self._fixation(tick)))
         if command is not None:
             out.append((COMMAND_KEY, command))
-        self.target_lost += y is None
-        self.fixating += mode == "fixating"
-        if self.pairs_handled % self.config.metric_every == 0:
-            n = self.pairs_handled
+        self.state.target_lost += y is None
+        self.state.fixating += mode == "fixating"
+        if self.state.pairs_handled % self.config.metric_every == 0:
+            n = self.state.pairs_handled
             out += [(metric_key(self.name, "target_lost_fraction"),
-                     Metric(name="target_lost_fraction", value=self.target_lost / n)),
+                     Metric(name="target_lost_fraction", value=self.state.target_lost / n)),
                     (metric_key(self.name, "fixating_fraction"),
-                     Metric(name="fixating_fraction", value=self.fixating / n))]
+                     Metric(name="fixating_fraction", value=self.state.fixating / n))]
         return out
 
     def _target_gaze(self, left: EyeImage, right: EyeImage, y: tuple[float, float, float]) -> tuple[float, ...]:

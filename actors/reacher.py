@@ -25,7 +25,7 @@ Metrics (``metrics/reacher/*``): ``reach_in_view`` (hand seen by both eyes), ``r
 ``reach_image_error_median`` [rad], ``reach_trials``, ``optimise_cost_reduction``,
 ``optimise_image_error`` [rad] (medians over the optimisation trials), and ``done`` (1) at the end.
 Reports: ``fig-2.8``.
-Lockstep: the state machine advances on ticks and uses only messages of earlier ticks.
+Lockstep: the protocol (:class:`Step`) advances on ticks, each with its tick frame.
 """
 
 from __future__ import annotations
@@ -33,13 +33,16 @@ from __future__ import annotations
 import json
 import logging
 import math
+from enum import StrEnum
 from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
 
 from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import TickFrame, port
 from runtime.registry import register
+from runtime.state import ActorState, RngScope, new_rng_state
 from schemas.base import Message
 from schemas.body import JOINTS_KEY, JointState, MotorCommand, command_key
 from schemas.learning import (
@@ -82,13 +85,48 @@ class ReacherConfig(ActorConfig):
     seed: int = 1
 
 
+class Step(StrEnum):
+    """Where the trial protocol is (the ``_after_<step>`` method runs when the wait is over)."""
+
+    WAIT = "wait"
+    OPT_TARGET = "opt_target"
+    OPT_START = "opt_start"
+    OPT_FINAL = "opt_final"
+    TARGET = "target"
+    REACH = "reach"
+    DONE = "done"
+
+
+class ReacherState(ActorState):
+    rng: dict[str, Any]
+    ready: bool = False
+    step: Step = Step.WAIT
+    wait: int = 0
+    pending: dict[str, Any] | None = None
+    """The recorded target waiting to be reached."""
+    next_pending: dict[str, Any] | None = None
+    trials: list[dict[str, Any]] = []
+    optimised: list[dict[str, Any]] = []
+    current: dict[str, Any] = {}
+    models: dict[str, ModelMessage] = {}
+
+
+class ReacherFrame(TickFrame):
+    joints: JointState | None = port(JOINTS_KEY)
+    features: StereoFeatures | None = port(FEATURES_KEY)
+    blobs: BlobFeatures | None = port(BLOBS_KEY)
+    progress: LearnerProgress | None = port(PROGRESS_KEY, lag=1)
+
+
 @register
 class Reacher(Actor):
     """Open-loop reaches with the arm-head map, and redundancy optimisation with the minimum-order SMM."""
 
     name = "reacher"
-    inputs = {JOINTS_KEY: "on_joints", FEATURES_KEY: "on_features", BLOBS_KEY: "on_blobs",
-              PROGRESS_KEY: "on_progress", MODEL_KEY: "on_model"}
+    inputs = {MODEL_KEY: "on_model"}
+    Frame = ReacherFrame
+    State = ReacherState
+    state: ReacherState
     outputs = (COMMAND_KEY, GAZE_GOAL_KEY, TRIAL_KEY, METRIC_KEY, REPORT_KEY)
     Config = ReacherConfig
     checkpoint_on = "clock"  # its state holds the maps: once per tick, not per message
@@ -98,49 +136,40 @@ class Reacher(Actor):
         self.config: ReacherConfig
         c = self.config
         self.lower, self.upper = np.array(c.box_lower), np.array(c.box_upper)
-        self.rng = np.random.default_rng(c.seed)
-        self.models: dict[str, ModelMessage] = {}
+        self.state = ReacherState(rng=new_rng_state(c.seed))
         self._states: dict[str, lwr.LwrState] = {}
-        self.q_at: dict[int, dict[str, float]] = {}
-        self.f_at: dict[int, StereoFeatures] = {}
-        self.b_at: dict[int, BlobFeatures] = {}
-        self.ready = False
-        self.step = "wait"
-        self.wait = 0
-        self.pending: dict[str, Any] | None = None  # the recorded target waiting to be reached
-        self.next_pending: dict[str, Any] | None = None
-        self.trials: list[dict[str, Any]] = []
-        self.optimised: list[dict[str, Any]] = []
-        self.current: dict[str, Any] = {}
+        self._frame: ReacherFrame | None = None
+
+    @property
+    def trials(self) -> list[dict[str, Any]]:
+        return self.state.trials
+
+    @property
+    def optimised(self) -> list[dict[str, Any]]:
+        return self.state.optimised
 
     # ------------------------------------------------------------------------------------------ inputs
 
-    def on_joints(self, msg: JointState) -> Outputs:
-        self.q_at[msg.tick] = dict(zip(msg.names, msg.q.to_numpy().tolist(), strict=False))
-        return None
-
-    def on_features(self, msg: StereoFeatures) -> Outputs:
-        self.f_at[msg.tick] = msg
-        return None
-
-    def on_blobs(self, msg: BlobFeatures) -> Outputs:
-        self.b_at[msg.tick] = msg
-        return None
-
-    def on_progress(self, msg: LearnerProgress) -> Outputs:
-        self.ready = self.ready or msg.phase == "ready"
-        return None
-
     def on_model(self, msg: ModelMessage) -> Outputs:
-        old = self.models.get(msg.map)
+        old = self.state.models.get(msg.map)
         if msg.kind == "lwr" and (old is None or msg.version >= old.version):
-            self.models[msg.map] = msg
+            self.state.models[msg.map] = msg
             self._states.pop(msg.map, None)
         return None
 
+    def _q(self) -> dict[str, float]:
+        j = self._frame.joints if self._frame is not None else None
+        return {} if j is None else dict(zip(j.names, j.q.to_numpy().tolist(), strict=False))
+
+    def _f(self) -> StereoFeatures | None:
+        return self._frame.features if self._frame is not None else None
+
+    def _b(self) -> BlobFeatures | None:
+        return self._frame.blobs if self._frame is not None else None
+
     def _lwr(self, name: str) -> lwr.LwrState:
         if name not in self._states:
-            self._states[name] = lwr.from_dict(json.loads(self.models[name].params_json))
+            self._states[name] = lwr.from_dict(json.loads(self.state.models[name].params_json))
         return self._states[name]
 
     # ------------------------------------------------------------------------------------------ helpers
@@ -148,7 +177,8 @@ class Reacher(Actor):
     def _draw(self) -> np.ndarray:
         m = self.config.target_margin
         lo, hi = self.lower + m, self.upper - m
-        return lo + self.rng.random(len(lo)) * (hi - lo)
+        with RngScope(self.state) as rng:
+            return lo + rng.random(len(lo)) * (hi - lo)
 
     def _move(self, q: np.ndarray, clip: bool = True) -> tuple[str, Message]:
         # Reaches are not clipped to the box: where no in-box solution exists the map's extrapolation is
@@ -168,85 +198,89 @@ class Reacher(Actor):
 
     # ------------------------------------------------------------------------------------------ the trials
 
-    def on_clock(self, tick: int) -> Outputs:
-        prev = tick - 1
-        for d in (self.q_at, self.f_at, self.b_at):
-            for t in [t for t in d if t < prev - 1]:
-                del d[t]
-        if self.step == "done":
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        """Tick k: the joints and what the eyes saw in tick k (and the learner's progress of k - 1)."""
+        assert isinstance(frame, ReacherFrame)
+        st = self.state
+        self._frame = frame
+        if frame.progress is not None and frame.progress.phase == "ready":
+            st.ready = True
+        if st.step == Step.DONE:
             return None
-        if self.step == "wait":
-            if not (self.ready and {"arm_head", "min_order_smm"} <= set(self.models)):
+        if st.step == Step.WAIT:
+            if not (st.ready and {"arm_head", "min_order_smm"} <= set(st.models)):
                 return None
             # Optimisation trials first: the reaches end the stage-1 protocol (their metrics open the gate).
-            self.step = "opt_target" if self.config.optimise_trials else "target"
-            if self.step == "target" and not self.config.trials:
-                self.step = "done"
+            st.step = Step.OPT_TARGET if self.config.optimise_trials else Step.TARGET
+            if st.step == Step.TARGET and not self.config.trials:
+                st.step = Step.DONE
                 return None
             return self._start_target(tick)
-        self.wait -= 1
-        if self.wait > 0:
+        st.wait -= 1
+        if st.wait > 0:
             return None
-        return getattr(self, f"_after_{self.step}")(tick, prev)
+        return getattr(self, f"_after_{st.step.value}")(tick, tick)
 
     def _start_target(self, tick: int) -> Outputs:
         q = self._draw()
-        self.current = {"q_target": q.tolist()}
-        self.wait = self.config.settle_ticks
+        self.state.current = {"q_target": q.tolist()}
+        self.state.wait = self.config.settle_ticks
         return [self._move(q)]
 
     def _after_target(self, tick: int, prev: int) -> Outputs:
-        f = self.f_at.get(prev)
+        f = self._f()
         recorded = None
         if f is not None and not f.lost and f.target_gaze is not None:
-            recorded = {"gaze": list(f.target_gaze), "tick": prev, "q": self.current["q_target"]}
+            recorded = {"gaze": list(f.target_gaze), "tick": prev, "q": self.state.current["q_target"]}
         else:
             log.info("reacher: the hand is not in view at the target posture; target skipped")
         out: list[tuple[str, Message]] = []
-        if self.pending is not None:
+        if self.state.pending is not None:
             out += self._start_reach(prev)
-            self.step = "reach"
-            self.next_pending = recorded
+            self.state.step = Step.REACH
+            self.state.next_pending = recorded
             return out
-        self.pending = recorded
+        self.state.pending = recorded
         return self._start_target(tick)
 
     def _start_reach(self, prev: int) -> list[tuple[str, Message]]:
-        assert self.pending is not None
-        q_now = self.q_at.get(prev, {})
+        assert self.state.pending is not None
+        q_now = self._q()
         names = self.config.joints
-        m = self.models["arm_head"]
+        m = self.state.models["arm_head"]
         free = [j for j in m.inputs if j in names]
         r = np.array([q_now.get(j, 0.5 * (self.lower[names.index(j)] + self.upper[names.index(j)])) for j in free])
-        x = np.concatenate([np.asarray(self.pending["gaze"], dtype=float), r])
+        x = np.concatenate([np.asarray(self.state.pending["gaze"], dtype=float), r])
         y = lwr.predict(self._lwr("arm_head"), x)
         by_name = {**dict(zip(m.outputs, y.tolist(), strict=True)), **dict(zip(free, r.tolist(), strict=True))}
         q = np.array([by_name[j] for j in names])
-        self.current["predicted"] = q.tolist()
-        self.wait = self.config.settle_ticks
-        g = self.pending["gaze"]
+        self.state.current["predicted"] = q.tolist()
+        self.state.wait = self.config.settle_ticks
+        g = self.state.pending["gaze"]
         return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=g[0], tilt=g[1], vergence=g[2])), self._move(q, clip=False)]
 
     def _after_reach(self, tick: int, prev: int) -> Outputs:
-        assert self.pending is not None
-        in_l, in_r = self._seen(self.b_at.get(prev))
-        f = self.f_at.get(prev)
-        g = self.pending["gaze"]
+        assert self.state.pending is not None
+        in_l, in_r = self._seen(self._b())
+        f = self._f()
+        g = self.state.pending["gaze"]
         err = None
         if f is not None and f.target_gaze is not None:
             err = math.hypot(f.target_gaze[0] - g[0], f.target_gaze[1] - g[1])
-        trial = ReachTrial(trial=len(self.trials), tick_target=self.pending["tick"], tick_reached=prev,
+        trial = ReachTrial(trial=len(self.trials), tick_target=self.state.pending["tick"], tick_reached=prev,
                            target_gaze=tuple(g), joints=list(self.config.joints),
-                           predicted=self.current["predicted"], in_left=in_l, in_right=in_r,
+                           predicted=self.state.current["predicted"], in_left=in_l, in_right=in_r,
                            in_fovea=err is not None and err <= self.config.fovea_rad, image_error_rad=err)
-        self.trials.append(trial.model_dump(exclude={"header"}))
+        self.state.trials.append(trial.model_dump(exclude={"header"}))
         out: list[tuple[str, Message]] = [(TRIAL_KEY, trial), (GAZE_GOAL_KEY, GazeGoal(hold=False))]
-        self.pending = self.next_pending
+        self.state.pending = self.state.next_pending
+        if len(self.trials) < self.config.trials:
+            out += self._reach_metrics()  # running: the gate opens as soon as every condition holds
         if len(self.trials) >= self.config.trials:
-            self.pending = None
-            self.step = "done"
+            self.state.pending = None
+            self.state.step = Step.DONE
             return out + self._reach_metrics() + [self._metric("done", 1.0)]
-        self.step = "target"
+        self.state.step = Step.TARGET
         return out + self._start_target(tick)
 
     def _reach_metrics(self) -> list[tuple[str, Message]]:
@@ -260,57 +294,58 @@ class Reacher(Actor):
     # -------------------------------------------------------------------------- redundancy optimisation
 
     def _after_opt_target(self, tick: int, prev: int) -> Outputs:
-        f = self.f_at.get(prev)
+        f = self._f()
         if f is None or f.lost or f.target_gaze is None:
             return self._start_target(tick)  # not in view: draw another target
-        self.current["I_star"] = list(f.target_gaze[:2])
+        self.state.current["I_star"] = list(f.target_gaze[:2])
         # Start far from comfort (the farthest of a few draws from the box centre), as in figure 2.8: an
         # already comfortable posture has little cost to lose.
         mu = 0.5 * (self.lower + self.upper)
         start = max((self._draw() for _ in range(8)), key=lambda q: float(np.sum((q - mu) ** 2)))
-        self.current["q_start"] = start.tolist()
-        self.step = "opt_start"
-        self.wait = self.config.settle_ticks
+        self.state.current["q_start"] = start.tolist()
+        self.state.step = Step.OPT_START
+        self.state.wait = self.config.settle_ticks
         return [self._move(start)]
 
     def _after_opt_start(self, tick: int, prev: int) -> Outputs:
-        m = self.models["min_order_smm"]
+        m = self.state.models["min_order_smm"]
         names = self.config.joints
         n_idx = tuple(names.index(j) for j in m.outputs)
         r_names = [j for j in m.inputs if j in names]
         r_idx = tuple(names.index(j) for j in r_names)
-        q_now = self.q_at.get(prev, {})
-        r0 = np.array([q_now.get(j, self.current["q_start"][names.index(j)]) for j in r_names])
+        q_now = self._q()
+        r0 = np.array([q_now.get(j, self.state.current["q_start"][names.index(j)]) for j in r_names])
         g, dg_dr = lwr_map(self._lwr("min_order_smm"), 2)
         cost: Cost = ComfortCost(mu=0.5 * (self.lower + self.upper)) if self.config.criterion == "comfort" \
             else MinNormCost()
-        res = optimise_redundant(g, dg_dr, np.asarray(self.current["I_star"]), r0, cost,
+        res = optimise_redundant(g, dg_dr, np.asarray(self.state.current["I_star"]), r0, cost,
                                  step=self.config.step, iters=self.config.iters,
                                  r_bounds=(self.lower[list(r_idx)], self.upper[list(r_idx)]),
                                  partition=Partition(n_idx, r_idx), tol=1e-4)
         theta = res.theta[-1]
-        self.current.update(cost=res.costs.tolist(), thetas=res.theta.tolist(),
+        self.state.current.update(cost=res.costs.tolist(), thetas=res.theta.tolist(),
                             q_measured_start=[q_now.get(j, 0.0) for j in names], final=theta.tolist())
-        self.step = "opt_final"
-        self.wait = self.config.settle_ticks
+        self.state.step = Step.OPT_FINAL
+        self.state.wait = self.config.settle_ticks
         return [self._move(theta)]
 
     def _after_opt_final(self, tick: int, prev: int) -> Outputs:
-        f = self.f_at.get(prev)
-        I_star = self.current["I_star"]
+        f = self._f()
+        I_star = self.state.current["I_star"]
         err = None if f is None or f.target_gaze is None else \
             math.hypot(f.target_gaze[0] - I_star[0], f.target_gaze[1] - I_star[1])
-        cost = self.current["cost"]
-        q_end = self.q_at.get(prev, {})
-        start = self.current["q_measured_start"]
+        cost = self.state.current["cost"]
+        q_end = self._q()
+        start = self.state.current["q_measured_start"]
         travel = {j: abs(q_end.get(j, 0.0) - start[i]) for i, j in enumerate(self.config.joints)}
-        self.optimised.append({"cost": cost, "joints_rad": self.current["thetas"], "final_image_error_rad": err,
-                               "cost_reduction": 1.0 - cost[-1] / cost[0] if cost[0] > 0 else 0.0,
-                               "joint_travel_rad": travel})
+        self.state.optimised.append({"cost": cost, "joints_rad": self.state.current["thetas"],
+                                     "final_image_error_rad": err,
+                                     "cost_reduction": 1.0 - cost[-1] / cost[0] if cost[0] > 0 else 0.0,
+                                     "joint_travel_rad": travel})
         if len(self.optimised) < self.config.optimise_trials:
-            self.step = "opt_target"
+            self.state.step = Step.OPT_TARGET
             return self._start_target(tick)
-        self.step = "target" if self.config.trials else "done"
+        self.state.step = Step.TARGET if self.config.trials else Step.DONE
         errs = [o["final_image_error_rad"] for o in self.optimised]
         ok = [e for e in errs if e is not None]
         # The figure shows the trial with the median cost reduction, so its curve and the reported medians agree.
@@ -324,27 +359,4 @@ class Reacher(Actor):
         out = [self._metric("optimise_cost_reduction", report["cost_reduction"]),
                self._metric("optimise_image_error", report["final_image_error_rad"] if ok else math.pi, "rad"),
                (report_key("fig-2.8"), ExperimentReport(name="fig-2.8", data_json=json.dumps(report)))]
-        return out + (self._start_target(tick) if self.step == "target" else [self._metric("done", 1.0)])
-
-    # ------------------------------------------------------------------------------------------ state
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"rng": self.rng.bit_generator.state, "ready": self.ready, "step": self.step, "wait": self.wait,
-                "pending": self.pending, "next_pending": self.next_pending,
-                "trials": self.trials, "optimised": self.optimised, "current": self.current,
-                "models": {k: m.model_dump_json() for k, m in self.models.items()},
-                "inputs": {"q": {str(t): q for t, q in self.q_at.items()},
-                            "f": {str(t): f.model_dump_json() for t, f in self.f_at.items()},
-                            "b": {str(t): b.model_dump_json() for t, b in self.b_at.items()}}}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.rng.bit_generator.state = state["rng"]
-        self.ready, self.step, self.wait = bool(state["ready"]), state["step"], int(state["wait"])
-        self.pending, self.next_pending = state["pending"], state["next_pending"]
-        self.trials, self.optimised, self.current = state["trials"], state["optimised"], state["current"]
-        self.models = {k: ModelMessage.model_validate_json(v) for k, v in state["models"].items()}
-        self._states = {}
-        p = state.get("inputs", {})
-        self.q_at = {int(t): dict(q) for t, q in p.get("q", {}).items()}
-        self.f_at = {int(t): StereoFeatures.model_validate_json(f) for t, f in p.get("f", {}).items()}
-        self.b_at = {int(t): BlobFeatures.model_validate_json(b) for t, b in p.get("b", {}).items()}
+        return out + (self._start_target(tick) if self.state.step == Step.TARGET else [self._metric("done", 1.0)])

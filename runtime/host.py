@@ -1,14 +1,28 @@
 """The actor host: runs one actor over an injected transport.
 
-It validates every payload against the key registry, dispatches to the actor's handlers one message
-at a time (handlers never run concurrently), stamps and publishes outputs, counts, answers status
-and control queries, checkpoints, and implements the swap hand-over:
+It validates every payload against the key registry, dispatches to the actor's handlers one message at a
+time (handlers never run concurrently), stamps and publishes outputs, counts, answers status and control
+queries, checkpoints the actor's :class:`~runtime.state.ActorState`, and implements lockstep and the swap
+hand-over.
 
-* a host started in *standby* subscribes at once but only buffers its inputs;
-* ``handover`` on the old host stops it at a message boundary and returns the cut: the last sequence
-  number it handled per (input key, publisher), its output sequence numbers and its state;
-* ``activate`` on the new host loads that state, drops buffered inputs at or before the cut and
-  handles the rest, so across the swap no input is lost or handled twice.
+**Lockstep** (:mod:`runtime.lockstep`). Per-tick inputs go into the actor's tick frame; when the clock's
+``Tick(k)`` has arrived and frame k is complete (or ``frame_timeout_s`` passed), the host calls
+``on_clock(k, frame)``, stamps its outputs with ``header.tick = k``, checkpoints, and acknowledges the tick
+if the actor is a participant. The outputs of the last two ticks are kept (and checkpointed): on a replayed
+tick (the clock restarted, or a participant came alive) the host publishes them again and re-acknowledges,
+so the newcomer gets its frame and a restarted clock its commands. A tick-stamped message is a duplicate,
+and dropped, when a message of the same or a later tick from the same source on the same key was already
+received. A restarted actor resumes from the checkpoint of the last tick it answered and re-runs the
+interrupted one: same inputs, same state, same outputs.
+
+For the clock actor (the body) the host runs the :class:`~runtime.lockstep.Barrier`: publish tick k, wait for
+the participants' acknowledgements (their commands come before them), call ``on_clock(k + 1, frame of k)``.
+
+**Swap.** A host started in *standby* subscribes at once but only buffers its inputs; ``handover`` on the old
+host stops it at a message boundary and returns the cut (last sequence number handled per input key and
+publisher, its output sequence numbers, last tick and state); ``activate`` on the new host loads that state,
+drops buffered inputs at or before the cut and handles the rest: across the swap no input is lost or handled
+twice.
 """
 
 from __future__ import annotations
@@ -16,36 +30,46 @@ from __future__ import annotations
 import inspect
 import logging
 import os
-import queue
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from runtime import checkpoint
 from runtime.actor import Actor, Outputs
+from runtime.inbox import Inbox
+from runtime.lockstep import Barrier, ClockMode, FrameAssembler, TickFrame
 from runtime.transport import Payload, Reply, Transport
-from schemas.base import Header, Message
-from schemas.body import TICK_KEY, Tick, TickAck, ack_key
+from schemas.base import Header, Message, NDArray
 from schemas.registry import KEYS, KeyRegistry, key_matches
 from schemas.runtime import (
+    ACK_KEY,
     FAILED_KEY,
     REJECTED_KEY,
+    TICK_KEY,
     Ack,
     ActorStatus,
     Counters,
     HandlerFailed,
     Handover,
     Rejected,
+    Tick,
+    TickAck,
+    ack_key,
     alive_key,
     control_key,
 )
+from schemas.supervisor import CURRENT_KEY, StageInfo
 from schemas.wire import WireError, decode, encode
 
 log = logging.getLogger("baltazar.host")
 
 _STOP = object()
+_KEEP_TICKS = 2
+"""Ticks whose outputs are kept for replays: a lag-1 port needs the tick before the replayed one."""
 
 
 class ActorHost:
@@ -66,18 +90,33 @@ class ActorHost:
         self.checkpoint_path, self.checkpoint_every = checkpoint_path, max(1, checkpoint_every)
         self.state = "starting"
         self._standby = standby
-        self._buffer: list[tuple[str, Payload]] = []
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._buffer: list[tuple[str, bytes]] = []
+        self.inbox = Inbox(actor.queue)
         self._handles: list[Any] = []
         self._loop_thread: int | None = None
         self._started_at = clock()
         self._since_checkpoint = 0
-        self._last_tick_answered = -1
         self.counters = {"messages_in": 0, "messages_out": 0, "rejected": 0, "handler_errors": 0}
+        self.duplicates = 0
         self.last_in: dict[str, dict[str, int]] = {}
         self.out_seq: dict[str, int] = {}
+        self.seen_tick: dict[str, dict[str, int]] = {}
+        """Per input key and source, the newest tick received (tick-stamped messages only)."""
         self.sim_time = 0.0
         self.stopped = threading.Event()
+        self.frames = FrameAssembler(actor.Frame) if actor.Frame is not None else None
+        self.last_tick = -1
+        """Non-clock: the last tick answered (on_clock ran). Clock: the last tick published."""
+        self._ticks: dict[int, tuple[Tick, float]] = {}
+        self._out_tick: int | None = None
+        self._cache: dict[int, list[tuple[str, bytes]]] = {}
+        self._emitted_keys: set[str] = set()
+        self.barrier: Barrier | None = None
+        self._replay_due = False
+        self._next_realtime = 0.0
+        if actor.is_clock:
+            self.settings = actor.clock_settings()
+            self.barrier = Barrier(self.settings)
         self._validate_declarations()
 
     # ---------------------------------------------------------------- lifecycle
@@ -86,13 +125,18 @@ class ActorHost:
     def name(self) -> str:
         return self.actor.name
 
+    def _subscriptions(self) -> list[str]:
+        keys = list(self.actor.inputs)
+        if self.frames is not None:
+            keys += [k for k in self.frames.keys() if k not in keys]
+        extra = (ACK_KEY, CURRENT_KEY) if self.actor.is_clock else (TICK_KEY,)
+        # A pattern already covering the key (the recorder's ``**``) must not bring it twice.
+        return keys + [k for k in extra if not any(key_matches(p, k) for p in keys)]
+
     def start(self) -> None:
         """Subscribe, declare liveliness and control queryables; activate unless in standby."""
-        for key in self.actor.inputs:
+        for key in self._subscriptions():
             self._handles.append(self.transport.subscribe(key, self._on_sample))
-        if not self.actor.is_clock:
-            # Lockstep: every host hears the clock; those named participants answer each tick.
-            self._handles.append(self.transport.subscribe(TICK_KEY, self._on_clock_sample))
         for op in ("status", "handover", "activate", "stop"):
             self._handles.append(self.transport.serve(control_key(self.name, self.instance, op), self._on_control))
         if not self._standby:
@@ -104,19 +148,20 @@ class ActorHost:
 
     def _go_active(self) -> None:
         self.state = "active"
-        self._emit(self.actor.on_start())
+        self._emit(self._guard(self.actor.on_start))
+        if self.actor.is_clock and self.last_tick >= 0:
+            self._replay_due = True  # restored: repeat the last tick once the stage (participants) is known
 
     def run(self, stop: threading.Event | None = None) -> None:
-        """The dispatch loop: handle queued messages (and ticks) until stopped."""
+        """The dispatch loop: handle queued messages, ticks and clock steps until stopped."""
         self._loop_thread = threading.get_ident()
         period = self.actor.period_s
         next_tick = self.clock() + period if period else None
         while not self.stopped.is_set() and not (stop and stop.is_set()):
-            timeout = 0.1 if next_tick is None else max(0.0, min(0.1, next_tick - self.clock()))
-            try:
-                item = self._queue.get(timeout=timeout)
-            except queue.Empty:
-                item = None
+            timeout = self._wait_s()
+            if next_tick is not None:
+                timeout = max(0.0, min(timeout, next_tick - self.clock()))
+            item = self.inbox.get(timeout=timeout)
             if item is _STOP:
                 break
             if item is not None:
@@ -124,20 +169,31 @@ class ActorHost:
             if next_tick is not None and self.state == "active" and self.clock() >= next_tick:
                 next_tick += period
                 self._tick()
+            self._advance()
         self.stop()
+
+    def _wait_s(self) -> float:
+        if self.barrier is not None and self.state == "active":
+            if self.settings.mode == ClockMode.REALTIME:
+                return max(0.0, min(0.1, self._next_realtime - self.clock()))
+            return self.settings.poll_s
+        return 0.1 if not self._ticks else 0.02
 
     def drain(self) -> int:
         """Handle everything queued, in the caller's thread (for tests and lockstep drivers)."""
         n = 0
         while True:
-            try:
-                item = self._queue.get_nowait()
-            except queue.Empty:
-                return n
+            item = self.inbox.get(timeout=0.0)
+            if item is None:
+                self._advance()
+                if len(self.inbox) == 0:
+                    return n
+                continue
             if item is _STOP:
                 self.stop()
                 return n
             self._process(item)
+            self._advance()
             n += 1
 
     def stop(self, *, run_on_stop: bool = True) -> None:
@@ -146,7 +202,7 @@ class ActorHost:
         if self.state == "active":
             self.state = "stopping"
             if run_on_stop:
-                self._emit(self.actor.on_stop())
+                self._emit(self._guard(self.actor.on_stop))
             self._save_checkpoint()
         self.state = "stopping"
         for h in reversed(self._handles):
@@ -155,28 +211,22 @@ class ActorHost:
             except Exception as e:  # noqa: BLE001 - closing must go on whatever a handle says
                 log.debug("undeclare failed: %s", e)
         self._handles.clear()
+        self.inbox.close()
         self.stopped.set()
 
     def request_stop(self) -> None:
         """Thread-safe: ask the dispatch loop to stop after the current message."""
-        self._queue.put(_STOP)
+        self.inbox.put_control(_STOP)
 
     # ---------------------------------------------------------------- receiving
 
     def _on_sample(self, key: str, payload: Payload) -> None:
         # Transport thread: keep it cheap; validation happens in the dispatch loop.
-        self._queue.put((key, bytes(payload) if isinstance(payload, memoryview) else payload))
+        self.inbox.put_sample(key, (key, bytes(payload) if isinstance(payload, memoryview) else payload))
 
-    def _on_clock_sample(self, key: str, payload: Payload) -> None:
-        self._queue.put(("__clock__", bytes(payload)))
-
-    def _process(self, item: tuple) -> None:
-        if item[0] == "__control__":
-            item[1]()
-            return
-        if item[0] == "__clock__":
-            if self.state == "active":
-                self._on_clock(item[1])
+    def _process(self, item: Any) -> None:
+        if callable(item):
+            item()
             return
         key, payload = item
         if self.state == "standby":
@@ -189,70 +239,220 @@ class ActorHost:
         except WireError as e:
             self._reject(key, e.reason, e.source)
             return
-        self._handle(key, msg)
+        self._dispatch(key, msg)
 
-    def _handle(self, key: str, msg: Message) -> None:
+    def _dispatch(self, key: str, msg: Message) -> None:
+        h = msg.header
+        if h.tick is not None and not isinstance(msg, Tick):
+            seen = self.seen_tick.setdefault(key, {})
+            if h.tick <= seen.get(h.source, -1):
+                self.duplicates += 1  # a replayed tick's output we already have
+                return
+            seen[h.source] = h.tick
+        self.last_in.setdefault(key, {})[h.source] = h.seq
+        self.sim_time = max(self.sim_time, h.sim_time)
+        if isinstance(msg, Tick) and key == TICK_KEY:
+            self._on_tick_msg(msg)
+            if self._handler_for(key) is None:
+                return
+        if self.barrier is not None and isinstance(msg, TickAck) and key_matches(ACK_KEY, key):
+            self.barrier.ack(key.rsplit("/", 1)[-1], msg.tick)
+            return
+        if self.barrier is not None and isinstance(msg, StageInfo) and key == CURRENT_KEY:
+            self._on_stage(msg)
+        if self.frames is not None and self.frames.takes(key):
+            self.counters["messages_in"] += 1
+            if self.barrier is not None and (h.tick is None or h.tick < max(self.last_tick, 0)
+                                             or self.settings.mode == ClockMode.REALTIME):
+                # The clock files commands under the tick it published last: they act on the next step.
+                msg = msg.stamped(h.model_copy(update={"tick": max(self.last_tick, 0)}))
+            self.frames.offer(key, msg)
+            return
+        handler = self._handler_for(key)
+        if handler is None:
+            return
         self.counters["messages_in"] += 1
-        self.last_in.setdefault(key, {})[msg.header.source] = msg.header.seq
-        self.sim_time = max(self.sim_time, msg.header.sim_time)
-        handler, wants_key = self._handler_for(key)
+        fn, wants_key = handler
         try:
-            outputs = handler(key, msg) if wants_key else handler(msg)
+            outputs = fn(key, msg) if wants_key else fn(msg)
         except Exception as e:  # noqa: BLE001 - a handler error must not kill the actor
-            self.counters["handler_errors"] += 1
-            log.warning("handler error actor=%s key=%s error=%r", self.name, key, e)
-            self._publish(
-                FAILED_KEY.replace("*", self.name),
-                HandlerFailed(key=key, error=repr(e)[:500], total_errors=self.counters["handler_errors"]),
-            )
-            outputs = self._guard(self.actor.on_failure, e, key, msg)
+            outputs = self._failed(e, key, msg)
         self._emit(outputs)
         if self.actor.checkpoint_on == "message":
             self._count_towards_checkpoint()
+
+    def _failed(self, e: Exception, key: str, msg: Message | None) -> Outputs:
+        self.counters["handler_errors"] += 1
+        log.warning("handler error actor=%s key=%s error=%r", self.name, key, e)
+        self._publish(FAILED_KEY.replace("*", self.name),
+                      HandlerFailed(key=key, error=repr(e)[:500], total_errors=self.counters["handler_errors"]))
+        return self._guard(self.actor.on_failure, e, key, msg)
 
     def _count_towards_checkpoint(self) -> None:
         self._since_checkpoint += 1
         if self._since_checkpoint >= self.checkpoint_every:
             self._save_checkpoint()
 
-    def _on_clock(self, payload: bytes) -> None:
-        """Everything queued before tick k has been handled (the queue is FIFO and Zenoh keeps one
-        publisher's order): let the actor act once for tick k, then acknowledge it."""
-        try:
-            tick = decode(TICK_KEY, payload, self.registry)
-        except WireError as e:
-            self._reject(TICK_KEY, e.reason, e.source)
+    # ---------------------------------------------------------------- lockstep: participants and observers
+
+    def _on_tick_msg(self, tick: Tick) -> None:
+        if self.barrier is not None:
+            return  # the clock does not answer ticks
+        k = tick.tick
+        if tick.replay:
+            self._replay(k)
+            if k <= self.last_tick:
+                if self.name in tick.participants:
+                    self._publish(ack_key(self.name), TickAck(tick=k), tick=k)
+                return
+        if k <= self.last_tick:
+            return  # a tick already answered
+        old = self._ticks.get(k)
+        if old is None or (self.name in tick.participants and self.name not in old[0].participants):
+            self._ticks[k] = (tick, self.clock() if old is None else old[1])
+
+    def _replay(self, k: int) -> None:
+        """Publish again what this host published in ticks ``k - 1`` and ``k`` (same headers: receivers that
+        have it drop it)."""
+        for t in (k - 1, k):
+            for key, payload in self._cache.get(t, ()):
+                self.transport.publish(key, payload)
+
+    def _advance(self) -> None:
+        if self.state != "active":
             return
-        assert isinstance(tick, Tick)
-        if self.name not in tick.participants or tick.tick == self._last_tick_answered:
-            return  # not ours, or a repeat of a tick already answered (the body re-sends to latecomers)
-        self._last_tick_answered = tick.tick
+        if self.barrier is not None:
+            self._advance_clock()
+            return
+        while self._ticks:
+            k = min(self._ticks)
+            tick, arrived = self._ticks[k]
+            if k <= self.last_tick:
+                del self._ticks[k]
+                continue
+            participant = self.name in tick.participants
+            if self.frames is None and not participant:
+                del self._ticks[k]  # not ours, and no frame to keep up with
+                continue
+            if self.frames is None or self.frames.ready(k):
+                self._run_tick(tick)
+                continue
+            newer_ready = any(t > k and self.frames.ready(t) for t in self._ticks)
+            if not participant and newer_ready:
+                # An observer that fell behind: the newest complete frame wins, the stale one is skipped.
+                log.debug("actor=%s skips tick %d (incomplete; a newer frame is complete)", self.name, k)
+                del self._ticks[k]
+                self.frames.restore(k)
+                continue
+            if self.clock() - arrived >= self.actor.frame_timeout_s:
+                log.warning("actor=%s tick %d: %s did not arrive within %.1f s; running without them", self.name, k,
+                            ", ".join(self.frames.missing(k)), self.actor.frame_timeout_s)
+                self._run_tick(tick)
+                continue
+            return
+
+    def _run_tick(self, tick: Tick) -> None:
+        k = tick.tick
+        del self._ticks[k]
         self.sim_time = max(self.sim_time, tick.header.sim_time)
+        frame = self.frames.take(k) if self.frames is not None else TickFrame(tick=k)
+        self._call_on_clock(k, frame)
+        self.last_tick = k
+        self._save_checkpoint()
+        if self.name in tick.participants:
+            self._publish(ack_key(self.name), TickAck(tick=k), tick=k)
+
+    def _call_on_clock(self, k: int, frame: TickFrame) -> None:
+        self._out_tick, self._emitted_keys = k, set()
+        self._cache[k] = []
+        for t in [t for t in self._cache if t <= k - _KEEP_TICKS]:
+            del self._cache[t]
         try:
-            outputs = self.actor.on_clock(tick.tick)
+            outputs = self.actor.on_clock(k, frame)
+            outputs = list(outputs) if outputs is not None else None
         except Exception as e:  # noqa: BLE001
-            self.counters["handler_errors"] += 1
-            log.warning("on_clock error actor=%s tick=%d error=%r", self.name, tick.tick, e)
-            outputs = self._guard(self.actor.on_failure, e, TICK_KEY, tick)
-        self._emit(outputs)
-        if self.actor.checkpoint_on == "clock":
-            self._count_towards_checkpoint()
-        self._publish(ack_key(self.name), TickAck(tick=tick.tick))
+            outputs = self._failed(e, TICK_KEY, frame)  # type: ignore[arg-type]
+        try:
+            self._emit(outputs)
+        finally:
+            self._out_tick = None
+
+    # ---------------------------------------------------------------- lockstep: the clock
+
+    def _on_stage(self, msg: StageInfo) -> None:
+        """A stage transition, or an actor came alive: note the participants; a participant that has not
+        acknowledged the published tick (one that just started missed it) gets it again, as a replay."""
+        assert self.barrier is not None
+        new = list(msg.participants)
+        if new != self.barrier.participants:
+            log.info("clock: stage %s, lockstep participants %s", msg.stage, new or "none")
+        self.barrier.set_participants(new)
+        if self.state != "active" or self.last_tick < 0 or self.settings.mode != ClockMode.LOCKSTEP:
+            return
+        if self._replay_due:
+            # Restored from a checkpoint: the tick it stopped at is published again, waited for by everyone.
+            self._replay_due = False
+            self.barrier.published(self.last_tick, self.clock())
+            self._publish_replay(list(self.barrier.tick_participants))
+            return
+        missing = self.barrier.missing()
+        if missing:
+            self._publish_replay(missing)
+
+    def _publish_replay(self, participants: list[str]) -> None:
+        k = self.last_tick
+        self._replay(k)
+        self._publish(TICK_KEY, Tick(tick=k, participants=participants, replay=True), tick=k)
+
+    def _advance_clock(self) -> None:
+        b = self.barrier
+        assert b is not None
+        now = self.clock()
+        if self.settings.mode == ClockMode.REALTIME:
+            if now < self._next_realtime:
+                return
+            if self.last_tick < 0:
+                self._next_realtime = now
+            self._next_realtime += self.settings.period_s
+            if now - self._next_realtime > 1.0:
+                self._next_realtime = now  # far behind real time: run as fast as it can, without a burst
+            self._clock_step()
+            return
+        if self.last_tick < 0:
+            if b.may_start(now):
+                self._clock_step()
+            return
+        if self._replay_due:
+            return  # restored: waits for the stage, then replays the tick it stopped at
+        if b.may_advance(now):
+            self._clock_step()
+
+    def _clock_step(self) -> None:
+        """``on_clock(k + 1, frame of tick k)``: apply what the participants sent for k, step, publish tick k+1."""
+        assert self.barrier is not None
+        prev = self.last_tick
+        k = prev + 1
+        frame = self.frames.take(max(prev, 0)) if (self.frames is not None and prev >= 0) else \
+            (self.actor.Frame(tick=0) if self.actor.Frame is not None else TickFrame(tick=0))
+        self.sim_time = self.actor.tick_time(k)
+        self._call_on_clock(k, frame)
+        self.last_tick = k
+        self._save_checkpoint()
+        self.barrier.published(k, self.clock())
+        self._publish(TICK_KEY, Tick(tick=k, participants=self.barrier.tick_participants), tick=k)
 
     def _tick(self) -> None:
         try:
             outputs = self.actor.on_tick(self.sim_time)
         except Exception as e:  # noqa: BLE001
-            self.counters["handler_errors"] += 1
-            log.warning("tick error actor=%s error=%r", self.name, e)
-            outputs = self._guard(self.actor.on_failure, e, "tick", None)
+            outputs = self._failed(e, "tick", None)
         self._emit(outputs)
 
     def _guard(self, fn: Callable, *args: Any) -> Outputs:
         try:
             return fn(*args)
         except Exception as e:  # noqa: BLE001
-            log.warning("on_failure raised actor=%s error=%r", self.name, e)
+            log.warning("%s raised actor=%s error=%r", getattr(fn, "__name__", "hook"), self.name, e)
             return None
 
     def _reject(self, key: str, reason: str, source: str | None) -> None:
@@ -264,12 +464,12 @@ class ActorHost:
             Rejected(key=key, reason=reason, offending_source=source, total_rejected=self.counters["rejected"]),
         )
 
-    def _handler_for(self, key: str) -> tuple[Callable, bool]:
+    def _handler_for(self, key: str) -> tuple[Callable, bool] | None:
         """The handler of the first input pattern matching ``key``; ``wants_key`` if it takes (key, msg)."""
-        for pattern, (handler, wants_key) in self._handlers.items():
+        for pattern, handler in self._handlers.items():
             if key_matches(pattern, key):
-                return handler, wants_key
-        raise LookupError(key)
+                return handler
+        return None
 
     # ---------------------------------------------------------------- sending
 
@@ -283,15 +483,24 @@ class ActorHost:
                 self.counters["handler_errors"] += 1
                 log.warning("actor=%s emitted %s on %s: wrong schema, dropped", self.name, type(msg).__name__, key)
                 continue
-            self._publish(key, msg)
+            if self._out_tick is not None:
+                if key in self._emitted_keys:
+                    # Receivers keep one message per key, source and tick: a second would be taken for a duplicate.
+                    self.counters["handler_errors"] += 1
+                    log.warning("actor=%s emitted twice on %s in tick %d: the second dropped", self.name, key,
+                                self._out_tick)
+                    continue
+                self._emitted_keys.add(key)
+            self._publish(key, msg, tick=self._out_tick)
             self.counters["messages_out"] += 1
 
-    def _publish(self, key: str, msg: Message) -> None:
+    def _publish(self, key: str, msg: Message, tick: int | None = None) -> None:
         seq = self.out_seq.get(key, 0) + 1
         self.out_seq[key] = seq
-        # A clock source (the body) keeps its own ``sim_time``; the stamp never goes back in time.
-        sim_time = max(self.sim_time, float(getattr(self.actor, "sim_time", 0.0)))
-        self.transport.publish(key, encode(msg.stamped(Header(sim_time=sim_time, seq=seq, source=self.name))))
+        payload = encode(msg.stamped(Header(sim_time=self.sim_time, seq=seq, source=self.name, tick=tick)))
+        if tick is not None and tick == self._out_tick:
+            self._cache.setdefault(tick, []).append((key, payload))
+        self.transport.publish(key, payload)
 
     # ---------------------------------------------------------------- control
 
@@ -324,7 +533,7 @@ class ActorHost:
         if self._loop_thread is None or self._loop_thread == threading.get_ident():
             fn()
             return
-        self._queue.put(("__control__", fn))
+        self.inbox.put_control(fn)
 
     def status(self) -> ActorStatus:
         return ActorStatus(
@@ -338,13 +547,23 @@ class ActorHost:
             counters=Counters(**self.counters),
         )
 
+    def _state_tree(self) -> dict[str, Any] | None:
+        state = getattr(self.actor, "state", None) if self.actor.State is not None else None
+        return state.tree() if state is not None else None
+
+    def _load_state(self, tree: dict[str, Any] | None) -> None:
+        if tree is not None and self.actor.State is not None:
+            self.actor.state = self.actor.State.from_tree(tree)
+
     def _handover(self) -> Handover:
-        state = self.actor.state_dict()
+        tree = self._state_tree()
         cut = Handover(
             actor=self.name,
             last_in={k: dict(v) for k, v in self.last_in.items()},
             out_seq=dict(self.out_seq),
-            state_json=checkpoint.dumps(state) if state is not None else None,
+            last_tick=self.last_tick,
+            state=NDArray.from_numpy(np.frombuffer(checkpoint.pack({"state": tree}), dtype=np.uint8))
+            if tree is not None else None,
         )
         self._save_checkpoint()
         # Outputs of on_stop would come after the cut and be duplicated by the successor: drop them.
@@ -355,13 +574,16 @@ class ActorHost:
     def _activate(self, cut: Handover) -> Ack:
         if self.state != "standby":
             return Ack(ok=False, detail=f"not in standby but {self.state}")
-        if cut.state_json is not None:
+        if cut.state is not None:
             try:
-                self.actor.load_state_dict(checkpoint.loads(cut.state_json))
+                self._load_state(checkpoint.unpack(cut.state.to_numpy().tobytes())["state"])
             except Exception as e:  # noqa: BLE001 - an incompatible state starts fresh, loudly
                 log.warning("actor=%s could not load predecessor state: %r", self.name, e)
         self.out_seq = dict(cut.out_seq)
         self.last_in = {k: dict(v) for k, v in cut.last_in.items()}
+        self.last_tick = cut.last_tick
+        if self.frames is not None:
+            self.frames.restore(cut.last_tick)
         self._absorb_queue()
         self._go_active()
         replayed = skipped = 0
@@ -375,24 +597,24 @@ class ActorHost:
             if msg.header.seq <= cut.last_in.get(key, {}).get(msg.header.source, 0):
                 skipped += 1  # the predecessor handled it
                 continue
-            self._handle(key, msg)
+            self._dispatch(key, msg)
             replayed += 1
+        self._advance()
         return Ack(ok=True, detail=f"replayed {replayed}, skipped {skipped}")
 
     def _absorb_queue(self) -> None:
         """Move queued inputs into the standby buffer (they predate activation); keep control items."""
         keep = []
         while True:
-            try:
-                item = self._queue.get_nowait()
-            except queue.Empty:
+            item = self.inbox.get(timeout=0.0)
+            if item is None:
                 break
-            if isinstance(item, tuple) and item[0] != "__control__":
+            if isinstance(item, tuple):
                 self._buffer.append(item)
             else:
                 keep.append(item)
         for item in keep:
-            self._queue.put(item)
+            self.inbox.put_control(item)
 
     # ---------------------------------------------------------------- checkpoints
 
@@ -400,25 +622,36 @@ class ActorHost:
         self._since_checkpoint = 0
         if self.checkpoint_path is None:
             return
-        checkpoint.save(
-            self.checkpoint_path,
-            {"impl": self.actor.impl, "out_seq": self.out_seq, "state": self.actor.state_dict()},
-        )
+        checkpoint.save(self.checkpoint_path, {
+            "impl": self.actor.impl, "out_seq": self.out_seq, "last_tick": self.last_tick,
+            "seen_tick": self.seen_tick,
+            "cache": {str(t): [[k, p] for k, p in items] for t, items in self._cache.items()},
+            "state": self._state_tree(),
+        })
 
     def _restore_checkpoint(self) -> None:
         if self.checkpoint_path is None:
             return
-        saved = checkpoint.load(self.checkpoint_path)
+        try:
+            saved = checkpoint.load(self.checkpoint_path)
+        except Exception as e:  # noqa: BLE001 - a torn or foreign file: start fresh, loudly
+            log.warning("actor=%s ignored an unreadable checkpoint %s: %r", self.name, self.checkpoint_path, e)
+            return
         if not saved:
+            return
+        try:
+            self._load_state(saved.get("state"))
+        except Exception as e:  # noqa: BLE001
+            log.warning("actor=%s ignored an incompatible checkpoint: %r", self.name, e)
             return
         # Sequence numbers continue, so a restart looks to subscribers like a pause, not a new source.
         self.out_seq = {k: int(v) for k, v in saved.get("out_seq", {}).items()}
-        if saved.get("state") is not None:
-            try:
-                self.actor.load_state_dict(saved["state"])
-                log.info("actor=%s resumed from checkpoint %s", self.name, self.checkpoint_path)
-            except Exception as e:  # noqa: BLE001
-                log.warning("actor=%s ignored an incompatible checkpoint: %r", self.name, e)
+        self.last_tick = int(saved.get("last_tick", -1))
+        self.seen_tick = {k: {s: int(t) for s, t in v.items()} for k, v in saved.get("seen_tick", {}).items()}
+        self._cache = {int(t): [(k, bytes(p)) for k, p in items] for t, items in saved.get("cache", {}).items()}
+        if self.frames is not None:
+            self.frames.restore(self.last_tick if not self.actor.is_clock else self.last_tick - 1)
+        log.info("actor=%s resumed from checkpoint %s at tick %d", self.name, self.checkpoint_path, self.last_tick)
 
     def _validate_declarations(self) -> None:
         self._handlers: dict[str, tuple[Callable, bool]] = {}

@@ -29,12 +29,16 @@ class Header(Frozen):
     """Stamped by the actor host on publish; actors leave the default.
 
     sim_time: simulation time in seconds (lockstep clock); seq: per (source, key) counter from 1;
-    source: actor id of the publisher.
+    source: actor id of the publisher; tick: the lockstep tick the message belongs to (the clock's outputs of
+    tick k, and whatever an actor returns from ``on_clock(k, frame)``), None for event outputs. Tick frames are
+    joined on it, and a message of a tick already received from the same source on the same key is a
+    duplicate (a replayed tick) and is dropped.
     """
 
     sim_time: float = Field(0.0, ge=0.0, allow_inf_nan=False)
     seq: int = Field(0, ge=0)
     source: str = ""
+    tick: int | None = Field(None, ge=0)
 
 
 _ALLOWED_DTYPES = frozenset(
@@ -104,9 +108,14 @@ class NDArray(Frozen):
 
 
 class Message(Frozen):
-    """Base of every message. Subclasses set ``schema_version`` and may not drop the header."""
+    """Base of every message. Subclasses set ``schema_version`` and may not drop the header.
+
+    ``per_tick``: the message is published once per lockstep tick (sensors, per-image features). A lockstep
+    actor takes such inputs through its tick frame (:mod:`runtime.lockstep`), never as loose events.
+    """
 
     schema_version: ClassVar[int] = 1
+    per_tick: ClassVar[bool] = False
     header: Header = Header()
 
     @classmethod

@@ -18,6 +18,8 @@ from schemas.registry import KEYS
 class JointState(Message):
     """Measured joint positions q [rad] and velocities dq [rad/s] of every joint (passive ones too)."""
 
+    per_tick = True
+
     tick: int = Field(ge=0)
     names: list[str]
     q: NDArray
@@ -26,6 +28,8 @@ class JointState(Message):
 
 class MotorState(Message):
     """Per motor: position [rad], the target being tracked, and the drive effort [N m or N]."""
+
+    per_tick = True
 
     tick: int = Field(ge=0)
     names: list[str]
@@ -38,6 +42,8 @@ class MotorState(Message):
 class EyeImage(Message):
     """One rendered eye: H x W x 3 uint8 RGB, from the camera mounted on that eye's vergence link."""
 
+    per_tick = True
+
     tick: int = Field(ge=0)
     eye: Literal["left", "right"]
     rgb: NDArray
@@ -49,6 +55,8 @@ class EyeImage(Message):
 
 class Touch(Message):
     """Contact force magnitude [N] per sensor (finger pulps, palm); ``contact`` is force > threshold."""
+
+    per_tick = True
 
     tick: int = Field(ge=0)
     sensors: list[str]
@@ -81,33 +89,14 @@ class CommandRejected(Message):
     command_source: str
 
 
-class Tick(Message):
-    """Published by the body after all of tick ``tick``'s sensor messages: the lockstep clock."""
-
-    tick: int = Field(ge=0)
-    participants: list[str] = Field(default_factory=list)
-
-
-class TickAck(Message):
-    """A participant has handled every message of ``tick`` and published its commands for it."""
-
-    tick: int = Field(ge=0)
-
-
 JOINTS_KEY = KEYS.declare("body/joints", JointState)
 MOTORS_KEY = KEYS.declare("body/motors", MotorState)
 EYE_KEYS = {eye: KEYS.declare(f"body/eyes/{eye}", EyeImage) for eye in ("left", "right")}
 TOUCH_KEY = KEYS.declare("body/touch", Touch)
 COMMAND_KEY = KEYS.declare("body/command/*", MotorCommand)
 COMMAND_REJECTED_KEY = KEYS.declare("body/command_rejected", CommandRejected)
-TICK_KEY = KEYS.declare("clock/tick", Tick)
-ACK_KEY = KEYS.declare("clock/ack/*", TickAck)
 
 
 def command_key(actor: str) -> str:
     """Each commanding actor publishes on its own key, so the body knows who sent what."""
     return f"body/command/{actor}"
-
-
-def ack_key(actor: str) -> str:
-    return f"clock/ack/{actor}"

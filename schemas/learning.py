@@ -37,6 +37,8 @@ class ModelMessage(Message):
 class LearnerProgress(Message):
     """Published every tick by the learner: ``phase`` turns ``ready`` when ``samples`` reaches ``budget``."""
 
+    per_tick = True
+
     tick: int = Field(ge=0)
     samples: int = Field(ge=0)
     held_out: int = Field(ge=0)

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from schemas.base import Frozen, Message
+from schemas.base import Frozen, Message, NDArray
 from schemas.registry import KEYS
 
 ALIVE_PREFIX = "rt/alive"
@@ -63,13 +63,35 @@ class Handover(Message):
     """The cut between an old and a new implementation of one actor during a swap.
 
     last_in: for every input key and publisher, the last sequence number the old instance handled;
-    out_seq: the last sequence number it published per output key; state: its checkpoint.
+    out_seq: the last sequence number it published per output key; last_tick: the last lockstep tick it
+    answered (-1: none); state: its checkpoint (:func:`runtime.checkpoint.pack`: an npz archive, uint8).
     """
 
     actor: str
     last_in: dict[str, dict[str, int]]
     out_seq: dict[str, int]
-    state_json: str | None = None
+    last_tick: int = -1
+    state: NDArray | None = None
+
+
+class Tick(Message):
+    """The lockstep clock, published by the clock actor (the body) after all of tick ``tick``'s outputs.
+
+    participants: who must acknowledge it before the clock advances. replay: a repeat of a tick already
+    published (the clock restarted, or a participant came alive): every host that has already handled this
+    tick (or the one before) publishes its outputs of those ticks again, so a newcomer gets its frame;
+    receivers drop what they already have (:attr:`~schemas.base.Header.tick`).
+    """
+
+    tick: int = Field(ge=0)
+    participants: list[str] = Field(default_factory=list)
+    replay: bool = False
+
+
+class TickAck(Message):
+    """A participant has handled tick ``tick`` and published its outputs for it (they precede the ack)."""
+
+    tick: int = Field(ge=0)
 
 
 class Ack(Message):
@@ -84,3 +106,9 @@ KEYS.declare("rt/control/*/*/status", ActorStatus)
 KEYS.declare("rt/control/*/*/handover", Handover)
 KEYS.declare("rt/control/*/*/activate", Ack)
 KEYS.declare("rt/control/*/*/stop", Ack)
+TICK_KEY = KEYS.declare("clock/tick", Tick)
+ACK_KEY = KEYS.declare("clock/ack/*", TickAck)
+
+
+def ack_key(actor: str) -> str:
+    return f"clock/ack/{actor}"

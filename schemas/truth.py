@@ -43,6 +43,8 @@ class SceneGeometry(Message):
 class Poses(Message):
     """World poses of bodies at ``tick``: ``position`` N x 3, ``quaternion`` N x 4 (w, x, y, z)."""
 
+    per_tick = True
+
     tick: int = Field(ge=0)
     names: list[str]
     position: NDArray

@@ -33,6 +33,8 @@ class BlobObservation(Frozen):
 class BlobFeatures(Message):
     """Every colour blob found in tick ``tick``'s image pair. ``lost``: colours found in neither eye."""
 
+    per_tick = True
+
     tick: int = Field(ge=0)
     left: list[BlobObservation] = Field(default_factory=list)
     right: list[BlobObservation] = Field(default_factory=list)
@@ -51,6 +53,8 @@ class StereoFeatures(Message):
     joint state or when lost.
     """
 
+    per_tick = True
+
     tick: int = Field(ge=0)
     target: str
     y: tuple[float, float, float] | None = None
@@ -64,6 +68,8 @@ class GazeState(Message):
     ``vergence``: mean of ``eye_left_verge`` and ``eye_right_verge`` (each inward from straight ahead).
     """
 
+    per_tick = True
+
     tick: int = Field(ge=0)
     pan: float = Field(allow_inf_nan=False)
     tilt: float = Field(allow_inf_nan=False)
@@ -75,6 +81,8 @@ class FixationPoint(Message):
     """Where the optical axes meet, in the head (cyclopean eye) frame [m], and the vergence distance
     ``d = (b/2) tan(psi)``, ``psi = pi/2 - vergence`` (section 3.1.1). ``valid`` is False (and the point
     None) when the axes are parallel or diverge."""
+
+    per_tick = True
 
     tick: int = Field(ge=0)
     x: float | None = Field(None, allow_inf_nan=False)

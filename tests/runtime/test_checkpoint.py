@@ -1,8 +1,9 @@
-"""Checkpoints: numpy arrays anywhere in a state round-trip exactly; learners can checkpoint once per tick."""
+"""Checkpoints: numpy arrays anywhere in a state round-trip exactly as raw .npz entries; learners checkpoint
+once per tick; typed State models round-trip through the host."""
 
 from __future__ import annotations
 
-import json
+import io
 
 import numpy as np
 import pytest
@@ -11,17 +12,20 @@ import schemas.all  # noqa: F401
 from actors.demo import DoubleWorker
 from runtime import checkpoint
 from runtime.host import ActorHost
+from runtime.lockstep import TickFrame
 from runtime.memory import MemoryBus
+from runtime.state import ActorState, Array
 from schemas.base import Header
-from schemas.body import TICK_KEY, Tick
 from schemas.demo import COUNT_KEY, Count
+from schemas.runtime import TICK_KEY, Tick
 from schemas.wire import encode
 
 
 def test_arrays_round_trip_exactly_with_dtype_and_shape(tmp_path):
     state = {"a": np.arange(12, dtype=np.float32).reshape(3, 4) / 7, "nested": [{"b": np.array([1, -2], np.int64)}],
-             "h": np.ones((2, 0)), "half": np.array([0.1, 2.5], np.float16), "x": 3, "s": "text"}
-    path = tmp_path / "c.json"
+             "h": np.ones((2, 0)), "half": np.array([0.1, 2.5], np.float16), "x": 3, "s": "text", "raw": b"\x00\x01",
+             "big": 2**70, "nan": float("nan")}
+    path = tmp_path / "c.npz"
     checkpoint.save(path, state)
     back = checkpoint.load(path)
     assert back is not None
@@ -29,38 +33,40 @@ def test_arrays_round_trip_exactly_with_dtype_and_shape(tmp_path):
         assert back[key].dtype == state[key].dtype and back[key].shape == state[key].shape
         np.testing.assert_array_equal(back[key], state[key])
     np.testing.assert_array_equal(back["nested"][0]["b"], [1, -2])
-    assert back["x"] == 3 and back["s"] == "text"
-    # Arrays are stored as base64 of their bytes, not as JSON lists.
-    assert "__ndarray__" in path.read_text() and json.loads(path.read_text())["a"]["shape"] == [3, 4]
+    assert back["x"] == 3 and back["s"] == "text" and back["raw"] == b"\x00\x01" and back["big"] == 2**70
+    assert np.isnan(back["nan"])
+    # Arrays are raw npz entries (no base64, no JSON lists): the archive holds them under their own names.
+    with np.load(io.BytesIO(path.read_bytes()), allow_pickle=False) as z:
+        assert z["a0"].dtype == np.float32 and z["a0"].shape == (3, 4)
 
 
 def test_unsupported_objects_are_refused():
     with pytest.raises(TypeError, match="cannot checkpoint"):
-        checkpoint.dumps({"x": object()})
+        checkpoint.pack({"x": object()})
+
+
+class LearnedState(ActorState):
+    learned: int = 0
+    w: Array = np.zeros(3)
 
 
 class ClockLearner(DoubleWorker):
     """Learns only on ticks, so it checkpoints once per tick, not per message."""
 
     checkpoint_on = "clock"
+    State = LearnedState  # type: ignore[assignment]
 
-    def on_clock(self, tick):
-        self.learned = getattr(self, "learned", 0) + 1
-
-    def state_dict(self):
-        return {"learned": getattr(self, "learned", 0), "w": np.full(3, float(getattr(self, "learned", 0)))}
-
-    def load_state_dict(self, state):
-        self.learned = state["learned"]
-        assert isinstance(state["w"], np.ndarray)
+    def on_clock(self, tick: int, frame: TickFrame):
+        self.state.learned += 1
+        self.state.w = np.full(3, float(self.state.learned))
 
 
 def _tick(k: int) -> bytes:
-    return encode(Tick(tick=k, participants=["worker"]).stamped(Header(seq=k + 1, source="body")))
+    return encode(Tick(tick=k, participants=["worker"]).stamped(Header(seq=k + 1, source="body", tick=k)))
 
 
 def test_clock_checkpoints_are_written_after_ticks_only(tmp_path):
-    bus, path = MemoryBus(), tmp_path / "worker.json"
+    bus, path = MemoryBus(), tmp_path / "worker.npz"
     host = ActorHost(ClockLearner(), bus.transport(), checkpoint_path=path)
     host.start()
     t = bus.transport()
@@ -71,7 +77,8 @@ def test_clock_checkpoints_are_written_after_ticks_only(tmp_path):
         t.publish(TICK_KEY, _tick(k))
     host.drain()
     saved = checkpoint.load(path)
-    assert saved is not None and saved["state"]["learned"] == 3
+    assert saved is not None and saved["state"]["learned"] == 3 and saved["last_tick"] == 2
     again = ActorHost(ClockLearner(), MemoryBus().transport(), checkpoint_path=path)
     again.start()
-    assert again.actor.learned == 3
+    assert again.actor.state.learned == 3 and again.last_tick == 2
+    np.testing.assert_array_equal(again.actor.state.w, [3.0, 3.0, 3.0])

@@ -128,19 +128,20 @@ def test_counter_ticks_are_sources(bus):
     assert [m.value for m in published(bus, COUNT_KEY)] == [1, 2]
 
 
-def tick(k: int, participants: list[str]) -> bytes:
-    from schemas.body import Tick
+def tick(k: int, participants: list[str], replay: bool = False) -> bytes:
+    from schemas.runtime import Tick
 
-    return encode(Tick(tick=k, participants=participants).stamped(Header(seq=k + 1, source="body", sim_time=k / 30)))
+    return encode(Tick(tick=k, participants=participants, replay=replay).stamped(
+        Header(seq=k + 1, source="body", sim_time=k / 30, tick=k)))
 
 
 def test_participant_acknowledges_each_tick_after_its_inputs(bus):
-    from schemas.body import TICK_KEY, TickAck
+    from schemas.runtime import TICK_KEY, TickAck
 
     calls = []
 
     class Clocked(DoubleWorker):
-        def on_clock(self, k):
+        def on_clock(self, k, frame):
             calls.append((k, self.handled))
 
     host = ActorHost(Clocked(), bus.transport())
@@ -161,7 +162,7 @@ def test_participant_acknowledges_each_tick_after_its_inputs(bus):
 
 
 def test_the_clock_source_does_not_answer_ticks(bus):
-    from schemas.body import TICK_KEY
+    from schemas.runtime import TICK_KEY
 
     class Clock(DoubleWorker):
         is_clock = True
@@ -174,7 +175,7 @@ def test_the_clock_source_does_not_answer_ticks(bus):
 
 
 def test_a_repeated_tick_is_answered_once(bus):
-    from schemas.body import TICK_KEY
+    from schemas.runtime import TICK_KEY
 
     host = ActorHost(DoubleWorker(), bus.transport())
     host.start()

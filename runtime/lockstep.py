@@ -1,0 +1,248 @@
+"""Declarative lockstep: typed tick frames for the actors, and the barrier for the clock (thesis-independent).
+
+**Tick frames.** A lockstep actor declares what it needs per tick as a :class:`TickFrame` subclass whose fields
+are :func:`port` s (a key expression, optionally ``lag=1``: the previous tick's message, for outputs of a peer
+that runs in the same tick, and ``many=True``: every message on a wildcard key). The host joins the messages of
+tick k (``header.tick == k - lag``) into one frame and calls ``actor.on_clock(k, frame)``, once all ports have
+their message, or when the actor's ``frame_timeout_s`` has passed: then :attr:`TickFrame.missing` names the
+ports that did not come, and those fields are None. A lag-1 port at tick 0 is None without being missing
+(there is no tick -1). ``many`` ports are never missing: they hold what arrived (the clock's frame of commands).
+
+**Barrier.** The clock actor (the body) publishes tick k and waits until every participant of the current stage
+has acknowledged it (:class:`Barrier`): a participant silent for ``ack_timeout_s`` is reported once, marked
+lagging and no longer waited for until it acknowledges a current tick. Before tick 0 the clock waits for the
+first stage announcement (``stage_timeout_s``) and then ``start_timeout_s`` for the first acks.
+
+Both are pure: no transport, no threads, time passed in. :mod:`runtime.host` drives them.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from schemas.base import Message
+from schemas.registry import key_matches
+
+log = logging.getLogger("baltazar.lockstep")
+
+
+def port(key: str, *, lag: int = 0, many: bool = False) -> Any:
+    """A frame field fed by messages on ``key`` of tick ``k - lag`` (``many``: all of them, as a tuple)."""
+    if lag not in (0, 1):
+        raise ValueError("a port's lag is 0 (this tick) or 1 (the previous tick)")
+    extra = {"port": key, "lag": lag, "many": many}
+    if many:
+        return Field(default=(), json_schema_extra=extra)
+    return Field(default=None, json_schema_extra=extra)
+
+
+class TickFrame(BaseModel):
+    """Base of every actor's frame: the tick, the ports that did not arrive, and one field per port."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
+    tick: int = Field(ge=0)
+    missing: tuple[str, ...] = ()
+
+    ports: ClassVar[dict[str, Port]]
+
+    @classmethod
+    def __pydantic_init_subclass__(cls, **kwargs: Any) -> None:
+        super().__pydantic_init_subclass__(**kwargs)
+        cls.ports = {}
+        for name, info in cls.model_fields.items():
+            extra = info.json_schema_extra
+            if isinstance(extra, dict) and "port" in extra:
+                cls.ports[name] = Port(name, str(extra["port"]), int(extra["lag"]), bool(extra["many"]))  # type: ignore[arg-type]
+
+
+TickFrame.ports = {}
+
+
+@dataclass(frozen=True)
+class Port:
+    field: str
+    key: str
+    lag: int
+    many: bool
+
+
+@dataclass
+class _Slot:
+    """What has arrived for one tick's frame so far."""
+
+    values: dict[str, Any] = field(default_factory=dict)
+    many: dict[str, list[Message]] = field(default_factory=dict)
+
+
+class FrameAssembler:
+    """Joins per-tick messages into frames of one :class:`TickFrame` class.
+
+    ``offer(key, msg)`` files a message under the tick(s) whose frame takes it; ``ready(k)`` says whether frame
+    k is complete; ``take(k)`` builds it (missing ports named) and forgets every tick up to k. Messages for a
+    tick already taken are late and dropped (the caller counts them); at most ``max_ticks`` ticks are held.
+    """
+
+    def __init__(self, frame_cls: type[TickFrame], *, max_ticks: int = 8) -> None:
+        self.frame_cls = frame_cls
+        self.ports = list(frame_cls.ports.values())
+        self.max_ticks = max_ticks
+        self.slots: dict[int, _Slot] = {}
+        self.taken = -1
+        """The last tick whose frame was built."""
+        self.late = 0
+
+    def keys(self) -> list[str]:
+        return [p.key for p in self.ports]
+
+    def takes(self, key: str) -> bool:
+        return any(key_matches(p.key, key) for p in self.ports)
+
+    def offer(self, key: str, msg: Message) -> bool:
+        """File ``msg`` (its ``header.tick`` must be set). False if no frame wants it any more."""
+        t = msg.header.tick
+        if t is None:
+            return False
+        filed = False
+        for p in self.ports:
+            if not key_matches(p.key, key):
+                continue
+            k = t + p.lag
+            if k <= self.taken:
+                continue
+            slot = self.slots.setdefault(k, _Slot())
+            if p.many:
+                slot.many.setdefault(p.field, []).append(msg)
+            elif p.field not in slot.values:
+                slot.values[p.field] = msg
+            filed = True
+        if not filed:
+            self.late += 1
+        while len(self.slots) > self.max_ticks:
+            oldest = min(self.slots)
+            del self.slots[oldest]
+            log.warning("frame of tick %d dropped unbuilt: %d newer ticks are waiting", oldest, self.max_ticks)
+        return filed
+
+    def expected(self, tick: int) -> list[Port]:
+        """The single-message ports frame ``tick`` waits for."""
+        return [p for p in self.ports if not p.many and tick - p.lag >= 0]
+
+    def missing(self, tick: int) -> list[str]:
+        slot = self.slots.get(tick)
+        have = slot.values if slot else {}
+        return [p.field for p in self.expected(tick) if p.field not in have]
+
+    def ready(self, tick: int) -> bool:
+        return tick > self.taken and not self.missing(tick)
+
+    def take(self, tick: int) -> TickFrame:
+        slot = self.slots.pop(tick, _Slot())
+        missing = self.missing_from(slot, tick)
+        for t in [t for t in self.slots if t <= tick]:
+            del self.slots[t]
+        self.taken = max(self.taken, tick)
+        values: dict[str, Any] = dict(slot.values)
+        for p in self.ports:
+            if p.many:
+                # Deterministic order whatever the arrival order: by source, then sequence number.
+                msgs = sorted(slot.many.get(p.field, []), key=lambda m: (m.header.source, m.header.seq))
+                values[p.field] = tuple(msgs)
+        return self.frame_cls(tick=tick, missing=tuple(missing), **values)
+
+    def missing_from(self, slot: _Slot, tick: int) -> list[str]:
+        return [p.field for p in self.expected(tick) if p.field not in slot.values]
+
+    def newest_ready(self) -> int | None:
+        """The newest tick whose frame is complete (realtime use: older incomplete ones are skipped)."""
+        done = [t for t in self.slots if self.ready(t)]
+        return max(done) if done else None
+
+    def restore(self, taken: int) -> None:
+        self.taken = taken
+        self.slots = {t: s for t, s in self.slots.items() if t > taken}
+
+
+class ClockMode:
+    LOCKSTEP = "lockstep"
+    REALTIME = "realtime"
+
+
+@dataclass(frozen=True)
+class ClockSettings:
+    """How the clock actor's host runs the barrier. Times in seconds of wall clock."""
+
+    mode: str = ClockMode.LOCKSTEP
+    period_s: float = 1.0 / 30.0
+    """Realtime: one tick per period. Lockstep: unused (as fast as the participants allow)."""
+    ack_timeout_s: float = 2.0
+    stage_timeout_s: float = 5.0
+    start_timeout_s: float = 30.0
+    poll_s: float = 0.002
+
+
+class Barrier:
+    """Who must acknowledge the published tick, who did, and whether the clock may advance."""
+
+    def __init__(self, settings: ClockSettings) -> None:
+        self.settings = settings
+        self.participants: list[str] | None = None
+        """Of the current stage (None until the first stage announcement)."""
+        self.tick = -1
+        """The tick published last (-1: none yet)."""
+        self.tick_participants: list[str] = []
+        self.acks: dict[str, int] = {}
+        self.lagging: set[str] = set()
+        self.timeouts = 0
+        self.published_at = 0.0
+        self.started_at: float | None = None
+
+    def set_participants(self, names: list[str]) -> None:
+        self.participants = list(names)
+        self.lagging &= set(names)
+
+    def published(self, tick: int, now: float) -> None:
+        self.tick = tick
+        self.tick_participants = list(self.participants or [])
+        self.published_at = now
+
+    def ack(self, who: str, tick: int) -> None:
+        self.acks[who] = max(self.acks.get(who, -1), tick)
+        if who in self.lagging and tick >= self.tick:
+            self.lagging.discard(who)
+            log.info("clock: %s caught up at tick %d; waiting for it again", who, tick)
+
+    def missing(self) -> list[str]:
+        """Participants of the published tick (still in the stage, not lagging) that have not acknowledged it."""
+        current = set(self.participants or ()) - self.lagging
+        return [p for p in self.tick_participants if p in current and self.acks.get(p, -1) < self.tick]
+
+    def may_start(self, now: float) -> bool:
+        """Before tick 0: the stage is known, or ``stage_timeout_s`` has passed (then: no participants)."""
+        if self.started_at is None:
+            self.started_at = now
+        if self.participants is not None:
+            return True
+        if now - self.started_at < self.settings.stage_timeout_s:
+            return False
+        log.warning("clock: no stage announced within %.1f s; starting without participants",
+                    self.settings.stage_timeout_s)
+        self.participants = []
+        return True
+
+    def may_advance(self, now: float) -> bool:
+        """Every participant has acknowledged the published tick, or the deadline passed (then they lag)."""
+        missing = self.missing()
+        if not missing:
+            return True
+        timeout = self.settings.start_timeout_s if self.tick == 0 else self.settings.ack_timeout_s
+        if now - self.published_at < timeout:
+            return False
+        self.timeouts += 1
+        self.lagging |= set(missing)
+        log.warning("clock: tick %d not acknowledged within %.1f s by %s; going on without waiting for them "
+                    "until they catch up", self.tick, timeout, ", ".join(missing))
+        return True
