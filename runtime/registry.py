@@ -1,10 +1,11 @@
 """Registry of actor implementations by (name, impl): a new implementation is one class and one
-``@register``. Built-in actors live in :mod:`actors`; others may use the ``baltazar.actors`` entry
-point group, whose modules are imported on first lookup."""
+``@register``. Every actor module, the built-in ones of :mod:`actors` included, is named in the
+``baltazar.actors`` entry-point group (pyproject.toml ``[project.entry-points."baltazar.actors"]``) and
+imported on first lookup, so this module imports no actor: a new built-in actor module needs its line
+there and a reinstall (``scripts/setup.sh`` does it when pyproject.toml changes)."""
 
 from __future__ import annotations
 
-import importlib
 from importlib.metadata import entry_points
 from typing import TypeVar
 
@@ -33,8 +34,7 @@ def _load() -> None:
     if _loaded:
         return
     _loaded = True
-    importlib.import_module("actors")
-    for ep in entry_points(group="baltazar.actors"):
+    for ep in sorted(entry_points(group="baltazar.actors"), key=lambda e: e.name):
         ep.load()
 
 
@@ -42,7 +42,8 @@ def lookup(name: str, impl: str | None = None) -> type[Actor]:
     _load()
     impls = _IMPLS.get(name)
     if not impls:
-        raise UnknownActor(f"unknown actor {name!r}; known: {', '.join(sorted(_IMPLS)) or 'none'}")
+        hint = "" if _IMPLS else " (no baltazar.actors entry points: install the package, pip install -e .)"
+        raise UnknownActor(f"unknown actor {name!r}; known: {', '.join(sorted(_IMPLS)) or 'none'}{hint}")
     impl = impl or ("default" if "default" in impls else sorted(impls)[0])
     if impl not in impls:
         raise UnknownActor(f"actor {name!r} has no implementation {impl!r}; known: {', '.join(sorted(impls))}")

@@ -66,7 +66,7 @@ from sim.params import DEFAULT, RobotParams
 if TYPE_CHECKING:
     import sapien
 
-    from sim.world import SceneConfig
+    from sim.scene_config import SceneConfig
 
 SHADERS_DIR = Path(__file__).resolve().parent / "shaders"
 
@@ -431,7 +431,7 @@ class BodySim:
     @classmethod
     def from_snapshot(cls, snapshot: dict[str, Any], params: RobotParams = DEFAULT) -> BodySim:
         """A new BodySim of the snapshot's config and scene, restored to it (:meth:`restore`)."""
-        from sim.world import SceneConfig
+        from sim.scene_config import SceneConfig
 
         sim = cls(BodySimConfig.model_validate(snapshot["config"]), params,
                   scene_config=SceneConfig.model_validate(snapshot["scene_config"]))

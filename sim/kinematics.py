@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.params import ARM_JOINTS, DEFAULT, HEAD_JOINTS, MDHJoint, RobotParams
+from skills import rotations
 
 Mat4 = np.ndarray
 
@@ -37,20 +38,17 @@ Mat4 = np.ndarray
 
 def rot_x(angle: float) -> Mat4:
     """Rotation about x by ``angle`` [rad], 4 x 4."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]], dtype=np.float64)
+    return rotations.pose(rotation=rotations.rot_x(angle))
 
 
 def rot_y(angle: float) -> Mat4:
     """Rotation about y by ``angle`` [rad], 4 x 4."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, 0, s, 0], [0, 1, 0, 0], [-s, 0, c, 0], [0, 0, 0, 1]], dtype=np.float64)
+    return rotations.pose(rotation=rotations.rot_y(angle))
 
 
 def rot_z(angle: float) -> Mat4:
     """Rotation about z by ``angle`` [rad], 4 x 4."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=np.float64)
+    return rotations.pose(rotation=rotations.rot_z(angle))
 
 
 def trans(x: float, y: float, z: float) -> Mat4:
@@ -94,43 +92,16 @@ def joint_transform(row: MDHJoint, q: float) -> Mat4:
 
 def quat_wxyz(t: Mat4) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of the rotation part of ``t`` (4 x 4 or 3 x 3), w >= 0."""
-    r = np.asarray(t, dtype=np.float64)[:3, :3]
-    tr = np.trace(r)
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s])
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-        q = np.empty(4)
-        q[0] = (r[k, j] - r[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (r[j, i] + r[i, j]) / s
-        q[1 + k] = (r[k, i] + r[i, k]) / s
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
+    return rotations.matrix_to_quat(t)
 
 
 def quat_to_matrix(q: Sequence[float]) -> Mat4:
     """4 x 4 rotation from a quaternion (w, x, y, z) (normalised here)."""
-    w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    t = np.eye(4)
-    t[:3, :3] = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
-    return t
+    return rotations.pose(rotation=rotations.quat_to_matrix(q))
 
 
-def invert(t: Mat4) -> Mat4:
-    """Inverse of a rigid transform."""
-    r = t[:3, :3]
-    out = np.eye(4)
-    out[:3, :3] = r.T
-    out[:3, 3] = -r.T @ t[:3, 3]
-    return out
+invert = rotations.invert
+"""Inverse of a rigid transform (:func:`skills.rotations.invert`)."""
 
 
 # ------------------------------------------------------------------------------------ fixed frames

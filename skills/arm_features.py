@@ -36,9 +36,9 @@ from __future__ import annotations
 import numpy as np
 
 from skills.arm_smm import arm_features
-from skills.arm_smm import rot_y as _ry
-from skills.arm_smm import rot_z as _rz
 from skills.blobs import CYAN
+from skills.rotations import rot_y as _ry
+from skills.rotations import rot_z as _rz
 
 __all__ = ["CYAN", "fit_sphere_centre", "full_arm_features", "triangulate"]
 """The elbow marker's colour (pure cyan, OpenCV hue 90): between ``skills.blobs.GREEN`` (45-75) and ``BLUE``

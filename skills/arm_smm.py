@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from skills.mlp import MLP
+from skills.rotations import rot_y, rot_z
 
 Transform = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -51,20 +52,6 @@ Transform = Callable[[np.ndarray, np.ndarray], np.ndarray]
 def concat_transform(features: np.ndarray, prev: np.ndarray) -> np.ndarray:
     """Default chain input: ``[features, prev]``, shape ``(N, n_features + k)`` (section 2.1.1, sequential)."""
     return np.concatenate([features, prev], axis=1)
-
-
-def rot_z(a: np.ndarray) -> np.ndarray:
-    """Rotations about z by angles ``a`` (shape ``(N,)``, rad) -> ``(N, 3, 3)``."""
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
-
-
-def rot_y(a: np.ndarray) -> np.ndarray:
-    """Rotations about y by angles ``a`` (shape ``(N,)``, rad) -> ``(N, 3, 3)``."""
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
 
 
 def shoulder_compensate(elbow: np.ndarray, wrist: np.ndarray, theta1: np.ndarray, theta2: np.ndarray) -> np.ndarray:

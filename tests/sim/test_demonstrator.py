@@ -195,7 +195,8 @@ def _run(scene, d, t0: float, t1: float, every: int = 4) -> float:
 def test_numpy_kinematics_match_sapien_links() -> None:
     scene, world, d = _setup()
     rng = np.random.default_rng(0)
-    from sim.demonstrator import joint_limits, matrix_from_quat
+    from sim.demonstrator import joint_limits
+    from skills.rotations import quat_to_matrix as matrix_from_quat
 
     lo = np.array([joint_limits(n)[0] for n in JOINT_NAMES])
     hi = np.array([joint_limits(n)[1] for n in JOINT_NAMES])

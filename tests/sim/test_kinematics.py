@@ -239,7 +239,7 @@ def test_fingers_close_towards_the_palm_and_thumb_opposes_index() -> None:
     assert np.linalg.norm(opposed["thumb"] - opposed["index"]) < 0.015  # a precision grip is possible
 
 
-def test_kinematics_imports_only_numpy_and_params() -> None:
+def test_kinematics_imports_only_numpy_params_and_rotations() -> None:
     tree = ast.parse((REPO / "sim" / "kinematics.py").read_text())
     mods = set()
     for node in ast.walk(tree):
@@ -247,4 +247,5 @@ def test_kinematics_imports_only_numpy_and_params() -> None:
             mods.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
             mods.add(node.module or "")
-    assert mods <= {"__future__", "collections.abc", "dataclasses", "numpy", "sim.params"}, mods
+    assert mods <= {"__future__", "collections.abc", "dataclasses", "numpy", "sim.params", "skills"}, mods
+    assert "from skills import rotations" in (REPO / "sim" / "kinematics.py").read_text()

@@ -18,20 +18,13 @@ from skills.arm_smm import (
     arm_features,
     choose_free_angle,
     hand_features,
-    rot_y,
-    rot_z,
     shoulder_compensated_transform,
 )
+from skills.rotations import rot_x, rot_y, rot_z
 
 L2, L1 = 0.30, 0.25  # upper arm, forearm (m)
 LO = np.radians([-60.0, -60.0, -45.0, 20.0])
 HI = np.radians([60.0, 60.0, 45.0, 100.0])
-
-
-def rot_x(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2)
 
 
 def fk(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
