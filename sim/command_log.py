@@ -3,8 +3,9 @@
 PhysX keeps state that no API reads back (contact manifolds and friction anchors, the articulation's link
 velocities derived from the joint ones): a scene whose positions, velocities and drive targets are set to
 the values read from another one does not continue bit for bit like it (measured: it differs after one
-physics step, 2e-7 rad without contacts, 1e-4 rad with them). A replay of the same calls from tick 0 is
-exact, so a BodySim snapshot carries its commands and a restore re-simulates them.
+control tick, joint velocities by 2e-7 rad/s without contacts, positions by 2e-4 rad with them). A
+replay of the same calls from tick 0 is exact, so a BodySim snapshot carries its commands and a restore
+re-simulates them.
 
 One row per motor command, in the order they were applied: the tick it was applied before (``BodySim.tick``
 at the time of the call, so it acts in the physics steps of that tick), the mode (0 position, 1 velocity)
