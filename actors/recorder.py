@@ -5,8 +5,9 @@ Layout of the recording (rerun-sdk 0.41):
 * **Entity paths mirror the key-expression tree**: key ``metrics/worker/handled`` is entity
   ``/metrics/worker/handled`` (each chunk escaped with :func:`rerun.escape_entity_path_part`).
 * **Two timelines** on every row: ``sim_time`` (a duration, seconds, from ``msg.header.sim_time``) and
-  ``wall_time`` (a timestamp, the recorder's wall clock when it logged the message). Rerun adds its own
-  ``log_time`` as well.
+  ``wall_time`` (a timestamp, the recorder's wall clock when the message came). (Rows are written in batches
+  with :func:`rerun.send_columns`, which adds no ``log_time``; ``batch = false`` logs each with ``rr.log``,
+  which does.)
 * **Scalars**: every field of :meth:`~schemas.base.Message.scalars` is an :class:`rerun.Scalars` time
   series at ``<key>/<field>``. A :class:`~schemas.metrics.Metric` is the exception: it is one number, so
   its ``value`` is logged at the key path itself (``/metrics/worker/handled``, nothing below it), with a
@@ -51,11 +52,27 @@ within the run) the next free ``{run_id}.part<N>.rrd`` is used instead, never ov
 share the recording id ``run_id`` so the viewer merges them when opened together
 (:func:`supervisor.view.run_files`).
 
-Durability: the SDK's batcher flushes every :data:`FLUSH_TICK_S` and the file sink writes each chunk as
-it comes, so a hard kill loses at most the last fraction of a second. :meth:`Recorder.on_stop` (run by the
-host on SIGTERM/SIGINT too) flushes and disconnects, which writes the RRD footer. A file cut short by
-SIGKILL has all its chunks but no footer: the viewer opens it, ``rerun rrd verify --check-footers false``
-accepts it, and ``rerun rrd merge cut.rrd -o fixed.rrd`` rewrites it with a footer.
+Chunks: every Rerun chunk costs about 1.6 kB of framing whatever it holds, so one chunk per entity per
+0.2 s (the SDK batcher's tick, 2.9 rows of a stage-1 run's ~15 ticks/s) made a 566 MB file of 338k chunks.
+The recorder holds the rows it converts (:class:`RowBatcher`, per entity) and every ``flush_s``
+(:data:`FLUSH_S`, 5 s of its wall clock) writes each entity's as one chunk (:func:`rerun.send_columns`) and
+starts the SDK's flush to the file; a message after the period, or the host's :meth:`Recorder.on_tick`
+every :data:`TICK_S` when none comes, triggers the write. ``scripts/bench_recording.py`` measures it
+against ``batch = false`` (one ``rr.log`` per row, flushed every 0.2 s: the recorder before batching): on
+2500 synthetic stage-1 ticks, 89 % smaller. Static data (the geometry, series styles) goes through the SDK
+batcher as before.
+
+Durability: a hard kill (SIGKILL) loses the rows held since the last write, at most the last ``flush_s``
+(5 s, about 70 ticks of a stage-1 run; ``flush_s + TICK_S`` when messages stop coming), and whatever the
+SDK had not written yet (a fraction of a second); everything before is in the file.
+:meth:`Recorder.on_stop` (run by the host on SIGTERM/SIGINT too) writes the held rows, flushes and
+disconnects, which writes the RRD footer. A file cut short by SIGKILL has its chunks but no footer: the
+viewer opens it, ``rerun rrd verify --check-footers false`` accepts it, and ``rerun rrd merge cut.rrd -o
+fixed.rrd`` rewrites it with a footer.
+
+Blueprint: on start the recorder sends :func:`actors.blueprint.recording_blueprint` of its ``stages``
+(a tab per stage: the 3D scene, both eyes, the stage's gate metrics, the learning curves, the events), so
+the viewer (``baltazar view``) opens every recording on that layout.
 """
 
 from __future__ import annotations
@@ -63,6 +80,7 @@ from __future__ import annotations
 import logging
 import os
 import socket
+import threading
 import time
 from collections.abc import Callable, Mapping
 from datetime import timedelta
@@ -70,9 +88,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 from pydantic import Field
 
+from actors.blueprint import StageLayout, recording_blueprint
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.registry import register
 from schemas.base import Message, NDArray
@@ -89,8 +109,20 @@ log = logging.getLogger("baltazar.recorder")
 Entry = tuple[str, Any]
 """One thing to log: ``(entity_path, rerun archetype)``."""
 
-FLUSH_TICK_S = 0.2
-"""The batcher's flush period: the most data a hard kill of the recorder can lose, in seconds."""
+FLUSH_S = 5.0
+"""How often [s, wall clock] the recorder writes the rows it holds: each entity's rows of that time become one
+chunk. The most data a hard kill of the recorder can lose (see the module docstring)."""
+
+TICK_S = 0.5
+"""The host calls :meth:`Recorder.on_tick` this often [s]: it writes the rows held when no message comes."""
+
+UNBATCHED_FLUSH_S = 0.2
+"""The flush period of ``batch = false``: one row per ``rr.log``, the SDK batcher flushed this often (the
+recorder before batching, kept to measure against: ``scripts/bench_recording.py``)."""
+
+MAX_CHUNK_ROWS = 4096
+MAX_CHUNK_BYTES = 8 * 1024 * 1024
+"""An entity's held rows are written early when they reach this many rows or bytes (images)."""
 
 START_EVENT_PATH = "/supervisor/events"
 
@@ -411,6 +443,81 @@ def port_is_free(host: str, port: int) -> bool:
     return True
 
 
+# ------------------------------------------------------------------------------------------ batching
+
+
+class _Concatenated:
+    """One component of many rows: its per-row arrow arrays, joined when sent (a ``ComponentBatchLike``)."""
+
+    def __init__(self, arrays: list[pa.Array]) -> None:
+        self.arrays = arrays
+
+    def as_arrow_array(self) -> pa.Array:
+        return pa.concat_arrays(self.arrays)
+
+
+class _Rows:
+    """The held rows of one entity with one set of components (one future chunk)."""
+
+    __slots__ = ("path", "descriptors", "sim_time", "wall_time", "arrays", "nbytes")
+
+    def __init__(self, path: str, descriptors: tuple[Any, ...]) -> None:
+        self.path, self.descriptors = path, descriptors
+        self.sim_time: list[float] = []
+        self.wall_time: list[float] = []
+        self.arrays: list[list[pa.Array]] = [[] for _ in descriptors]
+        self.nbytes = 0
+
+    def __len__(self) -> int:
+        return len(self.sim_time)
+
+
+class RowBatcher:
+    """Rows held per entity (and set of components) until :meth:`flush` writes each entity's rows as one
+    chunk with :func:`rerun.send_columns`, on the ``sim_time`` (duration) and ``wall_time`` (timestamp)
+    timelines: what ``rr.log`` of each row at those times would have written, in far fewer chunks.
+
+    :meth:`add` returns True when an entity's rows reached ``max_rows`` or ``max_bytes``: time to flush.
+    """
+
+    def __init__(self, max_rows: int = MAX_CHUNK_ROWS, max_bytes: int = MAX_CHUNK_BYTES) -> None:
+        self.max_rows, self.max_bytes = max_rows, max_bytes
+        self._held: dict[tuple[Any, ...], _Rows] = {}
+        self.rows = 0
+        self.chunks_sent = 0
+
+    def add(self, path: str, archetype: Any, sim_time: float, wall_time: float) -> bool:
+        batches = archetype.as_component_batches()
+        if not batches:
+            return False
+        arrays = [b.as_arrow_array() for b in batches]
+        descriptors = tuple(b.component_descriptor() for b in batches)
+        key = (path, descriptors, tuple(a.type for a in arrays))
+        rows = self._held.get(key)
+        if rows is None:
+            rows = self._held[key] = _Rows(path, descriptors)
+        rows.sim_time.append(sim_time)
+        rows.wall_time.append(wall_time)
+        for column, array in zip(rows.arrays, arrays, strict=True):
+            column.append(array)
+            rows.nbytes += array.nbytes
+        self.rows += 1
+        return len(rows) >= self.max_rows or rows.nbytes >= self.max_bytes
+
+    def flush(self, stream: rr.RecordingStream) -> int:
+        """Send every held row (one chunk per entity and set of components); returns the rows sent."""
+        held, self._held = self._held, {}
+        sent, self.rows = self.rows, 0
+        for rows in held.values():
+            indexes = [rr.TimeColumn("sim_time", duration=np.asarray(rows.sim_time)),
+                       rr.TimeColumn("wall_time", timestamp=np.asarray(rows.wall_time))]
+            columns = [rr.ComponentColumn(d, _Concatenated(arrays), lengths=[len(a) for a in arrays])
+                       for d, arrays in zip(rows.descriptors, rows.arrays, strict=True)]
+            rr.send_columns(rows.path, indexes, columns, recording=stream)
+            self.chunks_sent += 1
+        return sent
+
+
 # ------------------------------------------------------------------------------------------ the actor
 
 
@@ -426,6 +533,11 @@ class RecorderConfig(ActorConfig):
     eye_every: int = Field(1, ge=1, description="record every n-th image of each eye")
     eye_jpeg_quality: int | None = Field(None, ge=1, le=100,
                                          description="JPEG-compress eye images (default: raw RGB)")
+    batch: bool = Field(True, description="hold rows and write each entity's as one chunk every flush_s "
+                        "(false: one rr.log per row, flushed every 0.2 s, as before batching)")
+    flush_s: float = Field(FLUSH_S, gt=0, le=60, description="seconds between writes: what a hard kill loses")
+    stages: tuple[StageLayout, ...] = Field((), description="the run's stages and their gate metrics: a "
+                                             "blueprint tab each (the supervisor fills it from [[stages]])")
 
 
 @register
@@ -436,14 +548,24 @@ class Recorder(Actor):
     impl = "default"
     inputs = {"**": "on_any"}
     outputs = ()
+    period_s = TICK_S
+    observer = True  # watches every key: no tick frame of its own (lockstep hosts that know the flag)
     Config = RecorderConfig
 
     def __init__(
-        self, config: RecorderConfig | None = None, *, wall_clock: Callable[[], float] = time.time
+        self, config: RecorderConfig | None = None, *, wall_clock: Callable[[], float] = time.time,
+        batcher_config: rr.ChunkBatcherConfig | None = None,
     ) -> None:
+        """``wall_clock`` stamps ``wall_time`` and times the writes; ``batcher_config`` replaces the SDK
+        batcher's (by default it flushes every flush period itself: rows logged with ``rr.log``)."""
         super().__init__(config)
         self.cfg: RecorderConfig = self.config  # type: ignore[assignment]
         self.wall_clock = wall_clock
+        self.batcher_config = batcher_config
+        self.flush_period = self.cfg.flush_s if self.cfg.batch else UNBATCHED_FLUSH_S
+        self.held = RowBatcher()
+        self._flushed_at: float | None = None
+        self._lock = threading.RLock()  # handlers, the periodic tick and on_stop may come from other threads
         self.sim_time = 0.0
         self.stream: rr.RecordingStream | None = None
         self.path: Path | None = None
@@ -465,11 +587,8 @@ class Recorder(Actor):
         self.path = recording_path(out_dir, cfg.run_id)
         if self.path.name != f"{cfg.run_id}.rrd":
             log.warning("recording %s.rrd exists; this instance writes %s", cfg.run_id, self.path.name)
-        stream = rr.RecordingStream(
-            cfg.application_id,
-            recording_id=cfg.run_id,
-            batcher_config=rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=FLUSH_TICK_S)),
-        )
+        batcher = self.batcher_config or rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=self.flush_period))
+        stream = rr.RecordingStream(cfg.application_id, recording_id=cfg.run_id, batcher_config=batcher)
         sinks: list[Any] = [rr.FileSink(str(self.path))]
         if cfg.serve:
             if port_is_free(cfg.grpc_bind, cfg.grpc_port):
@@ -481,6 +600,8 @@ class Recorder(Actor):
                             cfg.grpc_bind, cfg.grpc_port, self.path)
         stream.set_sinks(*sinks)
         self.stream = stream
+        self._flushed_at = self.wall_clock()
+        stream.send_blueprint(recording_blueprint(cfg.stages))
         stream.send_recording_name(cfg.run_id)
         stream.send_property(
             "baltazar",
@@ -495,6 +616,19 @@ class Recorder(Actor):
     def on_any(self, key: str, msg: Message) -> Outputs:
         if self.stream is None or any(key_matches(p, key) for p in self.cfg.exclude):
             return None
+        with self._lock:
+            self._record(key, msg)
+        return None
+
+    def on_tick(self, sim_time: float) -> Outputs:
+        """Write the held rows if the flush period has passed since the last write (no message came)."""
+        with self._lock:
+            if self.stream is not None:
+                self._maybe_flush(self.wall_clock())
+        return None
+
+    def _record(self, key: str, msg: Message) -> None:
+        assert self.stream is not None
         style = series_style(key, msg)
         if style is not None and style[0] not in self._styled:
             self._styled.add(style[0])
@@ -502,7 +636,7 @@ class Recorder(Actor):
         if isinstance(msg, EyeImage):
             entries = self._eye(key, msg)
             if entries is None:
-                return None
+                return
         elif isinstance(msg, SceneGeometry):
             self.groups = body_groups(msg)
             for path, archetype in geometry_entries(msg):
@@ -525,7 +659,6 @@ class Recorder(Actor):
                     level = rr.TextLogLevel.WARN if clamped else rr.TextLogLevel.INFO
                     entries.append((entity_path(key), rr.TextLog(text, level=level)))
         self._log(msg.header.sim_time, entries)
-        return None
 
     def _poses(self, msg: Poses) -> list[Entry]:
         """Transforms of the bodies that moved since they were last logged (see :data:`POSE_TOLERANCE`)."""
@@ -562,26 +695,61 @@ class Recorder(Actor):
         stream = self.stream
         assert stream is not None
         self.sim_time = max(self.sim_time, sim_time)
-        # Timeline state is per thread: set both before every message, whichever thread logs it.
-        stream.set_time("sim_time", duration=sim_time)
-        stream.set_time("wall_time", timestamp=self.wall_clock())
-        for path, archetype in entries:
-            stream.log(path, archetype)
+        now = self.wall_clock()
+        if self.cfg.batch:
+            full = False
+            for path, archetype in entries:
+                full |= self.held.add(path, archetype, sim_time, now)
+            if full:
+                self.flush(now)
+        else:
+            # Timeline state is per thread: set both before every message, whichever thread logs it.
+            stream.set_time("sim_time", duration=sim_time)
+            stream.set_time("wall_time", timestamp=now)
+            for path, archetype in entries:
+                stream.log(path, archetype)
         self.logged += 1
+        self._maybe_flush(now)
+
+    def _maybe_flush(self, now: float) -> None:
+        last = self._flushed_at
+        if last is None or not 0.0 <= now - last < self.flush_period:  # (a clock stepped back: write too)
+            self.flush(now)
+
+    def flush(self, now: float | None = None) -> None:
+        """Write the held rows (one chunk per entity) and start the SDK's flush to the file, without waiting."""
+        with self._lock:
+            stream = self.stream
+            if stream is None:
+                return
+            self.held.flush(stream)
+            stream.flush(timeout_sec=0.0)
+            self._flushed_at = self.wall_clock() if now is None else now
 
     def on_stop(self) -> Outputs:
-        stream, self.stream = self.stream, None
+        with self._lock:
+            self._close()
+        return None
+
+    def _close(self) -> None:
+        stream = self.stream
         if stream is None:
-            return None
+            return
         try:
-            stream.set_time("sim_time", duration=self.sim_time)
-            stream.set_time("wall_time", timestamp=self.wall_clock())
-            stream.log(START_EVENT_PATH, rr.TextLog(f"recording stopped, run {self.cfg.run_id}",
-                                                    level=rr.TextLogLevel.INFO))
+            now = self.wall_clock()
+            stop = rr.TextLog(f"recording stopped, run {self.cfg.run_id}", level=rr.TextLogLevel.INFO)
+            if self.cfg.batch:
+                self.held.add(START_EVENT_PATH, stop, self.sim_time, now)
+                self.held.flush(stream)
+            else:
+                stream.set_time("sim_time", duration=self.sim_time)
+                stream.set_time("wall_time", timestamp=now)
+                stream.log(START_EVENT_PATH, stop)
             stream.flush(timeout_sec=10.0)
         except Exception as e:  # noqa: BLE001 - closing must go on; disconnect still writes what it has
             log.warning("recorder flush failed: %r", e)
         finally:
+            self.stream = None
             stream.disconnect()  # closes the file (writes the RRD footer) and stops the gRPC server
-        log.info("recording %s closed after %d messages", self.path, self.logged)
-        return None
+        log.info("recording %s closed after %d messages (%d chunks of rows)", self.path, self.logged,
+                 self.held.chunks_sent)

@@ -294,21 +294,23 @@ from schemas.base import Header
 from schemas.metrics import Metric
 from schemas.wire import encode
 
+clock = [1000.0]
 bus = MemoryBus()
-recorder = Recorder(RecorderConfig(run_id="killed", out_dir=sys.argv[1]))
+recorder = Recorder(RecorderConfig(run_id="killed", out_dir=sys.argv[1], flush_s=2.0), wall_clock=lambda: clock[0])
 host = ActorHost(recorder, bus.transport())
 host.start()
-for seq in range(1, 21):
+for seq in range(1, 31):
+    clock[0] += 0.125  # message 16 comes 2 s after the start: it and those before are written, the rest held
     msg = Metric(name="handled", value=seq).stamped(Header(seq=seq, source="test", sim_time=0.1 * seq))
     bus.transport().publish("metrics/worker/handled", encode(msg))
-host.drain()
-recorder.stream.flush()  # what the batcher's tick does every FLUSH_TICK_S
+    host.drain()
+recorder.stream.flush()  # wait for the write started at message 16 to reach the file
 print("ready", flush=True)
 sys.stdin.read()
 """
 
 
-def test_a_hard_kill_leaves_a_readable_file_without_footer(tmp_path):
+def test_a_hard_kill_loses_only_the_rows_held_since_the_last_write(tmp_path):
     with subprocess.Popen([sys.executable, "-c", KILLED_CHILD, str(tmp_path)], stdin=subprocess.PIPE,
                           stdout=subprocess.PIPE, text=True, cwd=Path(__file__).parents[2]) as child:
         try:
@@ -323,6 +325,60 @@ def test_a_hard_kill_leaves_a_readable_file_without_footer(tmp_path):
     assert lenient.returncode == 0, lenient.stdout + lenient.stderr
     with pytest.warns(RerunWarning, match="no footer"):
         reader = RrdReader(path)
-    rows = sum(c.num_rows for c in reader.stream().to_chunks() if c.entity_path == "/metrics/worker/handled"
-               and not c.is_static)
-    assert rows == 20
+    chunks = [c for c in reader.stream().to_chunks() if c.entity_path == "/metrics/worker/handled"
+              and not c.is_static]
+    assert [c.num_rows for c in chunks] == [16]  # one write of the first 2 s; the last 1.75 s held, lost
+
+
+def metric_chunks(path: Path) -> list[int]:
+    chunks = RrdReader(path).stream().to_chunks()
+    return [c.num_rows for c in chunks if c.entity_path == "/metrics/worker/handled" and not c.is_static]
+
+
+def feed_metrics(tmp_path: Path, n: int, dt: float, **config) -> Path:
+    """``n`` metrics, ``dt`` seconds of the recorder's wall clock apart; the recording's path. The SDK batcher
+    never flushes on its own (its real-time tick would split chunks at random): the recorder's clock decides."""
+    clock = [1000.0]
+    bus = MemoryBus()
+    recorder = Recorder(RecorderConfig(run_id="batch", out_dir=str(tmp_path), **config), wall_clock=lambda: clock[0],
+                        batcher_config=rr.ChunkBatcherConfig.NEVER())
+    host = ActorHost(recorder, bus.transport())
+    host.start()
+    for seq in range(1, n + 1):
+        clock[0] += dt
+        msg = Metric(name="handled", value=seq).stamped(Header(seq=seq, source="test", sim_time=0.01 * seq))
+        bus.transport().publish("metrics/worker/handled", encode(msg))
+        host.drain()
+    host.stop()
+    assert verify(recorder.path).returncode == 0
+    return recorder.path
+
+
+def test_rows_are_written_in_chunks_of_one_flush_period(tmp_path):
+    # 96 rows 1/16 s apart with a 1 s flush period: writes after rows 16, 32, ..., 96; on_stop: none left
+    assert metric_chunks(feed_metrics(tmp_path / "a", 96, 0.0625, flush_s=1.0)) == [16] * 6
+    # before batching: one chunk per 0.2 s (the first write after 0.25 s)
+    assert metric_chunks(feed_metrics(tmp_path / "b", 96, 0.0625, batch=False)) == [4] * 24
+    # the batched rows keep their times and values
+    chunk = [c for c in RrdReader(tmp_path / "a" / "batch.rrd").stream().to_chunks()
+             if c.entity_path == "/metrics/worker/handled" and not c.is_static][0]
+    assert {"sim_time", "wall_time"} <= set(chunk.timeline_names)
+
+
+def test_a_tick_writes_the_held_rows_when_no_message_comes(tmp_path):
+    clock = [1000.0]
+    recorder = Recorder(RecorderConfig(run_id="idle", out_dir=str(tmp_path), flush_s=2.0),
+                        wall_clock=lambda: clock[0])
+    recorder.on_start()
+    try:
+        recorder.on_any("metrics/worker/handled", stamp(Metric(name="handled", value=1.0)))
+        assert recorder.held.rows >= 1
+        clock[0] += 1.0
+        recorder.on_tick(0.0)
+        assert recorder.held.rows >= 1  # not yet due
+        clock[0] += 1.0
+        recorder.on_tick(0.0)
+        assert recorder.held.rows == 0
+    finally:
+        recorder.on_stop()
+    assert Recorder.period_s is not None and Recorder.period_s < recorder.cfg.flush_s
