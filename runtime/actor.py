@@ -57,8 +57,8 @@ class Actor:
 
     def __init__(self, config: ActorConfig | None = None) -> None:
         self.config = config if config is not None else self.Config()
-        if self.State is not None:
-            self.state = self.State()
+        if self.State is not None and not any(f.is_required() for f in self.State.model_fields.values()):
+            self.state = self.State()  # an actor whose state needs its config builds it itself
 
     def on_start(self) -> Outputs:
         return None

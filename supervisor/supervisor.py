@@ -139,7 +139,10 @@ class Supervisor:
         spec = self.config.actors.get(name)
         if name == RECORDER:
             cfg = {**self.config.run.recorder, "run_id": self.run_id, "out_dir": str(self.out_dir),
-                   "serve": self.options.serve, "grpc_port": self.config.run.grpc_port}
+                   "serve": self.options.serve, "grpc_port": self.config.run.grpc_port,
+                   # the recording's blueprint: a tab per stage with its gate's metrics
+                   "stages": [{"name": s.name, "metrics": [c.metric for c in s.advance]}
+                              for s in self.config.stages]}
             impl = "default"
         else:
             cfg, impl = spec.config, spec.impl or self._default_impl(name)
