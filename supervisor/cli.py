@@ -241,7 +241,7 @@ def actor(
 @bench_app.command("transport")
 def bench_transport(as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False) -> None:
     """Latency and image rate between two actor processes through the router, against raw TCP."""
-    from supervisor import bench_transport as bench
+    from benches import transport as bench
 
     bench.run(as_json)
 
@@ -252,7 +252,7 @@ def bench_body(
     repeat: Annotated[int, typer.Option(min=1, help="Runs; every figure is the median.")] = 1,
 ) -> None:
     """Physics steps/s and stereo fps of the body actor over Zenoh, against bare SAPIEN on the same scene."""
-    from supervisor import bench_body as bench
+    from benches import body as bench
 
     bench.run(as_json, repeat=repeat)
 
@@ -303,7 +303,7 @@ def bench_learner(
 ) -> None:
     """LWR update/predict cost per sample against the number of kernels, and babbling samples/s through the
     whole pipeline (body, eyes, babbler, learner) in lockstep against body and eyes alone."""
-    from supervisor import bench_learner as bench
+    from benches import learner as bench
 
     bench.run(as_json, samples=samples, kernels=kernels or list(bench.KERNELS), repeat=repeat, seconds=seconds,
               port=port, pipeline=pipeline)

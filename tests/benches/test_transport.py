@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from supervisor import bench_transport
+from benches import transport as bench_transport
 
 
 def test_percentile_is_nearest_rank():

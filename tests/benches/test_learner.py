@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from supervisor import bench_learner
+from benches import learner as bench_learner
 
 ROW_FIGURES = ("update_us", "predict_us", "baseline_us", "update_ratio", "predict_ratio", "update_per_s")
 

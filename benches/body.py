@@ -38,7 +38,7 @@ import threading
 import time
 from typing import Any
 
-from supervisor.bench_transport import _Child, _free_port, _peak_rss_mb
+from benches.transport import _Child, _free_port, _peak_rss_mb
 
 RESOLUTIONS: tuple[tuple[int, int], ...] = ((160, 120), (320, 240), (640, 480))
 HEADLINE = (320, 240)
@@ -46,7 +46,7 @@ OVERHEAD_TARGET = 1.2
 STEREO_FPS_TARGET = 20.0
 STARTUP_TIMEOUT_S = 60.0
 
-_ROLE = "from supervisor.bench_body import _child_main; _child_main()"
+_ROLE = "from benches.body import _child_main; _child_main()"
 _BODY = (
     "import sys, actors.body; from runtime.process import run_actor_process; "
     "sys.exit(run_actor_process('body', None, [sys.argv[1]], instance='bench', config_json=sys.argv[2]))"

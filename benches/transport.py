@@ -123,7 +123,7 @@ class _Child:
         self.err.close()
 
 
-_ROLE = "from supervisor.bench_transport import _child_main; _child_main()"
+_ROLE = "from benches.transport import _child_main; _child_main()"
 _ECHO = (
     "import sys; from runtime.process import run_actor_process; "
     "sys.exit(run_actor_process('echo', None, [sys.argv[1]], instance='bench'))"

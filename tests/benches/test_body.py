@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from supervisor import bench_body
+from benches import body as bench_body
 
 FIGURES = ("stereo_fps", "bare_stereo_fps", "steps_per_s", "bare_steps_per_s", "overhead_ratio")
 
