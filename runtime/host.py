@@ -243,7 +243,9 @@ class ActorHost:
 
     def _dispatch(self, key: str, msg: Message) -> None:
         h = msg.header
-        if h.tick is not None and not isinstance(msg, Tick):
+        framed = self.frames is not None and self.frames.takes(key)
+        if h.tick is not None and not isinstance(msg, Tick) and not framed:
+            # Frames drop their own duplicates (one message per port and tick, the first); events need this.
             seen = self.seen_tick.setdefault(key, {})
             if h.tick <= seen.get(h.source, -1):
                 self.duplicates += 1  # a replayed tick's output we already have
@@ -260,13 +262,15 @@ class ActorHost:
             return
         if self.barrier is not None and isinstance(msg, StageInfo) and key == CURRENT_KEY:
             self._on_stage(msg)
-        if self.frames is not None and self.frames.takes(key):
+        if framed:
+            assert self.frames is not None
             self.counters["messages_in"] += 1
             if self.barrier is not None and (h.tick is None or h.tick < max(self.last_tick, 0)
                                              or self.settings.mode == ClockMode.REALTIME):
                 # The clock files commands under the tick it published last: they act on the next step.
                 msg = msg.stamped(h.model_copy(update={"tick": max(self.last_tick, 0)}))
-            self.frames.offer(key, msg)
+            if not self.frames.offer(key, msg):
+                self.duplicates += 1
             return
         handler = self._handler_for(key)
         if handler is None:

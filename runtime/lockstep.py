@@ -82,8 +82,9 @@ class FrameAssembler:
     """Joins per-tick messages into frames of one :class:`TickFrame` class.
 
     ``offer(key, msg)`` files a message under the tick(s) whose frame takes it; ``ready(k)`` says whether frame
-    k is complete; ``take(k)`` builds it (missing ports named) and forgets every tick up to k. Messages for a
-    tick already taken are late and dropped (the caller counts them); at most ``max_ticks`` ticks are held.
+    k is complete; ``take(k)`` builds it (missing ports named) and forgets every tick up to k. A message for a
+    tick already taken is late, and a second one for a filled port (or the same source and sequence number on a
+    ``many`` port) a duplicate: both are dropped (``offer`` says False). At most ``max_ticks`` ticks are held.
     """
 
     def __init__(self, frame_cls: type[TickFrame], *, max_ticks: int = 8) -> None:
@@ -115,12 +116,17 @@ class FrameAssembler:
                 continue
             slot = self.slots.setdefault(k, _Slot())
             if p.many:
-                slot.many.setdefault(p.field, []).append(msg)
-            elif p.field not in slot.values:
+                msgs = slot.many.setdefault(p.field, [])
+                if any(m.header.source == msg.header.source and m.header.seq == msg.header.seq for m in msgs):
+                    continue  # a replayed copy
+                msgs.append(msg)
+            elif p.field in slot.values:
+                continue  # the first message of a port and tick wins; a replayed copy is dropped
+            else:
                 slot.values[p.field] = msg
             filed = True
         if not filed:
-            self.late += 1
+            self.late += 1  # late or a duplicate
         while len(self.slots) > self.max_ticks:
             oldest = min(self.slots)
             del self.slots[oldest]

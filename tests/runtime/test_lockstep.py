@@ -1,0 +1,299 @@
+"""Declarative lockstep: frames joined on the tick, missing ports stated, the barrier, replays and restarts."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field
+
+import schemas.all  # noqa: F401
+from runtime.actor import Actor
+from runtime.host import ActorHost
+from runtime.lockstep import Barrier, ClockSettings, FrameAssembler, TickFrame, port
+from runtime.memory import MemoryBus
+from runtime.state import ActorState
+from schemas.base import Header, Message
+from schemas.registry import KEYS
+from schemas.runtime import TICK_KEY, Tick, TickAck, ack_key
+from schemas.wire import decode, encode
+
+
+class Reading(Message):
+    per_tick = True
+    value: float = Field(allow_inf_nan=False)
+
+
+class Note(Message):
+    text: str
+
+
+A_KEY = KEYS.declare("test/lockstep/a", Reading)
+B_KEY = KEYS.declare("test/lockstep/b", Reading)
+MANY_KEY = KEYS.declare("test/lockstep/many/*", Note)
+OUT_KEY = KEYS.declare("test/lockstep/out", Reading)
+
+
+class Frame(TickFrame):
+    a: Reading | None = port(A_KEY)
+    b_prev: Reading | None = port(B_KEY, lag=1)
+    notes: tuple[Note, ...] = port(MANY_KEY, many=True)
+
+
+def msg(m: Message, tick: int | None, source: str = "src", seq: int = 1) -> Message:
+    return m.stamped(Header(seq=seq, source=source, tick=tick))
+
+
+# ------------------------------------------------------------------------------------------- frames
+
+
+def test_a_frame_is_ready_when_every_port_of_its_tick_is_in():
+    f = FrameAssembler(Frame)
+    assert f.ready(0) is False  # port a of tick 0 missing; b_prev has no tick -1 and is not waited for
+    f.offer(A_KEY, msg(Reading(value=1.0), 0))
+    assert f.ready(0)
+    f.offer(B_KEY, msg(Reading(value=10.0), 0))  # goes to frame 1 (lag 1)
+    frame = f.take(0)
+    assert frame.a.value == 1.0 and frame.b_prev is None and frame.missing == ()
+    assert not f.ready(1) and f.missing(1) == ["a"]
+    f.offer(A_KEY, msg(Reading(value=2.0), 1))
+    frame = f.take(1)
+    assert frame.a.value == 2.0 and frame.b_prev.value == 10.0
+
+
+def test_missing_ports_are_stated_never_guessed():
+    f = FrameAssembler(Frame)
+    f.offer(A_KEY, msg(Reading(value=1.0), 3))
+    frame = f.take(3)
+    assert frame.missing == ("b_prev",) and frame.b_prev is None
+
+
+def test_many_ports_are_in_source_order_and_late_messages_are_dropped():
+    f = FrameAssembler(Frame)
+    f.offer(MANY_KEY.replace("*", "z"), msg(Note(text="z"), 0, source="zed"))
+    f.offer(MANY_KEY.replace("*", "a"), msg(Note(text="a"), 0, source="alf"))
+    f.offer(A_KEY, msg(Reading(value=1.0), 0))
+    frame = f.take(0)
+    assert [n.text for n in frame.notes] == ["a", "z"]
+    assert f.offer(A_KEY, msg(Reading(value=9.0), 0)) is False and f.late == 1
+
+
+def test_only_a_few_ticks_are_held():
+    f = FrameAssembler(Frame, max_ticks=3)
+    for k in range(10):
+        f.offer(B_KEY, msg(Reading(value=k), k))
+    assert len(f.slots) == 3 and min(f.slots) == 8
+
+
+# ------------------------------------------------------------------------------------------- the barrier
+
+
+def test_the_barrier_waits_for_participants_then_times_out_and_marks_them_lagging():
+    b = Barrier(ClockSettings(ack_timeout_s=2.0, start_timeout_s=5.0, stage_timeout_s=1.0))
+    assert not b.may_start(0.0)
+    b.set_participants(["eyes", "learner"])
+    assert b.may_start(0.5)
+    b.published(0, 0.0)
+    b.ack("eyes", 0)
+    assert b.missing() == ["learner"] and not b.may_advance(4.9)
+    assert b.may_advance(5.0) and b.lagging == {"learner"} and b.timeouts == 1
+    b.published(1, 5.0)
+    assert b.missing() == [] and b.may_advance(5.0) is False or b.acks["eyes"] < 1
+    b.ack("eyes", 1)
+    assert b.may_advance(5.1)  # the lagging learner is not waited for
+    b.published(2, 5.2)
+    b.ack("learner", 2)  # caught up: waited for again
+    assert "learner" not in b.lagging
+
+
+def test_without_a_stage_the_clock_starts_alone_after_the_stage_timeout():
+    b = Barrier(ClockSettings(stage_timeout_s=1.0))
+    assert not b.may_start(0.0) and b.may_start(1.0) and b.participants == []
+
+
+# ------------------------------------------------------------------------------------------- the host
+
+
+class SumState(ActorState):
+    total: float = 0.0
+    ticks: list[int] = []
+
+
+class Summer(Actor):
+    name = "summer"
+    Frame = Frame
+    State = SumState
+    outputs = (OUT_KEY,)
+    frame_timeout_s = 1.0
+
+    def on_clock(self, tick, frame):
+        prev = frame.b_prev.value if frame.b_prev is not None else 0.0
+        self.state.total += (frame.a.value if frame.a is not None else 0.0) + prev
+        self.state.ticks.append(tick)
+        return [(OUT_KEY, Reading(value=self.state.total))]
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def send(bus: MemoryBus, key: str, m: Message, tick: int, source: str = "body", seq: int | None = None) -> None:
+    bus.transport().publish(key, encode(m.stamped(Header(seq=seq or tick + 1, source=source, tick=tick))))
+
+
+def tick(bus: MemoryBus, k: int, participants=("summer",), replay: bool = False) -> None:
+    send(bus, TICK_KEY, Tick(tick=k, participants=list(participants), replay=replay), k, seq=k + 100 * replay + 1)
+
+
+def outs(bus: MemoryBus, key: str = OUT_KEY) -> list[Message]:
+    return [decode(k, p) for k, p in bus.published if k == key]
+
+
+def test_the_host_joins_tick_frames_and_acknowledges_after_the_outputs():
+    bus = MemoryBus()
+    host = ActorHost(Summer(), bus.transport(), clock=Clock())
+    host.start()
+    tick(bus, 0)
+    host.drain()
+    assert outs(bus) == []  # the tick is in, its frame is not: wait
+    send(bus, A_KEY, Reading(value=1.0), 0)
+    send(bus, B_KEY, Reading(value=5.0), 0, source="peer")
+    host.drain()
+    send(bus, A_KEY, Reading(value=2.0), 1)
+    tick(bus, 1)
+    host.drain()
+    assert [m.value for m in outs(bus)] == [1.0, 8.0]  # tick 1 = 1 + (2 + 5 from b of tick 0)
+    assert [m.header.tick for m in outs(bus)] == [0, 1]
+    order = [k for k, _ in bus.published if k in (OUT_KEY, ack_key("summer"))]
+    assert order == [OUT_KEY, ack_key("summer")] * 2
+    assert [decode(k, p).tick for k, p in bus.published if k == ack_key("summer")] == [0, 1]
+
+
+def test_a_participant_runs_without_the_missing_port_after_its_timeout(caplog):
+    bus, clock = MemoryBus(), Clock()
+    host = ActorHost(Summer(), bus.transport(), clock=clock)
+    host.start()
+    send(bus, A_KEY, Reading(value=1.0), 0)
+    tick(bus, 0)
+    host.drain()
+    send(bus, B_KEY, Reading(value=1.0), 0, source="peer")
+    tick(bus, 1)
+    host.drain()
+    assert len(outs(bus)) == 1  # tick 1 waits for a
+    clock.t = 1.5
+    host.drain()
+    assert len(outs(bus)) == 2 and host.actor.state.ticks == [0, 1]
+    assert any("did not arrive" in r.getMessage() and "a" in r.getMessage() for r in caplog.records)
+
+
+def test_duplicates_of_a_tick_are_dropped_and_a_replay_republishes_and_reacks():
+    bus = MemoryBus()
+    host = ActorHost(Summer(), bus.transport(), clock=Clock())
+    host.start()
+    for k in range(2):
+        send(bus, A_KEY, Reading(value=1.0), k)
+        send(bus, A_KEY, Reading(value=99.0), k)  # same source, same key, same tick: a duplicate
+        send(bus, B_KEY, Reading(value=0.0), k, source="peer")
+        tick(bus, k)
+    host.drain()
+    assert [m.value for m in outs(bus)] == [1.0, 2.0] and host.duplicates == 2
+    n = len(bus.published)
+    tick(bus, 1, replay=True)
+    host.drain()
+    again = bus.published[n:]
+    keys = [k for k, _ in again]
+    assert keys.count(OUT_KEY) == 2 and keys[-1] == ack_key("summer")  # ticks 0 and 1 again, then the ack
+    assert [p for k, p in again if k == OUT_KEY] == [p for k, p in bus.published[:n] if k == OUT_KEY]
+    assert host.actor.state.ticks == [0, 1]  # not run again
+
+
+def test_a_restarted_actor_reruns_the_interrupted_tick_exactly(tmp_path):
+    path = tmp_path / "summer.npz"
+
+    def feed(bus, ks):
+        for k in ks:
+            send(bus, A_KEY, Reading(value=float(k + 1)), k)
+            send(bus, B_KEY, Reading(value=10.0 * k), k, source="peer")
+            tick(bus, k)
+
+    calm_bus = MemoryBus()
+    calm = ActorHost(Summer(), calm_bus.transport(), clock=Clock())
+    calm.start()
+    feed(calm_bus, range(4))
+    calm.drain()
+
+    bus = MemoryBus()
+    first = ActorHost(Summer(), bus.transport(), clock=Clock(), checkpoint_path=path)
+    first.start()
+    feed(bus, range(2))
+    first.drain()
+    # killed in tick 2: its inputs arrived, the tick did not run (no clean stop, nothing saved after tick 1)
+    send(bus, A_KEY, Reading(value=3.0), 2)
+    first.transport.close()
+    bus2 = MemoryBus()
+    second = ActorHost(Summer(), bus2.transport(), clock=Clock(), checkpoint_path=path)
+    second.start()
+    assert second.last_tick == 1 and second.actor.state.ticks == [0, 1]
+    # the clock replays tick 2; the peers publish their outputs of ticks 1 and 2 again
+    send(bus2, B_KEY, Reading(value=10.0), 1, source="peer")
+    send(bus2, A_KEY, Reading(value=3.0), 2)
+    send(bus2, B_KEY, Reading(value=20.0), 2, source="peer")
+    tick(bus2, 2, replay=True)
+    feed(bus2, [3])
+    second.drain()
+    assert second.actor.state.ticks == [0, 1, 2, 3]
+    assert second.actor.state.total == calm.actor.state.total
+    assert [m.value for m in outs(bus2)][-2:] == [m.value for m in outs(calm_bus)][-2:]
+    assert [m.header.seq for m in outs(bus2)][-1] == 4  # output numbering continues
+
+
+class ClockActor(Actor):
+    name = "clock"
+    is_clock = True
+    outputs = (A_KEY,)
+
+    class Frame(TickFrame):
+        notes: tuple[Note, ...] = port(MANY_KEY, many=True)
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: list[tuple[int, list[str]]] = []
+
+    def clock_settings(self) -> ClockSettings:
+        return ClockSettings(ack_timeout_s=2.0, stage_timeout_s=1.0, start_timeout_s=2.0)
+
+    def tick_time(self, tick: int) -> float:
+        return tick / 10
+
+    def on_clock(self, tick, frame):
+        self.seen.append((tick, [n.text for n in frame.notes]))
+        return [(A_KEY, Reading(value=float(tick)))]
+
+
+def test_the_clock_steps_when_participants_ack_and_hands_each_step_the_previous_ticks_notes():
+    from schemas.supervisor import CURRENT_KEY, StageInfo
+
+    bus, clock = MemoryBus(), Clock()
+    host = ActorHost(ClockActor(), bus.transport(), clock=clock)
+    host.start()
+    host.drain()
+    assert host.last_tick == -1  # waits for the stage
+    send(bus, CURRENT_KEY, StageInfo(stage="s", participants=["p"]), 0, source="supervisor")
+    host.drain()
+    assert host.last_tick == 0
+    ticks = [decode(k, p) for k, p in bus.published if k == TICK_KEY]
+    assert [(t.tick, t.participants, t.header.sim_time) for t in ticks] == [(0, ["p"], 0.0)]
+    send(bus, MANY_KEY.replace("*", "p"), Note(text="for-0"), 0, source="p")
+    host.drain()
+    assert host.last_tick == 0  # no ack yet
+    send(bus, ack_key("p"), TickAck(tick=0), 0, source="p")
+    host.drain()
+    assert host.last_tick == 1 and host.actor.seen == [(0, []), (1, ["for-0"])]
+    out = [decode(k, p) for k, p in bus.published if k == A_KEY]
+    assert [(m.value, m.header.tick) for m in out] == [(0.0, 0), (1.0, 1)]
+    assert np.isclose(out[1].header.sim_time, 0.1)
+    clock.t = 2.5  # p silent past the ack timeout: the clock goes on and stops waiting for it
+    host.drain()
+    assert host.last_tick == 2 and "p" in host.barrier.lagging
