@@ -203,7 +203,7 @@ class ActorHost:
             self.state = "stopping"
             if run_on_stop:
                 self._emit(self._guard(self.actor.on_stop))
-            self._save_checkpoint()
+            self._save_checkpoint(final=True)
         self.state = "stopping"
         for h in reversed(self._handles):
             try:
@@ -622,10 +622,10 @@ class ActorHost:
 
     # ---------------------------------------------------------------- checkpoints
 
-    def _save_checkpoint(self) -> None:
+    def _save_checkpoint(self, *, final: bool = False) -> None:
         self._since_checkpoint = 0
-        if self.checkpoint_path is None:
-            return
+        if self.checkpoint_path is None or (self.actor.State is None and not final):
+            return  # a stateless actor (the recorder) has nothing to lose between messages
         checkpoint.save(self.checkpoint_path, {
             "impl": self.actor.impl, "out_seq": self.out_seq, "last_tick": self.last_tick,
             "seen_tick": self.seen_tick,

@@ -193,8 +193,31 @@ def find_blobs(
     for color in ranges:
         mask = color_mask(hsv, color)
         masks[color.name] = cv2.bitwise_or(masks[color.name], mask) if color.name in masks else mask
-    out: dict[str, Blob | None] = {}
-    for name, mask in masks.items():
-        component = largest_component(clean_mask(mask, kernel_size), min_area)
-        out[name] = None if component is None else blob_from_mask(component, name)
-    return out
+    return {name: largest_blob(clean_mask(mask, kernel_size), min_area, name) for name, mask in masks.items()}
+
+
+def largest_blob(mask: np.ndarray, min_area: int = 1, name: str = "") -> Blob | None:
+    """``blob_from_mask(largest_component(mask))``, computed inside the component's bounding box only (the whole
+    image is labelled once; moments and the component mask cover just the box, then shift back: raw moments by
+    the box offset, central moments are translation invariant)."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n <= 1:
+        return None
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    best = int(np.argmax(areas))
+    if areas[best] < max(1, min_area):
+        return None
+    x, y, w, h = (int(v) for v in stats[best + 1, :4])
+    sub = (labels[y : y + h, x : x + w] == best + 1).astype(np.uint8)
+    m = cv2.moments(sub, binaryImage=True)
+    m00 = m["m00"]
+    u, v = m["m10"] / m00 + x, m["m01"] / m00 + y
+    mu20, mu02, mu11 = m["mu20"] / m00, m["mu02"] / m00, m["mu11"] / m00
+    theta = 0.5 * math.atan2(2.0 * mu11, mu20 - mu02)
+    half_trace = 0.5 * (mu20 + mu02)
+    root = math.sqrt(max(0.0, (0.5 * (mu20 - mu02)) ** 2 + mu11**2))
+    lam_major, lam_minor = half_trace + root, max(0.0, half_trace - root)
+    rows, cols = mask.shape[:2]
+    return Blob(name=name, area=float(m00), u=float(u), v=float(v), theta=float(theta),
+                semi_major=2.0 * math.sqrt(lam_major), semi_minor=2.0 * math.sqrt(lam_minor),
+                bbox=(x, y, w, h), at_border=bool(x == 0 or y == 0 or x + w >= cols or y + h >= rows))

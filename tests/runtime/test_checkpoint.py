@@ -82,3 +82,16 @@ def test_clock_checkpoints_are_written_after_ticks_only(tmp_path):
     again.start()
     assert again.actor.state.learned == 3 and again.last_tick == 2
     np.testing.assert_array_equal(again.actor.state.w, [3.0, 3.0, 3.0])
+
+
+def test_a_torn_write_falls_back_to_the_previous_checkpoint(tmp_path):
+    path = tmp_path / "w.npz"
+    for i in range(3):
+        checkpoint.save(path, {"i": i, "a": np.arange(50 + i)})
+    newest = max(checkpoint._slots(path), key=lambda p: p.stat().st_mtime_ns)
+    data = newest.read_bytes()
+    newest.write_bytes(data[: len(data) // 2])  # killed mid-write
+    back = checkpoint.load(path)
+    assert back is not None and back["i"] == 1
+    checkpoint.save(path, {"i": 3, "a": np.arange(3)})  # the torn slot is written next
+    assert checkpoint.load(path)["i"] == 3

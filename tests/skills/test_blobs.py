@@ -172,3 +172,25 @@ def test_blob_is_frozen() -> None:
     with pytest.raises(AttributeError):
         blob.u = 5.0  # type: ignore[misc]
     assert np.allclose(blob.centroid, [2.0, 3.0])
+
+
+def test_largest_blob_equals_the_whole_image_computation():
+    import cv2
+
+    from skills.blobs import blob_from_mask, largest_blob, largest_component
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        mask = np.zeros((240, 320), np.uint8)
+        for _ in range(3):
+            c = (int(rng.integers(0, 320)), int(rng.integers(0, 240)))
+            cv2.ellipse(mask, c, (int(rng.integers(3, 40)), int(rng.integers(3, 30))), float(rng.uniform(0, 180)),
+                        0, 360, 255, -1)
+        fast, slow = largest_blob(mask, 20, "x"), blob_from_mask(largest_component(mask, 20), "x") \
+            if largest_component(mask, 20) is not None else None
+        if slow is None:
+            assert fast is None
+            continue
+        assert fast.bbox == slow.bbox and fast.area == slow.area and fast.at_border == slow.at_border
+        assert np.allclose([fast.u, fast.v, fast.theta, fast.semi_major, fast.semi_minor],
+                           [slow.u, slow.v, slow.theta, slow.semi_major, slow.semi_minor], atol=1e-9)
