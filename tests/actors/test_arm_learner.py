@@ -1,117 +1,64 @@
-"""The arm-map learner on synthetic babbling: no simulator, no Zenoh.
+"""The arm-map learner on synthetic babbling (:mod:`tests.actors.lockstep_rig`): no simulator, no Zenoh.
 
-What the eyes would report is made with :mod:`sim.kinematics` (allowed in tests): for arm joints ``q``
-(arm_5, arm_6 and the head at ``sim.robot.HOME``) the marker's world position, the gaze fixating it and the
-mean vergence. The helpers here are shared with ``test_reacher.py``.
+Lockstep: ``on_clock(k, frame)`` learns tick ``k``'s sample (the joints and the eyes' features of tick k).
 """
 
 from __future__ import annotations
 
 import json
-from functools import cache
 
 import numpy as np
 import pytest
 from pydantic import ValidationError
 
-import schemas.all  # noqa: F401 - declares every key
-from actors.arm_learner import ArmLearner, LearnerConfig
-from actors.babbler import BabblerConfig
-from runtime.host import ActorHost
-from runtime.memory import MemoryBus
-from schemas.base import Header, Message, NDArray
-from schemas.body import JOINTS_KEY, TICK_KEY, JointState, Tick
-from schemas.learning import ExperimentReport, LearnerProgress, ModelMessage
+from actors.arm_learner import ArmLearner, LearnerConfig, LearnerFrame, LearnerState, Phase, StopRule
+from runtime import checkpoint
+from schemas.body import JOINTS_KEY
+from schemas.learning import (
+    MODEL_KEY,
+    PROGRESS_KEY,
+    ExperimentReport,
+    HandPrediction,
+    LearnerProgress,
+    ModelMessage,
+)
 from schemas.metrics import Metric
-from schemas.vision import FEATURES_KEY, StereoFeatures
-from schemas.wire import encode
-from sim import kinematics as kin
-from sim.robot import HOME
+from schemas.supervisor import CURRENT_KEY, StageInfo
+from schemas.vision import StereoFeatures
 from skills import lwr
-
-ARM = ("arm_1", "arm_2", "arm_3", "arm_4")
-_BOX = BabblerConfig()
-LOWER, UPPER = np.array(_BOX.box_lower), np.array(_BOX.box_upper)
-MOVE_TICKS = 24
-BUDGET = 400
-
-# ------------------------------------------------------------------------------------------ synthetic senses
-
-
-@cache
-def _sense(q4: tuple[float, ...]) -> tuple[float, float, float]:
-    q = dict(HOME)
-    q.update(zip(ARM, q4, strict=True))
-    marker = kin.link_poses(q)["hand_marker"][:3, 3]
-    pan, tilt = kin.gaze_angles(marker)
-    return float(pan), float(tilt), float(np.mean(kin.vergence_angles(marker, (pan, tilt))))
-
-
-def sense(q4) -> tuple[float, float, float]:
-    """The gaze (pan*, tilt*, vergence*) fixating the hand marker at arm posture ``q4`` (arm_1..arm_4)."""
-    return _sense(tuple(float(x) for x in q4))
-
-
-def babble(n: int, seed: int, lower: np.ndarray = LOWER, upper: np.ndarray = UPPER) -> np.ndarray:
-    """(n, 4) postures: minimum-jerk moves of MOVE_TICKS ticks between uniform random targets in the box."""
-    rng = np.random.default_rng(seed)
-    out = [rng.uniform(lower, upper)]
-    s = np.arange(1, MOVE_TICKS + 1) / MOVE_TICKS
-    s = 10 * s**3 - 15 * s**4 + 6 * s**5
-    while len(out) < n + 1:
-        a, b = out[-1], rng.uniform(lower, upper)
-        out.extend(a + s[:, None] * (b - a))
-    return np.array(out[1 : n + 1])
-
-
-def joint_state(tick: int, q4, names: tuple[str, ...] = ARM) -> JointState:
-    q = np.asarray(q4, dtype=float)
-    return JointState(tick=tick, names=list(names), q=NDArray.from_numpy(q),
-                      dq=NDArray.from_numpy(np.zeros_like(q)))
-
-
-def features(tick: int, gaze: tuple[float, float, float] | None, lost: bool = False) -> StereoFeatures:
-    if lost or gaze is None:
-        return StereoFeatures(tick=tick, target="green", y=None, lost=True, target_gaze=None)
-    return StereoFeatures(tick=tick, target="green", y=(160.0, 120.0, 0.0), lost=False,
-                          target_gaze=tuple(gaze))
-
-
-def feed(learner: ArmLearner, q: np.ndarray, start: int = 0) -> list[tuple[int, str, Message]]:
-    """Lockstep by direct calls: tick k's joints and features, then on_clock(k) (which learns tick k - 1)."""
-    out = []
-    for i, q4 in enumerate(q):
-        k = start + i
-        learner.on_joints(joint_state(k, q4))
-        learner.on_features(features(k, sense(q4)))
-        out += [(k, key, m) for key, m in learner.on_clock(k) or ()]
-    return out
-
-
-def config(**kw) -> LearnerConfig:
-    base = dict(body_maps=False, budget=BUDGET, block_ticks=8, metric_every=10)
-    return LearnerConfig(**{**base, **kw})
-
-
-def train(budget: int = BUDGET, seed: int = 0) -> tuple[ArmLearner, list[tuple[int, str, Message]]]:
-    """A learner babbled until ready (phase ready)."""
-    learner = ArmLearner(config(budget=budget))
-    q = babble(int(budget * 1.35) + 40, seed)
-    out = feed(learner, q)
-    assert learner.phase == "ready"
-    return learner, out
+from tests.actors.lockstep_rig import (
+    ARM,
+    BUDGET,
+    BusRig,
+    babble,
+    feed,
+    joint_state,
+    learner_config,
+    learner_frame,
+    learner_inputs,
+    of_type,
+    sense,
+    stamped,
+    train,
+)
 
 
 @pytest.fixture(scope="module")
-def trained() -> tuple[ArmLearner, list[tuple[int, str, Message]]]:
+def trained():
     return train()
 
 
-def of_type(out, cls) -> list[tuple[int, str, Message]]:
-    return [(k, key, m) for k, key, m in out if isinstance(m, cls)]
+def progress(out) -> list[tuple[int, LearnerProgress]]:
+    return [(k, m) for k, _, m in of_type(out, LearnerProgress)]
 
 
-# ------------------------------------------------------------------------------------------ tests
+def ready_at(out) -> LearnerProgress:
+    """The first progress message that says ready."""
+    return next(p for _, p in progress(out) if p.phase == "ready")
+
+
+def heldout_ticks(n: int, block: int = 8, every: int = 5) -> list[int]:
+    return [t for t in range(n) if (t // block) % every == every - 1]
 
 
 def test_heldout_accuracy_rises(trained):
@@ -126,13 +73,46 @@ def test_heldout_accuracy_rises(trained):
 
 def test_phase_turns_ready_exactly_at_the_budget(trained):
     learner, out = trained
-    progress = [m for _, _, m in of_type(out, LearnerProgress)]
-    assert progress and all(p.budget == BUDGET for p in progress)
-    assert all(p.phase == "babbling" for p in progress if p.samples < BUDGET)
-    assert all(p.phase == "ready" for p in progress if p.samples >= BUDGET)
-    assert max(p.samples for p in progress) == BUDGET  # no learning after ready (learn_after_ready False)
-    assert progress[-1].phase == "ready" and progress[-1].held_out > 10
-    assert learner.samples == BUDGET
+    prog = [p for _, p in progress(out)]
+    assert len(prog) == len({k for k, _, _ in out})  # one progress message per tick
+    assert prog and all(p.budget == BUDGET for p in prog)
+    assert all(p.phase == "babbling" for p in prog if p.samples < BUDGET)
+    assert all(p.phase == "ready" for p in prog if p.samples >= BUDGET)
+    assert max(p.samples for p in prog) == BUDGET  # no learning after ready (learn_after_ready False)
+    assert prog[-1].phase == "ready" and prog[-1].held_out > 10
+    assert learner.samples == BUDGET and learner.phase == Phase.READY and learner.state.phase == Phase.READY
+
+
+def test_learns_the_sample_of_its_own_tick():
+    learner = ArmLearner(learner_config(budget=10_000))
+    q = babble(3, seed=1)
+    out = learner.on_clock(0, learner_frame(0, q[0]))
+    # Tick 0 is a training tick: its sample is learned in on_clock(0), not one tick later.
+    assert learner.samples == 1 and learner.state.seen == 1
+    (pred,) = [m for _, m in out if isinstance(m, HandPrediction)]
+    (prog,) = [m for _, m in out if isinstance(m, LearnerProgress)]
+    assert pred.tick == 0 and prog.tick == 0 and prog.samples == 1
+    az, el, verg = sense(q[0])
+    assert (pred.az, pred.el, pred.vergence) == pytest.approx((az, el, verg))
+    # The min-order SMM's training row: inputs [az, el, arm_3, arm_4], outputs [arm_1, arm_2] of tick 0.
+    np.testing.assert_allclose(learner.state.train[-1], [az, el, q[0][2], q[0][3], q[0][0], q[0][1]])
+    learner.on_clock(1, learner_frame(1, q[1]))
+    np.testing.assert_allclose(learner.state.train[-1][:2], sense(q[1])[:2])
+    assert learner.samples == 2
+
+
+def test_hand_prediction_before_every_training_sample(trained):
+    _, out = trained
+    preds = of_type(out, HandPrediction)
+    assert len(preds) == BUDGET
+    held = set(heldout_ticks(max(k for k, _, _ in out) + 1))
+    assert all(k == m.tick and k not in held for k, _, m in preds)
+    for _, _, m in preds:
+        assert m.error_rad == pytest.approx(np.hypot(m.az_pred - m.az, m.el_pred - m.el))
+    # Each prediction comes before the update: the first is the empty map's (zeros), the later ones close.
+    first = preds[0][2]
+    assert (first.az_pred, first.el_pred, first.vergence_pred) == (0.0, 0.0, 0.0) and first.error_rad > 0.5
+    assert np.median([m.error_rad for _, _, m in preds[-50:]]) < 0.02
 
 
 def test_models_are_versioned_and_rebuild_to_predict_heldout_joints(trained):
@@ -160,9 +140,20 @@ def test_models_are_versioned_and_rebuild_to_predict_heldout_joints(trained):
     assert by_map["min_order_smm"][-1].inputs == ["az", "el", "arm_3", "arm_4"]
     assert by_map["min_order_smm"][-1].outputs == ["arm_1", "arm_2"]
     # An untrained model of the same shape does not pass: the check can fail.
-    blank = ArmLearner(config()).maps["min_order_smm"].state
+    blank = ArmLearner(learner_config()).maps["min_order_smm"].lwr
     x = np.column_stack([col[c] for c in ("az", "el", "arm_3", "arm_4")])
     assert np.mean(np.abs(lwr.predict(blank, x) - q[:, :2]) <= 0.05) < 0.5
+
+
+def test_stage_announcement_resends_the_latest_models(trained):
+    learner, out = trained
+    latest = {m.map: m for _, _, m in of_type(out, ModelMessage)}
+    again = learner.on_stage(StageInfo(stage="stage-1", participants=["learner"]))
+    got = {m.map: m for _, m in again}
+    assert set(got) == set(latest) and all(key == f"learner/model/{m.map}" for key, m in again)
+    for name, m in got.items():
+        assert m.version == latest[name].version and m.params_json == latest[name].params_json
+    assert ArmLearner(learner_config()).on_start() == []  # nothing learned, nothing to send
 
 
 def test_reports_have_the_experiment_report_keys(trained):
@@ -194,104 +185,287 @@ def test_reports_have_the_experiment_report_keys(trained):
 
 
 def test_lost_features_give_no_sample():
-    learner = ArmLearner(config())
+    learner = ArmLearner(learner_config())
     q = babble(40, seed=3)
-    for k, q4 in enumerate(q):
-        learner.on_joints(joint_state(k, q4))
-        learner.on_features(features(k, sense(q4), lost=10 <= k < 20))
-        learner.on_clock(k)
-    # ticks 0..38 learned (on_clock(39) takes tick 38); ticks 10..19 lost; none of 0..38 is held out (block 8,
-    # every 5th: ticks 32..39 are held out).
-    assert learner.lost == 10
-    assert learner.seen == 39 - 10
-    held = [t for t in range(39) if not 10 <= t < 20 and (t // 8) % 5 == 4]
-    assert len(learner.heldout) == len(held)
-    assert learner.samples == 39 - 10 - len(held)
-    # Features that say "not lost" but have no gaze give no sample either.
+    feed(learner, q, lost=lambda k: 10 <= k < 20)
+    # Ticks 0..39 learned; ticks 10..19 lost; ticks 32..39 held out (blocks of 8, every 5th).
+    assert learner.state.lost == 10
+    assert learner.state.seen == 40 - 10
+    held = [t for t in heldout_ticks(40) if not 10 <= t < 20]
+    assert len(held) == 8 and len(learner.heldout) == len(held)
+    assert learner.samples == 40 - 10 - len(held)
+    # Features that say "not lost" but have no gaze give no sample either, and count as lost.
     before = learner.samples
-    learner.on_joints(joint_state(40, q[0]))
-    learner.on_features(StereoFeatures(tick=40, target="green", y=(1.0, 2.0, 3.0), lost=False,
-                                       target_gaze=None))
-    learner.on_clock(41)
-    assert learner.samples == before and learner.lost == 11
+    no_gaze = stamped(StereoFeatures(tick=40, target="green", y=(1.0, 2.0, 3.0), lost=False, target_gaze=None), 40)
+    learner.on_clock(40, learner_frame(40, q[0]).model_copy(update={"features": no_gaze}))
+    assert learner.samples == before and learner.state.lost == 11
+    # A frame whose features did not arrive (the host's timeout) gives no sample and is not "lost".
+    frame = LearnerFrame(tick=41, joints=joint_state(41, q[0]), missing=("features", "blobs", "motors", "left"))
+    out = learner.on_clock(41, frame)
+    assert learner.samples == before and learner.state.lost == 11 and learner.state.seen == 30
+    assert [type(m) for _, m in out] == [LearnerProgress]
+
+
+# ------------------------------------------------------------------------------------------ when it is done
+
+
+def evaluations(out) -> list[tuple[int, dict[str, float]]]:
+    """(samples, {metric: value}) of every metric evaluation with held-out figures, in order."""
+    by_tick: dict[int, dict[str, float]] = {}
+    for k, _, m in of_type(out, Metric):
+        by_tick.setdefault(k, {})[m.name] = m.value
+    return [(int(v["samples"]), v) for _, v in sorted(by_tick.items()) if "smm_within_0_05" in v]
+
+
+def test_stop_learned_waits_for_the_criteria_to_hold_window_evaluations_in_a_row():
+    cfg = learner_config(stop="learned", min_samples=1, max_samples=1000, window=3, smm_within=0.6,
+                         armhead_within=0.7, min_heldout=10)
+    learner = ArmLearner(cfg)
+    out = feed(learner, babble(1500, seed=0))
+    assert learner.phase == "ready"
+    # The rule, replayed on the published evaluations: consecutive ones where both maps meet their criterion.
+    streak, expected, reset = 0, None, False
+    for samples, v in evaluations(out):
+        ok = v["smm_within_0_05"] >= cfg.smm_within and v["armhead_within_0_05"] >= cfg.armhead_within
+        reset |= streak > 0 and not ok
+        streak = streak + 1 if ok else 0
+        if streak >= cfg.window:
+            expected = samples
+            break
+    assert expected is not None and reset  # the streak was broken once before it reached the window
+    first = ready_at(out)
+    assert first.samples == expected < cfg.max_samples
+    assert learner.samples == expected and learner.state.streak == cfg.window
+    assert all(p.phase == "babbling" for _, p in progress(out) if p.samples < expected)
+    assert all(p.budget == cfg.max_samples for _, p in progress(out))
+    # Ready: the final models, the reports, and no more learning.
+    reports = {m.name for _, _, m in of_type(out, ExperimentReport)}
+    assert reports == {"fig-2.7", "learning-curve"}
+    assert max(m.samples for _, _, m in of_type(out, ModelMessage)) == expected
+
+
+def test_stop_learned_never_before_min_samples():
+    # Criteria that hold at every evaluation (once 10 samples are held out): min_samples decides.
+    cfg = learner_config(stop="learned", min_samples=155, max_samples=1000, window=2, smm_within=0.0,
+                         armhead_within=0.0, min_heldout=10)
+    learner = ArmLearner(cfg)
+    out = feed(learner, babble(400, seed=2))
+    first = ready_at(out)
+    assert first.samples == 155 and learner.samples == 155  # not an evaluation point: ready there all the same
+    assert all(p.phase == "babbling" for _, p in progress(out) if p.samples < 155)
+    ev = evaluations(out)
+    assert len([s for s, _ in ev if s < 155]) >= cfg.window  # the criteria held long before
+    # Done between two evaluations: the final metrics come with the reports.
+    k_ready = next(k for k, p in progress(out) if p.phase == "ready")
+    names = {m.name for k, _, m in of_type(out, Metric) if k == k_ready}
+    assert {"samples", "smm_within_0_05"} <= names
+    assert {m.name for k, _, m in of_type(out, ExperimentReport) if k == k_ready} == {"fig-2.7", "learning-curve"}
+
+
+@pytest.mark.parametrize("why", ["held-out set too small", "no body-map data"])
+def test_stop_learned_is_ready_at_max_samples_whatever_the_metrics(why):
+    kw = dict(min_heldout=10_000) if why == "held-out set too small" else dict(body_maps=True)
+    cfg = learner_config(stop="learned", min_samples=1, max_samples=130, window=1, smm_within=0.0,
+                         armhead_within=0.0, **kw)
+    learner = ArmLearner(cfg)
+    out = feed(learner, babble(300, seed=4))
+    assert ready_at(out).samples == 130 and learner.samples == 130
+    assert learner.state.streak == 0
+    assert all(p.phase == "babbling" for _, p in progress(out) if p.samples < 130)
+    if cfg.body_maps:  # no markers, no images: the body maps had nothing to fit
+        assert len(learner.body.arm) == 0 and len(learner.body.hand) == 0
+        assert {m.name for _, _, m in of_type(out, ExperimentReport)} == {"fig-2.7", "learning-curve"}
+
+
+def test_stop_budget_is_exactly_the_budget_whatever_the_criteria():
+    # Criteria that would hold at once, and a min/max range around: stop=budget ignores them all.
+    cfg = learner_config(stop=StopRule.BUDGET, budget=173, min_samples=1, max_samples=50, window=1,
+                         smm_within=0.0, armhead_within=0.0, min_heldout=10)
+    learner = ArmLearner(cfg)
+    out = feed(learner, babble(400, seed=5))
+    assert ready_at(out).samples == 173 and learner.samples == 173
+    assert all(p.budget == 173 for _, p in progress(out))
+    assert learner.state.streak == 0
+
+
+# ------------------------------------------------------------------------------------------ over the bus
+
+
+def test_over_the_bus_outputs_are_stamped_with_their_tick():
+    rig = BusRig(ArmLearner(learner_config(budget=10_000)))
+    q = babble(12, seed=8)
+    for k in range(12):
+        rig.tick(k, learner_inputs(k, q[k]))
+    h = rig.host
+    assert h.counters["handler_errors"] == 0 and h.counters["rejected"] == 0 and h.last_tick == 11
+    prog = [(m.header.tick, m) for key, m in rig.outputs() if key == PROGRESS_KEY]
+    assert [t for t, _ in prog] == list(range(12)) and [m.tick for _, m in prog] == list(range(12))
+    assert prog[-1][1].samples == 12 == rig.actor.samples
+    acks = [m.tick for key, m in rig.outputs() if key == "clock/ack/learner"]
+    assert acks == list(range(12))
+    # A replayed tick's messages (same headers) are dropped: nothing is learned twice.
+    rig.tick(11, learner_inputs(11, q[11]), replay=True)
+    assert rig.actor.samples == 12 and h.duplicates >= 5
+    # The tick waits for its whole frame: without the joints of tick 12 nothing runs.
+    rig.tick(12, [(k, m) for k, m in learner_inputs(12, q[0]) if k != JOINTS_KEY])
+    assert h.last_tick == 11
+    rig.publish(JOINTS_KEY, joint_state(12, q[0]))
+    h.drain()
+    assert h.last_tick == 12 and rig.actor.samples == 13
+
+
+def test_over_the_bus_stage_announcement_resends_models():
+    rig = BusRig(ArmLearner(learner_config(budget=10_000, publish_every=5)))
+    q = babble(8, seed=8)
+    for k in range(8):
+        rig.tick(k, learner_inputs(k, q[k]))
+    mark = rig.mark()
+    rig.event(CURRENT_KEY, StageInfo(stage="stage-1", participants=["learner"]), "supervisor")
+    rig.host.drain()
+    sent = [(key, m) for key, m in rig.outputs(mark) if key.startswith(MODEL_KEY[:-1])]
+    assert sorted(m.map for _, m in sent) == ["arm_head", "head_arm", "min_order_smm"]
+    assert all(m.version == 1 and m.header.tick is None for _, m in sent)  # events, not tick outputs
 
 
 # ------------------------------------------------------------------------------------------ checkpoints
 
 
-class Rig:
-    """The learner in an ActorHost on a MemoryBus, fed by a fake body, lockstep."""
-
-    def __init__(self, path, cfg: LearnerConfig) -> None:
-        self.bus = MemoryBus()
-        self.t = self.bus.transport()
-        self.host = ActorHost(ArmLearner(cfg), self.bus.transport(), checkpoint_path=path)
-        self.host.start()
-        self.seq = 0
-
-    def send(self, key: str, msg: Message) -> None:
-        self.seq += 1
-        self.t.publish(key, encode(msg.stamped(Header(seq=self.seq, source="body", sim_time=self.seq / 30))))
-
-    def tick(self, k: int, q4, sensors: bool = True) -> None:
-        if sensors:
-            self.send(JOINTS_KEY, joint_state(k, q4))
-            self.send(FEATURES_KEY, features(k, sense(q4)))
-        self.send(TICK_KEY, Tick(tick=k, participants=["learner"]))
-        self.host.drain()
+def counts(a: ArmLearner) -> tuple:
+    st = a.state
+    return st.samples, st.seen, st.lost, len(st.heldout), len(st.curve), st.train.shape, st.phase, st.streak
 
 
-def test_checkpoint_restores_every_sample_and_prediction(tmp_path):
-    path = tmp_path / "learner.json"
-    cfg = config(budget=10_000)
-    q = babble(150, seed=5)
-    rig = Rig(path, cfg)
+def assert_same_maps(a: ArmLearner, b: ArmLearner, q: np.ndarray) -> None:
+    """Bit-identical predictions of every map on postures ``q`` and on the held-out set."""
+    g = np.array([sense(v) for v in q])
+    col = {**{j: q[:, i] for i, j in enumerate(ARM)}, "az": g[:, 0], "el": g[:, 1],
+           "pan*": g[:, 0], "tilt*": g[:, 1], "vergence*": g[:, 2]}
+    for name, m in a.maps.items():
+        x = np.column_stack([col[c] for c in m.inputs])
+        assert b.maps[name].lwr.n_kernels == m.lwr.n_kernels > 0
+        assert b.maps[name].version == m.version
+        np.testing.assert_array_equal(lwr.predict(b.maps[name].lwr, x), lwr.predict(m.lwr, x))
+        np.testing.assert_array_equal(b.heldout_errors(name)[1], a.heldout_errors(name)[1])
+
+
+def plain(outputs) -> list:
+    """Messages as dicts, headers without the sequence number (a restarted host re-sends its maps on start)."""
+    return [(key, m.model_dump(exclude={"header": {"seq"}})) for key, m in outputs]
+
+
+def not_acks(outputs) -> list:
+    return [(key, m) for key, m in outputs if not key.startswith("clock/ack/")]
+
+
+def test_restarted_from_its_checkpoint_it_continues_like_an_undisturbed_one(tmp_path):
+    path = tmp_path / "learner.npz"
+    cfg = learner_config(budget=150, metric_every=10, publish_every=40)
+    q = babble(260, seed=5)
+    ref = BusRig(ArmLearner(cfg))
+    rig = BusRig(ArmLearner(cfg), checkpoint_path=path)
     for k in range(120):
-        rig.tick(k, q[k])
-    old = rig.host.actor
-    assert old.samples > 50 and path.exists()
-    # Crash (no clean stop): a new host and actor, restored from the per-tick checkpoint.
-    again = Rig(path, cfg)
-    new = again.host.actor
-    assert new is not old
-    def counts(a: ArmLearner) -> tuple[int, ...]:
-        return a.samples, a.seen, a.lost, len(a.heldout), a.last_tick, len(a.curve)
-
+        ref.tick(k, learner_inputs(k, q[k]))
+        rig.tick(k, learner_inputs(k, q[k]))
+    old = rig.actor
+    assert 50 < old.samples < 150 and path.exists()
+    # Killed between ticks (no clean stop): a new host and actor on the same checkpoint.
+    again = BusRig(ArmLearner(cfg), checkpoint_path=path)
+    new = again.actor
+    assert new is not old and again.host.last_tick == 119
     assert counts(new) == counts(old)
-    x = np.column_stack([np.array([sense(v) for v in q[120:]])[:, :2], q[120:, 2:]])
-    for name in ("min_order_smm", "arm_head", "head_arm"):
-        assert new.maps[name].state.n_kernels == old.maps[name].state.n_kernels > 0
-    np.testing.assert_allclose(lwr.predict(new.maps["min_order_smm"].state, x),
-                               lwr.predict(old.maps["min_order_smm"].state, x), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(new.heldout_errors("arm_head")[1], old.heldout_errors("arm_head")[1],
-                               atol=1e-12)
+    assert_same_maps(old, new, q[120:])
+    # On start it re-sent the maps it had published (events, for late subscribers).
+    resent = [m for key, m in again.outputs() if key.startswith("learner/model/")]
+    assert sorted(m.map for m in resent) == ["arm_head", "head_arm", "min_order_smm"]
+    assert all(m.header.tick is None and m.version == old.maps[m.map].version for m in resent)
+    mark_ref, mark_new = ref.mark(), again.mark()
+    for k in range(120, 260):
+        ref.tick(k, learner_inputs(k, q[k]))
+        again.tick(k, learner_inputs(k, q[k]))
+    assert new.phase == ref.actor.phase == "ready" and new.samples == ref.actor.samples == 150
+    assert counts(new) == counts(ref.actor)
+    assert_same_maps(ref.actor, new, q[:120])
+    # Every output after the restart is the undisturbed one's; sequence numbers go on from the checkpoint's.
+    after_ref, after_new = ref.outputs(mark_ref), again.outputs(mark_new)
+    assert len(after_new) > 140
+    assert plain(after_new) == plain(after_ref)
+    last_before = {key: m.header.seq for key, m in rig.outputs()}
+    assert all(m.header.seq > last_before.get(key, 0) for key, m in not_acks(after_new))
+    assert [m.tick for key, m in after_new if key == "clock/ack/learner"] == list(range(120, 260))
+    assert new.report("learning-curve") == ref.actor.report("learning-curve")
+
+
+@pytest.mark.xfail(strict=True, reason="bug: ActorHost._run_tick (runtime/host.py) saves the checkpoint before it "
+                   "publishes the TickAck, so the ack's sequence number is not in it and the first ack after a restart "
+                   "repeats the last one's")
+def test_restart_reuses_no_sequence_number(tmp_path):
+    path = tmp_path / "learner.npz"
+    cfg = learner_config(budget=10_000)
+    q = babble(8, seed=3)
+    rig = BusRig(ArmLearner(cfg), checkpoint_path=path)
+    for k in range(4):
+        rig.tick(k, learner_inputs(k, q[k]))
+    again = BusRig(ArmLearner(cfg), checkpoint_path=path)  # killed between ticks 3 and 4
+    for k in range(4, 8):
+        again.tick(k, learner_inputs(k, q[k]))
+    for key in (PROGRESS_KEY, "clock/ack/learner"):
+        seqs = [m.header.seq for k, m in rig.outputs() if k == key] + \
+            [m.header.seq for k, m in again.outputs() if k == key]
+        assert seqs == list(range(1, 9)), (key, seqs)
 
 
 def test_restart_between_ticks_loses_no_sample(tmp_path):
     q = babble(60, seed=6)
-    cfg = config(budget=10_000, block_ticks=4)  # ticks 16..19 held out; tick 29 is a training sample
+    cfg = learner_config(budget=10_000, block_ticks=4)  # ticks 16..19 held out; tick 29 is a training sample
     ref = ArmLearner(cfg)
     feed(ref, q)
-    rig = Rig(tmp_path / "learner.json", cfg)
+    rig = BusRig(ArmLearner(cfg), checkpoint_path=tmp_path / "learner.npz")
     for k in range(30):
-        rig.tick(k, q[k])
+        rig.tick(k, learner_inputs(k, q[k]))
     # Killed after answering tick 29 (its checkpoint is written then); the body goes on with tick 30.
-    again = Rig(tmp_path / "learner.json", cfg)
+    again = BusRig(ArmLearner(cfg), checkpoint_path=tmp_path / "learner.npz")
     for k in range(30, 60):
-        again.tick(k, q[k])
-    assert len(again.host.actor.heldout) == len(ref.heldout) > 0
-    assert again.host.actor.samples == ref.samples
+        again.tick(k, learner_inputs(k, q[k]))
+    assert len(again.actor.heldout) == len(ref.heldout) > 0
+    assert counts(again.actor) == counts(ref)
+    np.testing.assert_array_equal(again.actor.state.train, ref.state.train)
+
+
+def test_killed_mid_tick_it_reruns_the_interrupted_tick(tmp_path):
+    path = tmp_path / "learner.npz"
+    cfg = learner_config(budget=10_000)
+    q = babble(20, seed=9)
+    ref = ArmLearner(cfg)
+    feed(ref, q)
+    rig = BusRig(ArmLearner(cfg), checkpoint_path=path)
+    for k in range(10):
+        rig.tick(k, learner_inputs(k, q[k]))
+    for key, m in learner_inputs(10, q[10]):  # tick 10's inputs arrive, the tick itself does not: killed
+        rig.publish(key, m)
+    rig.host.drain()
+    assert rig.host.last_tick == 9
+    again = BusRig(ArmLearner(cfg), checkpoint_path=path)
+    # The clock, restarted too, replays tick 10 with the same messages (same headers).
+    again.tick(10, learner_inputs(10, q[10]), replay=True)
+    assert again.host.last_tick == 10
+    for k in range(11, 20):
+        again.tick(k, learner_inputs(k, q[k]))
+    assert counts(again.actor) == counts(ref)
+    np.testing.assert_array_equal(again.actor.state.train, ref.state.train)
 
 
 def test_state_round_trip_before_the_first_heldout_block():
-    from runtime import checkpoint
-
-    learner = ArmLearner(config(budget=10_000))
+    learner = ArmLearner(learner_config(budget=10_000))
     feed(learner, babble(20, seed=7))  # the first held-out block (ticks 32..39) is not reached yet
-    assert learner.samples == 19 and learner.heldout == []
-    again = ArmLearner(config(budget=10_000))
-    again.load_state_dict(checkpoint.loads(checkpoint.dumps(learner.state_dict())))
-    assert again.samples == learner.samples
+    assert learner.samples == 20 and learner.heldout == [] and learner.state.heldout.size == 0
+    tree = checkpoint.unpack(checkpoint.pack({"state": learner.state.tree()}))["state"]
+    again = ArmLearner(learner_config(budget=10_000))
+    again.state = LearnerState.from_tree(tree)
+    assert counts(again) == counts(learner)
+    q = babble(60, seed=7)[20:]
+    a, b = feed(learner, q, start=20), feed(again, q, start=20)
+    assert [(k, key, m.model_dump()) for k, key, m in a] == [(k, key, m.model_dump()) for k, key, m in b]
+    assert len(again.heldout) == len(learner.heldout) > 0
 
 
 def test_partition_validation():
@@ -303,5 +477,7 @@ def test_partition_validation():
         LearnerConfig(arm_head_free=["arm_1"])
     with pytest.raises(ValidationError, match="width"):
         LearnerConfig(min_order={"width": [0.1, 0.1], "threshold": 1.0})
+    with pytest.raises(ValidationError):
+        LearnerConfig(stop="whenever")
     LearnerConfig(non_redundant=["arm_1", "arm_2", "arm_3"], redundant=["arm_4"], arm_head_free=["arm_4"],
                   min_order={"width": [0.1], "threshold": 1.0})
