@@ -1,29 +1,29 @@
-"""Atomic checkpoints as one ``.npz`` archive: arrays as raw buffers, everything else as one JSON entry.
+"""Checkpoints: a tree of values whose arrays are stored as raw buffers, written to one of two slots in place.
 
-A checkpoint is a *tree* of dicts, lists, strings, numbers, booleans, None, numpy arrays and ``bytes``. Every
-array (and every ``bytes`` value, kept as a uint8 array) goes into the archive as its own entry, uncompressed
-(``np.savez``: raw bytes, no base64, no pickle); the rest of the tree is the ``__tree__`` entry, JSON, where
-each array is a reference ``{"__array__": "a12"}``. :func:`pack` and :func:`unpack` are the in-memory form (a
-swap hands the packed bytes to the successor). :func:`save` alternates between two files, ``PATH`` and
+A checkpoint is a *tree* of dicts, lists, strings, numbers, booleans, None, numpy arrays and ``bytes``. :func:`pack`
+lays it out like the wire envelope: ``b"BZCK\x01"`` | u32 length of the meta | the meta (JSON: the tree, where each
+array is a reference ``{"__array__": i}``, and per array its dtype, shape and size) | the arrays' raw bytes, C
+order | u32 CRC-32 of everything before. No base64, no pickle, no zip: packing costs one copy of each array.
+:func:`unpack` checks the CRC, so a torn file is refused. :func:`save` alternates between two files, ``PATH`` and
 ``PATH.alt``, each stamped with a generation number, and :func:`load` takes the newest one that reads back whole:
 a crash mid-write leaves the other, previous checkpoint intact. Each save overwrites its file in place: no rename
 and no truncation to zero, whose journaled metadata writes made up most of an actor's per-tick checkpoint time
-on ext4 (0.3 ms against 0.003 ms). The writes are not fsynced:
-a checkpoint survives the process (``kill -9``), which is what actor restarts need, not a power cut.
+on ext4 (0.3 ms against 0.003 ms). The writes are not fsynced: a checkpoint survives the process (``kill -9``),
+which is what actor restarts need, not a power cut. A swap hands the packed bytes to the successor.
 """
 
 from __future__ import annotations
 
-import io
 import json
 import os
+import struct
 import time
+import zlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-_TREE = "__tree__"
 _ARRAY, _BYTES = "__array__", "__bytes__"
 
 
@@ -50,7 +50,7 @@ def _flatten(obj: Any, arrays: dict[str, np.ndarray]) -> Any:
 def _restore(obj: Any, archive: Any) -> Any:
     if isinstance(obj, dict):
         if len(obj) == 1 and _ARRAY in obj:
-            return np.array(archive[obj[_ARRAY]])
+            return archive[obj[_ARRAY]]
         if len(obj) == 1 and _BYTES in obj:
             return archive[obj[_BYTES]].tobytes()
         return {k: _restore(v, archive) for k, v in obj.items()}
@@ -59,20 +59,42 @@ def _restore(obj: Any, archive: Any) -> Any:
     return obj
 
 
+MAGIC = b"BZCK\x01"
+_U32 = struct.Struct("<I")
+
+
+class CheckpointError(ValueError):
+    """Bytes that are not a whole checkpoint (torn, truncated or foreign)."""
+
+
 def pack(tree: dict[str, Any]) -> bytes:
-    """The tree as the bytes of an ``.npz`` archive."""
+    """The tree as one buffer (see the module docstring)."""
     arrays: dict[str, np.ndarray] = {}
     flat = _flatten(tree, arrays)
-    text = json.dumps(flat, separators=(",", ":"))  # NaN/inf as JSON's NaN/Infinity tokens: json reads them back
-    buf = io.BytesIO()
-    np.savez(buf, **{_TREE: np.frombuffer(text.encode(), dtype=np.uint8)}, **arrays)
-    return buf.getvalue()
+    specs = [{"dtype": a.dtype.str, "shape": list(a.shape), "n": a.nbytes} for a in arrays.values()]
+    # NaN/inf as JSON's NaN/Infinity tokens, which json reads back.
+    meta = json.dumps({"tree": flat, "arrays": specs}, separators=(",", ":")).encode()
+    parts = [MAGIC, _U32.pack(len(meta)), meta, *(a.reshape(-1).view(np.uint8) for a in arrays.values())]
+    body = b"".join(parts)
+    return body + _U32.pack(zlib.crc32(body))
 
 
 def unpack(data: bytes) -> dict[str, Any]:
-    with np.load(io.BytesIO(data), allow_pickle=False) as archive:
-        flat = json.loads(archive[_TREE].tobytes())
-        return _restore(flat, archive)
+    view = memoryview(data)
+    if len(view) < 13 or bytes(view[:5]) != MAGIC:
+        raise CheckpointError("not a checkpoint (bad magic)")
+    if _U32.unpack_from(view, len(view) - 4)[0] != zlib.crc32(view[:-4]):
+        raise CheckpointError("checkpoint CRC mismatch (a torn write?)")
+    (n,) = _U32.unpack_from(view, 5)
+    meta = json.loads(bytes(view[9 : 9 + n]))
+    arrays, off = {}, 9 + n
+    for i, spec in enumerate(meta["arrays"]):
+        raw = view[off : off + spec["n"]]
+        arrays[f"a{i}"] = np.frombuffer(raw, dtype=np.dtype(spec["dtype"])).reshape(spec["shape"]).copy()
+        off += spec["n"]
+    if off != len(view) - 4:
+        raise CheckpointError("checkpoint length does not match its arrays")
+    return _restore(meta["tree"], arrays)
 
 
 _next: dict[Path, tuple[int, int]] = {}
@@ -112,7 +134,7 @@ def _newest(path: Path) -> tuple[int, int, dict[str, Any]] | None:
             saved = unpack(p.read_bytes())
         except FileNotFoundError:
             continue
-        except Exception:  # noqa: BLE001 - a torn write (killed mid-save): the other slot holds the previous one
+        except (CheckpointError, ValueError, KeyError):  # a torn write (killed mid-save): the other slot has one
             continue
         if isinstance(saved, dict) and "__gen__" in saved and (best is None or saved["__gen__"] > best[1]):
             best = (i, int(saved["__gen__"]), saved["tree"])

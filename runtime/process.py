@@ -35,7 +35,7 @@ def run_actor_process(
 ) -> int:
     actor = build_actor(name, impl, json.loads(config_json) if config_json else None)
     transport = ZenohTransport(client_config(connect, zenoh_file))
-    ckpt = checkpoint_dir / f"{name}.npz" if checkpoint_dir else None
+    ckpt = checkpoint_dir / f"{name}.ckpt" if checkpoint_dir else None
     host = ActorHost(actor, transport, instance=instance, standby=standby, checkpoint_path=ckpt)
     stop = threading.Event()
 

@@ -200,7 +200,11 @@ def largest_blob(mask: np.ndarray, min_area: int = 1, name: str = "") -> Blob | 
     """``blob_from_mask(largest_component(mask))``, computed inside the component's bounding box only (the whole
     image is labelled once; moments and the component mask cover just the box, then shift back: raw moments by
     the box offset, central moments are translation invariant)."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    # Label only the box around every set pixel (a colour is a few small blobs in a mostly empty image).
+    rx, ry, rw, rh = cv2.boundingRect(mask)
+    if rw == 0 or rh == 0:
+        return None
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask[ry : ry + rh, rx : rx + rw], connectivity=8)
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
@@ -208,7 +212,9 @@ def largest_blob(mask: np.ndarray, min_area: int = 1, name: str = "") -> Blob | 
     if areas[best] < max(1, min_area):
         return None
     x, y, w, h = (int(v) for v in stats[best + 1, :4])
-    sub = (labels[y : y + h, x : x + w] == best + 1).astype(np.uint8)
+    labels = labels[y : y + h, x : x + w]
+    x, y = x + rx, y + ry
+    sub = (labels == best + 1).astype(np.uint8)
     m = cv2.moments(sub, binaryImage=True)
     m00 = m["m00"]
     u, v = m["m10"] / m00 + x, m["m01"] / m00 + y

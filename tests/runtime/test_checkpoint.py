@@ -3,8 +3,6 @@ once per tick; typed State models round-trip through the host."""
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 import pytest
 
@@ -35,9 +33,15 @@ def test_arrays_round_trip_exactly_with_dtype_and_shape(tmp_path):
     np.testing.assert_array_equal(back["nested"][0]["b"], [1, -2])
     assert back["x"] == 3 and back["s"] == "text" and back["raw"] == b"\x00\x01" and back["big"] == 2**70
     assert np.isnan(back["nan"])
-    # Arrays are raw npz entries (no base64, no JSON lists): the archive holds them under their own names.
-    with np.load(io.BytesIO(path.read_bytes()), allow_pickle=False) as z:
-        assert z["a0"].dtype == np.float32 and z["a0"].shape == (3, 4)
+    # Arrays are raw buffers (no base64, no JSON lists): the array's bytes are in the file verbatim.
+    assert state["a"].tobytes() in path.read_bytes()
+
+
+def test_a_damaged_checkpoint_is_refused():
+    data = bytearray(checkpoint.pack({"a": np.arange(10.0)}))
+    data[40] ^= 0xFF
+    with pytest.raises(checkpoint.CheckpointError, match="CRC"):
+        checkpoint.unpack(bytes(data))
 
 
 def test_unsupported_objects_are_refused():
