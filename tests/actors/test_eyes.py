@@ -1,4 +1,5 @@
-"""The eyes actor over the in-memory bus: synthetic image pairs (green discs), no simulator."""
+"""The eyes actor over the in-memory bus, as a lockstep participant: synthetic image pairs (green discs) and
+joint states of tick k, then the clock's Tick(k); no simulator."""
 
 from __future__ import annotations
 
@@ -9,13 +10,14 @@ import numpy as np
 import pytest
 
 import schemas.all  # noqa: F401 - declares every key
-import schemas.vision  # noqa: F401 - declares the eyes' keys (until schemas.all imports it)
-from actors.eyes import COMMAND_KEY, Eyes, EyesConfig, Gains
+from actors.eyes import COMMAND_KEY, Eyes, EyesConfig, EyesFrame, Gains
 from runtime import registry
 from runtime.host import ActorHost
 from runtime.memory import MemoryBus
 from schemas.base import Header, Message, NDArray
-from schemas.body import EYE_KEYS, JOINTS_KEY, TICK_KEY, EyeImage, JointState, MotorCommand, Tick, ack_key
+from schemas.body import EYE_KEYS, JOINTS_KEY, EyeImage, JointState, MotorCommand
+from schemas.learning import GAZE_GOAL_KEY, GazeGoal
+from schemas.runtime import TICK_KEY, Tick, ack_key
 from schemas.vision import (
     BLOBS_KEY,
     FEATURES_KEY,
@@ -28,9 +30,11 @@ from schemas.vision import (
 )
 from schemas.wire import decode, encode
 from skills.stereo import vergence_distance
+from tests.actors.fakes import FakeClock
 
 W, H, F, CX, CY = 320, 240, 200.0, 160.0, 120.0
 B = 0.07
+DT = 1.0 / 30.0
 
 
 def image(eye: str, tick: int, at: tuple[int, int] | None, radius: int = 10) -> EyeImage:
@@ -47,25 +51,42 @@ def joints(tick: int = 0, pan: float = 0.1, tilt: float = -0.8, verge: float = 0
 
 
 class Rig:
+    """The eyes' host on a bus, with a hand-moved wall clock; the test plays the body (sensors, then the tick)."""
+
     def __init__(self, config: EyesConfig | None = None) -> None:
         self.bus = MemoryBus()
         self.t = self.bus.transport()
-        self.host = ActorHost(Eyes(config), self.bus.transport())
+        self.clock = FakeClock()
+        self.host = ActorHost(Eyes(config), self.bus.transport(), clock=self.clock)
         self.host.start()
-        self.seq = 0
+        self.seq: dict[str, int] = {}
 
-    def send(self, key: str, msg: Message) -> None:
-        self.seq += 1
-        self.t.publish(key, encode(msg.stamped(Header(seq=self.seq, source="body", sim_time=self.seq / 30))))
+    def send(self, key: str, msg: Message, tick: int | None = None, source: str = "body") -> None:
+        """As the body's host publishes: per key sequence numbers, ``header.tick`` of the tick (None: an event)."""
+        seq = self.seq[key] = self.seq.get(key, 0) + 1
+        sim_time = 0.0 if tick is None else tick * DT
+        self.t.publish(key, encode(msg.stamped(Header(seq=seq, source=source, sim_time=sim_time, tick=tick))))
+
+    def tick(self, k: int, participants: tuple[str, ...] = ("eyes",), replay: bool = False) -> None:
+        self.send(TICK_KEY, Tick(tick=k, participants=list(participants), replay=replay), tick=k)
+        self.host.drain()
 
     def frame(self, tick: int, left: tuple[int, int] | None, right: tuple[int, int] | None, **q: float) -> None:
-        self.send(JOINTS_KEY, joints(tick, **q))
-        self.send(EYE_KEYS["left"], image("left", tick, left))
-        self.send(EYE_KEYS["right"], image("right", tick, right))
+        self.send(JOINTS_KEY, joints(tick, **q), tick)
+        self.send(EYE_KEYS["left"], image("left", tick, left), tick)
+        self.send(EYE_KEYS["right"], image("right", tick, right), tick)
+        self.tick(tick)
+
+    def time_out(self) -> None:
+        """The wall clock passes the eyes' frame timeout: the tick runs with what arrived."""
+        self.clock.t += self.host.actor.frame_timeout_s + 0.1
         self.host.drain()
 
     def out(self, key: str) -> list[Message]:
         return [decode(k, p) for k, p in self.bus.published if k == key]
+
+    def acks(self) -> list[int]:
+        return [a.tick for a in self.out(ack_key("eyes"))]
 
 
 def test_registered():
@@ -168,41 +189,59 @@ def test_parallel_eyes_have_no_fixation_point():
 
 def test_one_eye_only_publishes_nothing_for_that_tick_and_the_next_pair_works():
     rig = Rig()
-    rig.send(JOINTS_KEY, joints(0))
-    rig.send(EYE_KEYS["left"], image("left", 0, (170, 120)))
-    rig.send(TICK_KEY, Tick(tick=0, participants=["eyes"]))
-    rig.host.drain()
+    rig.send(JOINTS_KEY, joints(0), 0)
+    rig.send(EYE_KEYS["left"], image("left", 0, (170, 120)), 0)
+    rig.tick(0)
+    assert rig.acks() == []  # the frame waits for the right image
+    rig.time_out()
     assert rig.out(FEATURES_KEY) == [] and rig.out(BLOBS_KEY) == [] and rig.out(COMMAND_KEY) == []
-    assert [a.tick for a in rig.out(ack_key("eyes"))] == [0]  # a lockstep participant: acknowledged
-    rig.send(EYE_KEYS["right"], image("right", 0, (160, 120)))  # late: tick 0 is over, kept apart from tick 1
+    assert rig.acks() == [0]  # a lockstep participant: acknowledged all the same
+    assert rig.host.actor.state.pairs_dropped == 1
+    rig.send(EYE_KEYS["right"], image("right", 0, (160, 120)), 0)  # late: tick 0 is over, kept apart from tick 1
+    rig.host.drain()
+    assert rig.host.frames.late == 1
     rig.frame(1, (170, 120), (160, 120))
-    assert [f.tick for f in rig.out(FEATURES_KEY)] == [1]
+    assert [f.tick for f in rig.out(FEATURES_KEY)] == [1] and rig.acks() == [0, 1]
     assert rig.host.counters["handler_errors"] == 0
 
 
 def test_malformed_inputs_do_not_crash():
     rig = Rig()
-    rig.send(EYE_KEYS["right"], image("left", 0, (160, 120)))  # left image on the right key
-    rig.send(EYE_KEYS["left"], image("left", 0, (160, 120)))
-    bad = EyeImage(tick=0, eye="right", rgb=NDArray.from_numpy(np.zeros((4, 4), np.uint8)), fx=F, fy=F, cx=CX, cy=CY)
-    rig.send(EYE_KEYS["right"], bad)  # a grey 2-D "image"
-    names = ["head_pan"]
-    rig.send(JOINTS_KEY, JointState(tick=0, names=names, q=NDArray.from_numpy(np.zeros(1)),
-                                    dq=NDArray.from_numpy(np.zeros(1))))  # head joints missing
+    rig.send(JOINTS_KEY, joints(0), 0)
+    rig.send(EYE_KEYS["right"], image("left", 0, (160, 120)), 0)  # left image on the right key
+    rig.send(EYE_KEYS["left"], image("left", 0, (160, 120)), 0)
+    rig.tick(0)
+    bad = EyeImage(tick=1, eye="right", rgb=NDArray.from_numpy(np.zeros((4, 4), np.uint8)), fx=F, fy=F, cx=CX, cy=CY)
+    rig.send(EYE_KEYS["right"], bad, 1)  # a grey 2-D "image"
+    rig.send(EYE_KEYS["left"], image("left", 1, (160, 120)), 1)
+    rig.send(JOINTS_KEY, JointState(tick=1, names=["head_pan"], q=NDArray.from_numpy(np.zeros(1)),
+                                    dq=NDArray.from_numpy(np.zeros(1))), 1)  # head joints missing
     rig.t.publish(EYE_KEYS["left"], b"garbage")
-    rig.host.drain()
-    assert rig.out(FEATURES_KEY) == [] and rig.out(COMMAND_KEY) == []
+    rig.tick(1)
+    assert rig.out(FEATURES_KEY) == [] and rig.out(COMMAND_KEY) == [] and rig.acks() == [0, 1]
+    assert rig.host.counters["handler_errors"] == 0 and rig.host.counters["rejected"] == 1
+    assert rig.host.actor.state.pairs_dropped == 2
+    rig.send(JOINTS_KEY, JointState(tick=2, names=["head_pan"], q=NDArray.from_numpy(np.zeros(1)),
+                                    dq=NDArray.from_numpy(np.zeros(1))), 2)
+    rig.send(EYE_KEYS["left"], image("left", 2, (160, 120)), 2)
+    rig.send(EYE_KEYS["right"], image("right", 2, (160, 120)), 2)
+    rig.tick(2)  # a good pair with joints lacking the head: features, but no gaze and no command
+    assert [f.tick for f in rig.out(FEATURES_KEY)] == [2] and rig.out(COMMAND_KEY) == [] and rig.out(GAZE_KEY) == []
+    rig.frame(3, (160, 120), (160, 120))
+    assert [f.tick for f in rig.out(FEATURES_KEY)] == [2, 3] and len(rig.out(COMMAND_KEY)) == 1
     assert rig.host.counters["handler_errors"] == 0
-    rig.frame(1, (160, 120), (160, 120))
-    assert [f.tick for f in rig.out(FEATURES_KEY)] == [1] and len(rig.out(COMMAND_KEY)) == 1
 
 
 def test_features_without_joint_state_yet():
     rig = Rig()
-    rig.send(EYE_KEYS["left"], image("left", 0, (170, 120)))
-    rig.send(EYE_KEYS["right"], image("right", 0, (160, 120)))
-    rig.host.drain()
+    rig.send(EYE_KEYS["left"], image("left", 0, (170, 120)), 0)
+    rig.send(EYE_KEYS["right"], image("right", 0, (160, 120)), 0)
+    rig.tick(0)
+    assert rig.out(FEATURES_KEY) == []  # waits for the joints of tick 0
+    rig.time_out()
     assert len(rig.out(FEATURES_KEY)) == 1 and rig.out(COMMAND_KEY) == [] and rig.out(GAZE_KEY) == []
+    assert rig.out(FEATURES_KEY)[0].target_gaze is None and not rig.out(FEATURES_KEY)[0].lost
+    assert rig.acks() == [0]
 
 
 def test_unknown_target_colour_is_refused():
@@ -231,8 +270,6 @@ def test_non_finite_values_are_refused():
 
 
 def test_a_held_gaze_goal_overrides_the_reflexes_until_released():
-    from schemas.learning import GAZE_GOAL_KEY, GazeGoal
-
     rig = Rig()
     rig.send(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=0.4, tilt=-0.7, vergence=0.09))
     rig.frame(0, (250, 120), (240, 120))  # far off centre: the reflex would saccade
@@ -253,3 +290,73 @@ def test_lost_and_fixating_fractions_are_published_as_metrics():
     metrics = {m.name: m.value for m in rig.out("metrics/eyes/target_lost_fraction")
                + rig.out("metrics/eyes/fixating_fraction")}
     assert metrics == {"target_lost_fraction": 0.5, "fixating_fraction": 0.5}
+
+
+# ------------------------------------------------------------------------------------------ lockstep
+
+
+def test_the_frame_takes_both_eyes_and_the_joints_of_one_tick():
+    assert {p.key: p.lag for p in EyesFrame.ports.values()} == {EYE_KEYS["left"]: 0, EYE_KEYS["right"]: 0,
+                                                               JOINTS_KEY: 0}
+    assert GAZE_GOAL_KEY in Eyes.inputs and not any(p.many for p in EyesFrame.ports.values())
+
+
+def test_nothing_runs_before_the_tick_and_the_outputs_of_tick_k_precede_its_ack():
+    rig = Rig()
+    u = int(CX + 100)
+    rig.send(JOINTS_KEY, joints(4), 4)
+    rig.send(EYE_KEYS["left"], image("left", 4, (u, int(CY))), 4)
+    rig.send(EYE_KEYS["right"], image("right", 4, (u, int(CY))), 4)
+    rig.host.drain()
+    assert rig.out(FEATURES_KEY) == [] and rig.acks() == []  # a complete frame, but no Tick(4) yet
+    rig.tick(4)
+    out = [(k, decode(k, p)) for k, p in rig.bus.published if k.startswith(("eyes/", "body/command/", "clock/ack/"))]
+    assert [k for k, _ in out] == [BLOBS_KEY, FEATURES_KEY, GAZE_KEY, FIXATION_KEY, COMMAND_KEY, ack_key("eyes")]
+    assert all(m.header.tick == 4 and m.header.source == "eyes" for _, m in out)
+
+
+def test_the_tick_may_come_before_the_images_and_ticks_do_not_mix():
+    rig = Rig()
+    rig.tick(0)
+    rig.send(EYE_KEYS["left"], image("left", 1, (200, 120)), 1)  # tick 1's image before tick 0's
+    rig.send(EYE_KEYS["left"], image("left", 0, (170, 120)), 0)
+    rig.send(JOINTS_KEY, joints(0), 0)
+    rig.send(EYE_KEYS["right"], image("right", 0, (160, 120)), 0)
+    rig.host.drain()
+    assert [f.tick for f in rig.out(FEATURES_KEY)] == [0] and rig.acks() == [0]
+    assert rig.out(FEATURES_KEY)[0].y[2] == pytest.approx(10.0, abs=1.0)  # tick 0's pair, not tick 1's left
+    rig.send(JOINTS_KEY, joints(1), 1)
+    rig.send(EYE_KEYS["right"], image("right", 1, (160, 120)), 1)
+    rig.tick(1)
+    assert rig.out(FEATURES_KEY)[1].y[2] == pytest.approx(40.0, abs=1.0)
+
+
+def test_a_replayed_tick_republishes_the_same_outputs_and_acknowledges_again():
+    rig = Rig()
+    rig.frame(0, (170, 120), (160, 120))
+    first = [(k, p) for k, p in rig.bus.published if k.startswith(("eyes/", "body/command/"))]
+    assert len(first) == 5
+    rig.tick(0, participants=("newcomer", "eyes"), replay=True)
+    again = [(k, p) for k, p in rig.bus.published if k.startswith(("eyes/", "body/command/"))]
+    assert again == first * 2  # byte for byte: receivers that have them drop them by header.tick
+    assert rig.acks() == [0, 0] and rig.host.actor.state.pairs_handled == 1  # not processed twice
+    rig.tick(0)  # a plain repeat of a tick already answered: ignored
+    assert rig.acks() == [0, 0]
+
+
+def test_a_held_gaze_survives_a_restart_of_the_eyes(tmp_path):
+    path = tmp_path / "eyes.npz"
+    rig = Rig()
+    rig.host.stop()
+    rig.host = ActorHost(Eyes(), rig.bus.transport(), clock=rig.clock, checkpoint_path=path)
+    rig.host.start()
+    rig.send(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=0.4, tilt=-0.7, vergence=0.09))
+    rig.frame(0, (250, 120), (240, 120))
+    rig.host.transport.close()  # killed
+    again = ActorHost(Eyes(), rig.bus.transport(), clock=rig.clock, checkpoint_path=path)
+    again.start()
+    rig.host = again
+    assert again.actor.state.hold is not None and again.actor.state.pairs_handled == 1 and again.last_tick == 0
+    rig.frame(1, (250, 120), (240, 120))
+    assert rig.out(GAZE_KEY)[-1].mode == "holding" and rig.out(GAZE_KEY)[-1].tick == 1
+    assert rig.out(COMMAND_KEY)[-1].values == pytest.approx([0.4, -0.7, 0.09, 0.09])

@@ -43,6 +43,7 @@ from schemas.body import (
     MotorState,
     Touch,
 )
+from schemas.supervisor import CURRENT_KEY, StageInfo
 from schemas.truth import GEOMETRY_KEY, POSES_KEY, BodyGeometry, Poses, SceneGeometry, Shape
 from schemas.wire import encode
 
@@ -308,17 +309,18 @@ def test_the_real_body_records_every_body_in_its_group(tmp_path):
     recorder = Recorder(RecorderConfig(run_id="real-body", out_dir=str(tmp_path)))
     host = ActorHost(recorder, bus.transport())
     host.start()
-    body = Body(BodyConfig(width=32, height=24, stage_timeout_s=0.0, demo_motion=True))
-    body.on_start()
-    t, seq = bus.transport(), 0
+    body = ActorHost(Body(BodyConfig(width=32, height=24, demo_motion=True)), bus.transport())
+    body.start()
     try:
+        # The stage has no lockstep participants: the body's host runs the clock freely, a tick per pass.
+        bus.transport().publish(CURRENT_KEY, encode(StageInfo(stage="body", participants=[]).stamped(
+            Header(seq=1, source="supervisor"))))
         for _ in range(3):
-            for key, msg in body.on_tick(0.0) or []:
-                seq += 1
-                t.publish(key, encode(msg.stamped(Header(seq=seq, source="body", sim_time=body.sim_time))))
+            body.drain()
             host.drain()
+        assert body.last_tick >= 2 and body.counters["handler_errors"] == 0
     finally:
-        body.on_stop()
+        body.stop()
         host.stop()
     assert host.counters["handler_errors"] == 0 and host.counters["rejected"] == 0
     result = subprocess.run([str(RERUN), "rrd", "verify", str(recorder.path)], capture_output=True, text=True,
