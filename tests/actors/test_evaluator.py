@@ -1,4 +1,8 @@
-"""The reach evaluator by direct calls and over the in-memory bus: hand-made poses and trials."""
+"""The reach evaluator by direct calls and over the in-memory bus: hand-made poses and trials.
+
+Lockstep: ``on_clock(k, frame)`` keeps tick ``k``'s hand position (``truth/poses``); trials are events, evaluated
+at once when both their ticks' positions are kept, else when those arrive (the waiting list).
+"""
 
 from __future__ import annotations
 
@@ -8,38 +12,46 @@ import logging
 import numpy as np
 import pytest
 
-import schemas.all  # noqa: F401 - declares every key
-from actors.evaluator import EvaluatorConfig, ReachEvaluator
+from actors.evaluator import EvaluatorConfig, EvaluatorFrame, EvaluatorState, ReachEvaluator
 from runtime import checkpoint
-from runtime.host import ActorHost
-from runtime.memory import MemoryBus
-from schemas.base import Header, NDArray
+from schemas.base import Message, NDArray
 from schemas.learning import TRIAL_KEY, ExperimentReport, ReachTrial
 from schemas.metrics import Metric
 from schemas.truth import POSES_KEY, Poses
-from schemas.wire import decode, encode
+from tests.actors.lockstep_rig import BusRig, stamped
 
 NAMES = ["torso", "hand_marker", "head"]
 
 
-def poses(tick: int, hand: tuple[float, float, float], names: list[str] = NAMES) -> Poses:
+def poses(tick: int, hand: tuple[float, float, float], names: list[str] = NAMES) -> Message:
     pos = np.zeros((len(names), 3))
     pos[0] = (9.0, 9.0, 9.0)  # other links far away: the evaluator must pick the hand marker
     if "hand_marker" in names:
         pos[names.index("hand_marker")] = hand
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (len(names), 1))
-    return Poses(tick=tick, names=names, position=NDArray.from_numpy(pos),
-                 quaternion=NDArray.from_numpy(quat))
+    return stamped(Poses(tick=tick, names=names, position=NDArray.from_numpy(pos),
+                         quaternion=NDArray.from_numpy(quat)), tick, tick + 1, "body")
 
 
-def trial(i: int, t0: int, t1: int, in_view: bool = True, err: float | None = 0.01) -> ReachTrial:
-    return ReachTrial(trial=i, tick_target=t0, tick_reached=t1, target_gaze=(0.5, -0.9, 0.06),
-                      joints=["arm_1", "arm_2", "arm_3", "arm_4"], predicted=[0.0] * 4, in_left=in_view,
-                      in_right=True, in_fovea=err is not None and err < 0.05, image_error_rad=err)
+def trial(i: int, t0: int, t1: int, in_view: bool = True, err: float | None = 0.01,
+          sent: int | None = None) -> ReachTrial:
+    """Trial ``i``: target recorded at tick t0, reached at tick t1; the reacher publishes it in tick ``sent``
+    (default t1)."""
+    return stamped(ReachTrial(trial=i, tick_target=t0, tick_reached=t1, target_gaze=(0.5, -0.9, 0.06),
+                              joints=["arm_1", "arm_2", "arm_3", "arm_4"], predicted=[0.0] * 4, in_left=in_view,
+                              in_right=True, in_fovea=err is not None and err < 0.05, image_error_rad=err),
+                   t1 if sent is None else sent, i + 1, "reacher")
+
+
+def clock(ev: ReachEvaluator, k: int, hand=None, names: list[str] = NAMES):
+    """on_clock(k) with tick k's poses (None: the poses did not come)."""
+    frame = EvaluatorFrame(tick=k, poses=poses(k, hand, names) if hand is not None else None,
+                           missing=() if hand is not None else ("poses",))
+    return ev.on_clock(k, frame)
 
 
 def metrics(out) -> dict[str, float]:
-    return {m.name: m.value for _, m in out if isinstance(m, Metric)}
+    return {m.name: m.value for _, m in out or () if isinstance(m, Metric)}
 
 
 def report(out) -> dict:
@@ -60,8 +72,8 @@ DIST = [0.03, 0.05, 0.10, 0.079, 0.2]
 def feed_cases(ev: ReachEvaluator) -> list:
     outs = []
     for i, (p0, p1) in enumerate(CASES):
-        ev.on_poses(poses(10 * i, p0))
-        ev.on_poses(poses(10 * i + 5, p1))
+        assert clock(ev, 10 * i, p0) == []
+        assert clock(ev, 10 * i + 5, p1) == []
         outs.append(ev.on_trial(trial(i, 10 * i, 10 * i + 5, in_view=i != 2)))
     return outs
 
@@ -86,6 +98,7 @@ def test_distance_and_within_8cm():
     assert rep["per_trial"][0]["target_m"] == pytest.approx(list(CASES[0][0]))
     assert rep["per_trial"][0]["reached_m"] == pytest.approx(list(CASES[0][1]))
     assert {"trials", "in_view_fraction", "in_fovea_fraction", "distance_m"} <= set(rep)
+    assert ev.state.waiting == []
 
 
 def test_within_bound_is_configurable():
@@ -94,63 +107,159 @@ def test_within_bound_is_configurable():
     assert m["reach_within_8cm"] == pytest.approx(2 / 5)
 
 
-def test_missing_ticks_warn_and_give_no_metric(caplog):
+def test_a_trial_waits_for_its_ticks_poses():
     ev = ReachEvaluator()
-    ev.on_poses(poses(3, (0.3, 0.1, 0.9)))
-    ev.on_poses(poses(4, (0.3, 0.1, 0.9), names=["torso", "head"]))  # no hand marker: nothing kept
+    assert clock(ev, 3, (0.3, 0.1, 0.9)) == []
+    assert ev.on_trial(trial(0, 3, 8)) is None  # reached tick 8 not in yet: it waits
+    assert ev.on_trial(trial(1, 3, 9)) is None
+    assert len(ev.state.waiting) == 2 and ev.trials == []
+    for k in range(4, 8):
+        assert clock(ev, k, (0.0, 0.0, 0.0)) == []
+    out = clock(ev, 8, (0.3, 0.1, 0.95))
+    assert metrics(out) == {"reach_trials": 1, "reach_within_8cm": 1.0, "reach_distance_median": pytest.approx(0.05)}
+    assert [t.trial for t in ev.state.waiting] == [1]
+    # A tick whose poses did not come keeps nothing; the trial goes on waiting for them.
+    assert clock(ev, 9) == [] and len(ev.state.waiting) == 1
+    assert 9 not in ev.state.ticks
+
+
+def test_trials_evaluated_in_one_tick_give_one_message_per_key():
+    ev = ReachEvaluator()
+    clock(ev, 0, (0.3, 0.1, 0.9))
+    ev.on_trial(trial(0, 0, 2))
+    ev.on_trial(trial(1, 0, 2))
+    clock(ev, 1, (0.0, 0.0, 0.0))
+    out = clock(ev, 2, (0.3, 0.1, 1.0))
+    keys = [key for key, _ in out]
+    assert len(keys) == len(set(keys)) == 4  # the three metrics and the report: the newest figures only
+    assert metrics(out)["reach_trials"] == 2 and report(out)["trials"] == 2
+    assert ev.state.waiting == [] and [t["trial"] for t in ev.trials] == [0, 1]
+
+
+def test_missing_hand_positions_warn_and_give_no_metric(caplog):
+    ev = ReachEvaluator(EvaluatorConfig(keep_ticks=10))
+    clock(ev, 3, (0.3, 0.1, 0.9))
+    clock(ev, 4, (0.3, 0.1, 0.9), names=["torso", "head"])  # no hand marker: nothing kept
+    assert list(ev.state.ticks) == [3]
     with caplog.at_level(logging.WARNING, logger="actors.evaluator"):
-        assert ev.on_trial(trial(0, 3, 8)) is None  # reached tick missing
-        assert ev.on_trial(trial(1, 1, 3)) is None  # target tick missing
-        assert ev.on_trial(trial(2, 3, 4)) is None  # no hand marker at tick 4
-    warnings = [r for r in caplog.records if r.levelname == "WARNING"]
-    assert len(warnings) == 3 and "no hand position for trial 0" in warnings[0].getMessage()
+        assert ev.on_trial(trial(0, 1, 2)) is None  # both ticks before the oldest kept position: never
+        assert ev.state.waiting == []
+        assert ev.on_trial(trial(1, 3, 4)) is None  # no hand marker at tick 4: it waits...
+        assert ev.on_trial(trial(2, 1, 3)) is None  # target tick 1 was never kept: it waits...
+        for k in range(5, 15):
+            assert clock(ev, k, (0.0, 0.0, 0.0)) == []
+        # ...until its ticks have left the kept window (ticks 5..14): then it is dropped, with a warning.
+        assert ev.state.waiting == []
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 3 and "no hand position for trial 0" in warnings[0]
+    assert {w.split("trial ")[1].split(" ")[0] for w in warnings} == {"0", "1", "2"}
     assert ev.trials == []
-    ev.on_poses(poses(8, (0.3, 0.1, 0.95)))
-    out = ev.on_trial(trial(3, 3, 8))
+    clock(ev, 15, (0.0, 0.0, 0.05))
+    out = ev.on_trial(trial(3, 14, 15))
     assert metrics(out)["reach_distance_median"] == pytest.approx(0.05)
 
 
 def test_keeps_only_recent_hand_positions():
     ev = ReachEvaluator(EvaluatorConfig(keep_ticks=10))
     for k in range(25):
-        ev.on_poses(poses(k, (0.0, 0.0, 0.01 * k)))
-    assert sorted(ev.hand_at) == list(range(15, 25))
+        clock(ev, k, (0.0, 0.0, 0.01 * k))
+    assert list(ev.state.ticks) == list(range(15, 25)) and ev.state.hand.shape == (10, 3)
+    np.testing.assert_allclose(ev.state.hand[:, 2], 0.01 * np.arange(15, 25))
     assert ev.on_trial(trial(0, 14, 20)) is None
     assert metrics(ev.on_trial(trial(1, 15, 20)))["reach_distance_median"] == pytest.approx(0.05)
+
+
+def roundtrip(state: EvaluatorState) -> EvaluatorState:
+    return EvaluatorState.from_tree(checkpoint.unpack(checkpoint.pack({"state": state.tree()}))["state"])
 
 
 def test_state_round_trip():
     ev = ReachEvaluator()
     feed_cases(ev)
-    ev.on_poses(poses(100, (0.1, 0.1, 0.1)))
-    state = checkpoint.loads(checkpoint.dumps(ev.state_dict()))
+    clock(ev, 100, (0.1, 0.1, 0.1))
+    ev.on_trial(trial(5, 100, 101))  # waiting: its state travels too
     again = ReachEvaluator()
-    again.load_state_dict(state)
-    assert again.hand_at == ev.hand_at and again.trials == ev.trials
-    ev.on_poses(poses(101, (0.1, 0.1, 0.2)))
-    again.on_poses(poses(101, (0.1, 0.1, 0.2)))
-    a, b = ev.on_trial(trial(5, 100, 101)), again.on_trial(trial(5, 100, 101))
+    again.state = roundtrip(ev.state)
+    np.testing.assert_array_equal(again.state.ticks, ev.state.ticks)
+    np.testing.assert_array_equal(again.state.hand, ev.state.hand)
+    assert again.state.ticks.dtype == ev.state.ticks.dtype
+    assert again.trials == ev.trials and again.state.waiting == ev.state.waiting
+    a, b = clock(ev, 101, (0.1, 0.1, 0.2)), clock(again, 101, (0.1, 0.1, 0.2))
     assert metrics(a) == metrics(b) and metrics(b)["reach_trials"] == 6
     assert report(a) == report(b)
     # An empty evaluator round-trips too.
     empty = ReachEvaluator()
-    empty.load_state_dict(checkpoint.loads(checkpoint.dumps(ReachEvaluator().state_dict())))
-    assert empty.hand_at == {} and empty.trials == []
+    empty.state = roundtrip(ReachEvaluator().state)
+    assert empty.state.ticks.size == 0 and empty.trials == [] and empty.state.waiting == []
+
+
+# ------------------------------------------------------------------------------------------ over the bus
+
+
+def got(rig: BusRig, since: int = 0) -> dict[str, Message]:
+    return {k: m for k, m in rig.outputs(since) if k.startswith(("metrics/evaluator/", "experiment/report/"))}
 
 
 def test_over_the_bus():
-    bus = MemoryBus()
-    t = bus.transport()
-    host = ActorHost(ReachEvaluator(), bus.transport())
-    host.start()
-    sent = ((1, poses(0, (0.3, 0.1, 0.9)), POSES_KEY), (2, poses(5, (0.3, 0.1, 0.96)), POSES_KEY),
-            (1, trial(0, 0, 5), TRIAL_KEY))
-    for seq, msg, key in sent:
-        t.publish(key, encode(msg.stamped(Header(seq=seq, source="body" if key == POSES_KEY else "reacher"))))
-    host.drain()
-    assert host.counters["handler_errors"] == 0 and host.counters["rejected"] == 0
-    got = {k: decode(k, p) for k, p in bus.published if k.startswith("metrics/evaluator/")}
-    assert got["metrics/evaluator/reach_within_8cm"].value == 1.0
-    assert got["metrics/evaluator/reach_distance_median"].value == pytest.approx(0.06)
-    assert got["metrics/evaluator/reach_distance_median"].unit == "m"
-    assert any(k == "experiment/report/reach" for k, _ in bus.published)
+    rig = BusRig(ReachEvaluator(), participant=False)  # it watches; the clock does not wait for it
+    rig.tick(0, [(POSES_KEY, poses(0, (0.3, 0.1, 0.9)))])
+    # The reacher's trial of tick 5 comes before the evaluator has tick 5's poses: it waits for them.
+    rig.publish(TRIAL_KEY, trial(0, 0, 5))
+    rig.host.drain()
+    assert got(rig) == {} and len(rig.actor.state.waiting) == 1
+    for k in range(1, 6):
+        rig.tick(k, [(POSES_KEY, poses(k, (0.3, 0.1, 0.9 + 0.012 * k)))])
+    h = rig.host
+    assert h.counters["handler_errors"] == 0 and h.counters["rejected"] == 0 and h.last_tick == 5
+    out = got(rig)
+    assert out["metrics/evaluator/reach_within_8cm"].value == 1.0
+    assert out["metrics/evaluator/reach_distance_median"].value == pytest.approx(0.06)
+    assert out["metrics/evaluator/reach_distance_median"].unit == "m"
+    assert "experiment/report/reach" in out
+    assert all(m.header.tick == 5 for m in out.values())  # published by on_clock(5)
+    assert not any(k.startswith("clock/ack/") for k, _ in rig.outputs())  # not a participant: no acks
+    # A trial whose poses are in is evaluated on arrival (event outputs, no tick).
+    mark = rig.mark()
+    rig.publish(TRIAL_KEY, trial(1, 1, 4, sent=6))
+    rig.host.drain()
+    out = got(rig, mark)
+    n = out["metrics/evaluator/reach_trials"]
+    assert n.value == 2 and n.header.tick is None
+
+
+def test_restarted_from_its_checkpoint_it_continues_like_an_undisturbed_one(tmp_path):
+    path = tmp_path / "evaluator.npz"
+    ref, a = BusRig(ReachEvaluator(), participant=False), BusRig(ReachEvaluator(), path, participant=False)
+    for rig in (ref, a):
+        for k in range(4):
+            rig.tick(k, [(POSES_KEY, poses(k, (0.3, 0.1, 0.9 + 0.01 * k)))])
+        rig.publish(TRIAL_KEY, trial(0, 1, 6))  # waits for tick 6
+        rig.host.drain()
+    assert len(a.actor.state.waiting) == 1
+    b = BusRig(ReachEvaluator(), path, participant=False)  # killed between ticks 3 and 4
+    assert b.host.last_tick == 3 and len(b.actor.state.waiting) == 1 and list(b.actor.state.ticks) == [0, 1, 2, 3]
+    mark = ref.mark()
+    for rig in (ref, b):
+        for k in range(4, 8):
+            rig.tick(k, [(POSES_KEY, poses(k, (0.3, 0.1, 0.9 + 0.01 * k)))])
+    after_ref, after_b = got(ref, mark), got(b)
+    assert after_b["metrics/evaluator/reach_distance_median"].value == pytest.approx(0.05)
+    assert {k: m.model_dump(exclude={"header": {"seq"}}) for k, m in after_b.items()} == \
+        {k: m.model_dump(exclude={"header": {"seq"}}) for k, m in after_ref.items()}
+
+
+def test_killed_mid_tick_after_an_event_it_reruns_the_tick_with_its_inputs(tmp_path):
+    path = tmp_path / "evaluator.npz"
+    a = BusRig(ReachEvaluator(), path, participant=False)
+    for k in range(5):
+        a.tick(k, [(POSES_KEY, poses(k, (0.3, 0.1, 0.9)))])
+    a.publish(POSES_KEY, poses(5, (0.3, 0.1, 0.95)))  # tick 5's poses arrive...
+    a.publish(TRIAL_KEY, trial(0, 0, 5))  # ...then a trial (an event: checkpointed after it)...
+    a.host.drain()
+    assert a.host.last_tick == 4  # ...and it is killed before the clock's Tick(5)
+    b = BusRig(ReachEvaluator(), path, participant=False)
+    assert len(b.actor.state.waiting) == 1  # the trial came through the checkpoint
+    # The restarted clock replays tick 5: the same poses (same header), then Tick(5, replay).
+    b.tick(5, [(POSES_KEY, poses(5, (0.3, 0.1, 0.95)))], replay=True)
+    assert b.host.last_tick == 5
+    assert got(b)["metrics/evaluator/reach_distance_median"].value == pytest.approx(0.05)
