@@ -45,3 +45,4 @@ def test_eyes_fixate_the_hand_marker(tmp_path):
     assert abs(u - 160) < 4 and abs(v - 120) < 4 and abs(disparity) < 2
     ticks = [f.tick for f in features]
     assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks), "lockstep: one feature set per tick"
+    assert all(f.header.tick == f.tick and f.header.source == "eyes" for f in features)  # stamped by the host
