@@ -51,34 +51,45 @@ SENSOR_KEYS = (JOINTS_KEY, MOTORS_KEY, EYE_KEYS["left"], EYE_KEYS["right"], TOUC
 TRUTH_READERS = {"recorder", "body"}
 
 
-def test_only_recorder_body_and_evaluation_actors_subscribe_to_truth() -> None:
+def truth_offenders(classes: dict[str, type]) -> list[str]:
+    """The event inputs and per-tick frame ports of ``classes`` (label -> actor class) that see ground truth."""
     truth_keys = [k for k in KEYS.by_key if k.split("/")[0] == TRUTH_PREFIX] + ["truth/anything/below"]
     assert GEOMETRY_KEY in truth_keys and POSES_KEY in truth_keys
-    offenders, framed = [], 0
-    for name, impls in registry.catalogue().items():
-        if name in TRUTH_READERS or "eval" in name:
-            continue
-        for impl in impls:
-            cls = registry.lookup(name, impl)
-            ports = [p.key for p in cls.Frame.ports.values()] if cls.Frame is not None else []
-            framed += bool(ports)
-            for pattern in [*cls.inputs, *ports]:  # event inputs and per-tick frame ports alike
-                # both directions: the input matches a truth key, or lies inside truth/**
-                inside = key_matches(f"{TRUTH_PREFIX}/**", pattern)
-                if inside or any(key_matches(pattern, k) for k in truth_keys):
-                    offenders.append(f"{name}/{impl}: {pattern}")
-    assert not offenders, f"actors subscribing to ground truth: {offenders}"
-    assert "body" in registry.catalogue() and framed > 0  # the frame ports were looked at
+    offenders = []
+    for label, cls in classes.items():
+        ports = [p.key for p in cls.Frame.ports.values()] if cls.Frame is not None else []
+        for pattern in [*cls.inputs, *ports]:
+            # both directions: the input matches a truth key, or lies inside truth/**
+            inside = key_matches(f"{TRUTH_PREFIX}/**", pattern)
+            if inside or any(key_matches(pattern, k) for k in truth_keys):
+                offenders.append(f"{label}: {pattern}")
+    return offenders
 
 
-def test_the_isolation_check_sees_a_truth_port_in_a_frame() -> None:
+def test_only_recorder_body_and_evaluation_actors_subscribe_to_truth() -> None:
+    classes = {f"{name}/{impl}": registry.lookup(name, impl) for name, impls in registry.catalogue().items()
+               if name not in TRUTH_READERS and "eval" not in name for impl in impls}
+    assert truth_offenders(classes) == [], "actors subscribing to ground truth"
+    assert "body" in registry.catalogue() and any(c.Frame is not None for c in classes.values())
+
+
+def test_the_isolation_check_sees_truth_in_a_frame_port_and_in_an_event_input() -> None:
+    from runtime.actor import Actor
     from runtime.lockstep import TickFrame, port
     from schemas.truth import Poses
 
     class Peeking(TickFrame):
         poses: Poses | None = port(POSES_KEY)
 
-    assert any(key_matches(p.key, POSES_KEY) for p in Peeking.ports.values())
+    class FramePeeker(Actor):
+        name = "peeker"
+        Frame = Peeking
+
+    class EventPeeker(Actor):
+        name = "peeker"
+        inputs = {"truth/**": "on_truth"}
+
+    assert truth_offenders({"a": FramePeeker, "b": EventPeeker}) == [f"a: {POSES_KEY}", "b: truth/**"]
 
 
 # ------------------------------------------------------------------------------------------ the rig
