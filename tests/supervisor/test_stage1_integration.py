@@ -1,11 +1,13 @@
 """Stage 1 end to end, as `baltazar run` runs it: body (SAPIEN), eyes, babbler, learner, reacher and evaluator
-over the real router, in lockstep, with a small sample budget. The learner is killed mid-babbling and resumes
-from its checkpoint; the run passes the stage-1 gate and ends on entering stage 2."""
+over the real router, in lockstep, with few samples (the learner's ``learned`` stopping rule, as shipped). The
+learner is killed mid-babbling and resumes from its checkpoint; the run passes the stage-1 gate and ends on
+entering stage 2."""
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -25,18 +27,26 @@ from tests.supervisor.conftest import REPO, free_port
 pytestmark = [pytest.mark.integration, pytest.mark.sim]
 
 BUDGET = 240
+MIN_SAMPLES = 200
 
 
 def small_stage1(path: Path, port: int, out: Path) -> Path:
-    """The shipped stage-1 config with a small budget and few trials; the SMM threshold is lowered to what
-    240 samples give (the thesis' 0.9 needs ~2000, RESULTS.md), the reach thresholds are the thesis'."""
+    """The shipped stage-1 config with few samples and few trials: the learner's stopping rule as shipped
+    (``learned``) between MIN_SAMPLES and BUDGET samples, the SMM thresholds (its criterion and the gate's) lowered
+    to what 240 samples give (the thesis' 0.9 needs ~2000, RESULTS.md); the reach thresholds are the thesis'."""
     text = (CONFIG_DIR / "stage1.toml").read_text()
     text = text.replace('port = 7447', f'port = {port}').replace('out_dir = "recordings"', f'out_dir = "{out}"')
-    text = text.replace("budget = 2000", f"budget = {BUDGET}, publish_every = 60")
+    text, n = re.subn(r"(\[actors\.learner\]\n(?:#.*\n)*)config = \{[^}]*\}",
+                      rf'\1config = {{ stop = "learned", min_samples = {MIN_SAMPLES}, max_samples = {BUDGET}, '
+                      rf'smm_within = 0.6, publish_every = 60 }}', text)
+    assert n == 1, "no [actors.learner] config line in stage1.toml"
     text = text.replace("trials = 100, optimise_trials = 3", "trials = 3, optimise_trials = 1")
     text = text.replace('"metrics/learner/smm_within_0_05", op = ">=", threshold = 0.9',
                         '"metrics/learner/smm_within_0_05", op = ">=", threshold = 0.6')
-    assert f"budget = {BUDGET}" in text and "trials = 3" in text and "threshold = 0.6" in text
+    text = text.replace('"metrics/evaluator/reach_trials", op = ">=", threshold = 100',
+                        '"metrics/evaluator/reach_trials", op = ">=", threshold = 3')
+    assert f"max_samples = {BUDGET}" in text and "trials = 3" in text and "threshold = 0.6" in text
+    assert "threshold = 100" not in text
     tomllib.loads(text)
     path.write_text(text)
     return path
@@ -84,13 +94,15 @@ def test_stage1_runs_from_nothing_to_a_passed_gate_and_survives_a_learner_crash(
     assert "learner: restarting" in out, out
     assert "stage stage-1 -> stage-2" in out, out
     assert "stage stage-2 reached: the run is complete" in out, out
-    # Nothing learned was lost: the sample count never went back after the restart, and ended at the budget.
+    # Nothing learned was lost: the sample count never went back after the restart, and the learner stopped
+    # where its rule allows (between min_samples and max_samples).
     after = samples[samples.index(before) + 1:]
-    assert after and min(after) >= before and max(samples) == BUDGET, samples
+    final = max(samples)
+    assert after and min(after) >= before and MIN_SAMPLES <= final <= BUDGET, samples
     # The learning curve keeps the points from before the crash.
     curve = reports["learning-curve"]["samples"]
-    assert [n for n in curve if n <= before] and curve == sorted(curve) and curve[-1] == BUDGET
-    assert reports["fig-2.7"]["samples"] == BUDGET
+    assert [n for n in curve if n <= before] and curve == sorted(curve) and curve[-1] == final
+    assert reports["fig-2.7"]["samples"] == final
     # The reaches landed: hand in both eyes, within 8 cm (ground truth, from the evaluator).
     reach = reports["reach"]
     assert reach["trials"] == 3 and reach["in_view_fraction"] == 1.0 and max(reach["distance_m"]) < 0.08
