@@ -77,6 +77,7 @@ the viewer (``baltazar view``) opens every recording on that layout.
 
 from __future__ import annotations
 
+import io
 import logging
 import os
 import socket
@@ -88,11 +89,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
 import rerun as rr
 from pydantic import Field
 
 from actors.blueprint import StageLayout, recording_blueprint
+from actors.recorder_columns import RowBatcher
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.registry import register
 from schemas.base import Message, NDArray
@@ -120,10 +121,6 @@ UNBATCHED_FLUSH_S = 0.2
 """The flush period of ``batch = false``: one row per ``rr.log``, the SDK batcher flushed this often (the
 recorder before batching, kept to measure against: ``scripts/bench_recording.py``)."""
 
-MAX_CHUNK_ROWS = 4096
-MAX_CHUNK_BYTES = 8 * 1024 * 1024
-"""An entity's held rows are written early when they reach this many rows or bytes (images)."""
-
 START_EVENT_PATH = "/supervisor/events"
 
 _LIFECYCLE_LEVELS = {
@@ -149,14 +146,42 @@ def scalar_entries(key: str, msg: Message) -> list[Entry]:
     return [(entity_path(key, name), rr.Scalars(value)) for name, value in msg.scalars().items()]
 
 
-def array_archetype(array: NDArray) -> Any:
-    """uint8 HxW / HxWx{1,3,4} -> :class:`rerun.Image`; anything else -> :class:`rerun.Tensor`."""
+def scalars_and_arrays(msg: Message) -> tuple[dict[str, float], dict[str, NDArray]]:
+    """One pass over the fields: :meth:`~schemas.base.Message.scalars` (bools and numbers but the header, as
+    floats) and the :class:`~schemas.base.NDArray` fields (what :func:`array_entries` logs)."""
+    scalars: dict[str, float] = {}
+    arrays: dict[str, NDArray] = {}
+    for name, value in msg.__dict__.items():  # the fields (extra="forbid": nothing else), as iter(msg) gives
+        if isinstance(value, bool) or (isinstance(value, int | float) and name != "header"):
+            scalars[name] = float(value)
+        elif isinstance(value, NDArray):
+            arrays[name] = value
+    return scalars, arrays
+
+
+def array_archetype(array: NDArray, jpeg_quality: int | None = None) -> Any:
+    """uint8 HxW / HxWx{1,3,4} -> :class:`rerun.Image` (with ``jpeg_quality``, HxW and HxWx{1,3}: a JPEG
+    :class:`rerun.EncodedImage`, :func:`jpeg_image`); anything else -> :class:`rerun.Tensor`."""
     a = array.to_numpy()
     if a.dtype == np.uint8 and (a.ndim == 2 or (a.ndim == 3 and a.shape[2] in (1, 3, 4))) and a.size:
+        if jpeg_quality is not None and (a.ndim == 2 or a.shape[2] != 4):
+            return jpeg_image(a, jpeg_quality)
         return rr.Image(a)
     if a.dtype == np.bool_:
         a = a.astype(np.uint8)  # Rerun tensors have no boolean type
     return rr.Tensor(a)
+
+
+def jpeg_image(a: np.ndarray, quality: int) -> rr.EncodedImage:
+    """A uint8 HxW, HxWx1 or HxWx3 (RGB) picture as a JPEG :class:`rerun.EncodedImage`: the bytes of
+    ``rr.Image(a).compress(jpeg_quality=quality)`` (the same PIL encoder), without the round trip through
+    ``rr.Image``."""
+    from PIL import Image as PILImage
+
+    out = io.BytesIO()
+    PILImage.fromarray(a[:, :, 0] if a.ndim == 3 and a.shape[2] == 1 else a).save(out, format="JPEG",
+                                                                                   quality=quality)
+    return rr.EncodedImage(contents=out.getvalue(), media_type="image/jpeg")
 
 
 def array_entries(key: str, msg: Message) -> list[Entry]:
@@ -167,53 +192,67 @@ def array_entries(key: str, msg: Message) -> list[Entry]:
     ]
 
 
-def text_entries(key: str, msg: Message) -> list[Entry]:
-    """Text events for stage transitions, lifecycle events, rejections and handler failures."""
-    path = entity_path(key)
+def text_line(msg: Message) -> tuple[str, str] | None:
+    """``(text, level)`` of a stage transition, lifecycle event, rejection or handler failure; else None."""
     if isinstance(msg, StageTransition):
-        text = f"stage {msg.previous or '(none)'} -> {msg.stage}: {msg.reason}"
-        return [(path, rr.TextLog(text, level=rr.TextLogLevel.INFO))]
+        return f"stage {msg.previous or '(none)'} -> {msg.stage}: {msg.reason}", rr.TextLogLevel.INFO
     if isinstance(msg, LifecycleEvent):
         text = f"{msg.actor} {msg.kind}" + (f": {msg.detail}" if msg.detail else "")
-        return [(path, rr.TextLog(text, level=_LIFECYCLE_LEVELS.get(msg.kind, rr.TextLogLevel.INFO)))]
+        return text, _LIFECYCLE_LEVELS.get(msg.kind, rr.TextLogLevel.INFO)
     if isinstance(msg, Rejected):
-        text = (f"{msg.header.source or '?'} rejected a payload on {msg.key} "
-                f"from {msg.offending_source or 'unknown source'}: {msg.reason}")
-        return [(path, rr.TextLog(text, level=rr.TextLogLevel.WARN))]
+        return (f"{msg.header.source or '?'} rejected a payload on {msg.key} "
+                f"from {msg.offending_source or 'unknown source'}: {msg.reason}"), rr.TextLogLevel.WARN
     if isinstance(msg, HandlerFailed):
-        text = f"{msg.header.source or '?'} handler failed on {msg.key}: {msg.error}"
-        return [(path, rr.TextLog(text, level=rr.TextLogLevel.ERROR))]
+        return f"{msg.header.source or '?'} handler failed on {msg.key}: {msg.error}", rr.TextLogLevel.ERROR
     if isinstance(msg, CommandRejected):
-        text = f"{msg.header.source or '?'} rejected a command from {msg.command_source or '?'}: {msg.reason}"
-        return [(path, rr.TextLog(text, level=rr.TextLogLevel.WARN))]
-    return []
+        return (f"{msg.header.source or '?'} rejected a command from {msg.command_source or '?'}: "
+                f"{msg.reason}"), rr.TextLogLevel.WARN
+    return None
+
+
+def text_entries(key: str, msg: Message) -> list[Entry]:
+    """Text events (:func:`text_line`) at the key path."""
+    line = text_line(msg)
+    return [] if line is None else [(entity_path(key), rr.TextLog(line[0], level=line[1]))]
 
 
 # ------------------------------------------------------------------------------------ body domain
 
 
-def _named_series(key: str, names: list[str], fields: Mapping[str, NDArray | np.ndarray]) -> list[Entry]:
-    """``<key>/<name>/<field>`` scalars for each name (one entry per name and field)."""
+def named_values(key: str, n: int, fields: Mapping[str, NDArray | np.ndarray]) -> dict[str, np.ndarray]:
+    """The fields that hold one float per name (``n``), flattened to float64; the others are skipped."""
     columns = {}
     for f, a in fields.items():
         column = np.asarray(a.to_numpy() if isinstance(a, NDArray) else a, dtype=np.float64).reshape(-1)
-        if column.size == len(names):
+        if column.size == n:
             columns[f] = column
         else:
-            log.debug("%s: %d names but %d values of %s; skipped", key, len(names), column.size, f)
+            log.debug("%s: %d names but %d values of %s; skipped", key, n, column.size, f)
+    return columns
+
+
+def _named_series(key: str, names: list[str], fields: Mapping[str, NDArray | np.ndarray]) -> list[Entry]:
+    """``<key>/<name>/<field>`` scalars for each name (one entry per name and field)."""
+    columns = named_values(key, len(names), fields)
     return [(entity_path(key, name, f), rr.Scalars(column[i]))
             for i, name in enumerate(names) for f, column in columns.items()]
 
 
+def body_fields(msg: JointState | MotorState) -> dict[str, NDArray]:
+    """The per-name series fields of a joint or motor state (``q``, ``dq``; ``position``, ``target``, ``effort``)."""
+    if isinstance(msg, JointState):
+        return {"q": msg.q, "dq": msg.dq}
+    return {"position": msg.position, "target": msg.target, "effort": msg.effort}
+
+
 def joint_entries(key: str, msg: JointState) -> list[Entry]:
     """``/body/joints/<joint>/q`` and ``/dq`` per joint."""
-    return _named_series(key, msg.names, {"q": msg.q, "dq": msg.dq})
+    return _named_series(key, msg.names, body_fields(msg))
 
 
 def motor_entries(key: str, msg: MotorState) -> list[Entry]:
     """``/body/motors/<motor>/position``, ``/target`` and ``/effort`` per motor."""
-    return _named_series(key, msg.names, {"position": msg.position, "target": msg.target,
-                                          "effort": msg.effort})
+    return _named_series(key, msg.names, body_fields(msg))
 
 
 def touch_entries(key: str, msg: Touch) -> list[Entry]:
@@ -252,9 +291,7 @@ def frustum_entry(group: str, msg: EyeImage) -> Entry:
 def eye_entries(key: str, msg: EyeImage, *, pinhole: bool = True, jpeg_quality: int | None = None
                 ) -> list[Entry]:
     """The eye's image at ``<key>/rgb`` (plus its :class:`rerun.Pinhole` at ``<key>`` if ``pinhole``)."""
-    image = array_archetype(msg.rgb)
-    if jpeg_quality is not None and isinstance(image, rr.Image):
-        image = image.compress(jpeg_quality=jpeg_quality)
+    image = array_archetype(msg.rgb, jpeg_quality=jpeg_quality)
     entries = [pinhole_entry(key, msg)] if pinhole else []
     return entries + [(entity_path(key, "rgb"), image)]
 
@@ -443,81 +480,6 @@ def port_is_free(host: str, port: int) -> bool:
     return True
 
 
-# ------------------------------------------------------------------------------------------ batching
-
-
-class _Concatenated:
-    """One component of many rows: its per-row arrow arrays, joined when sent (a ``ComponentBatchLike``)."""
-
-    def __init__(self, arrays: list[pa.Array]) -> None:
-        self.arrays = arrays
-
-    def as_arrow_array(self) -> pa.Array:
-        return pa.concat_arrays(self.arrays)
-
-
-class _Rows:
-    """The held rows of one entity with one set of components (one future chunk)."""
-
-    __slots__ = ("path", "descriptors", "sim_time", "wall_time", "arrays", "nbytes")
-
-    def __init__(self, path: str, descriptors: tuple[Any, ...]) -> None:
-        self.path, self.descriptors = path, descriptors
-        self.sim_time: list[float] = []
-        self.wall_time: list[float] = []
-        self.arrays: list[list[pa.Array]] = [[] for _ in descriptors]
-        self.nbytes = 0
-
-    def __len__(self) -> int:
-        return len(self.sim_time)
-
-
-class RowBatcher:
-    """Rows held per entity (and set of components) until :meth:`flush` writes each entity's rows as one
-    chunk with :func:`rerun.send_columns`, on the ``sim_time`` (duration) and ``wall_time`` (timestamp)
-    timelines: what ``rr.log`` of each row at those times would have written, in far fewer chunks.
-
-    :meth:`add` returns True when an entity's rows reached ``max_rows`` or ``max_bytes``: time to flush.
-    """
-
-    def __init__(self, max_rows: int = MAX_CHUNK_ROWS, max_bytes: int = MAX_CHUNK_BYTES) -> None:
-        self.max_rows, self.max_bytes = max_rows, max_bytes
-        self._held: dict[tuple[Any, ...], _Rows] = {}
-        self.rows = 0
-        self.chunks_sent = 0
-
-    def add(self, path: str, archetype: Any, sim_time: float, wall_time: float) -> bool:
-        batches = archetype.as_component_batches()
-        if not batches:
-            return False
-        arrays = [b.as_arrow_array() for b in batches]
-        descriptors = tuple(b.component_descriptor() for b in batches)
-        key = (path, descriptors, tuple(a.type for a in arrays))
-        rows = self._held.get(key)
-        if rows is None:
-            rows = self._held[key] = _Rows(path, descriptors)
-        rows.sim_time.append(sim_time)
-        rows.wall_time.append(wall_time)
-        for column, array in zip(rows.arrays, arrays, strict=True):
-            column.append(array)
-            rows.nbytes += array.nbytes
-        self.rows += 1
-        return len(rows) >= self.max_rows or rows.nbytes >= self.max_bytes
-
-    def flush(self, stream: rr.RecordingStream) -> int:
-        """Send every held row (one chunk per entity and set of components); returns the rows sent."""
-        held, self._held = self._held, {}
-        sent, self.rows = self.rows, 0
-        for rows in held.values():
-            indexes = [rr.TimeColumn("sim_time", duration=np.asarray(rows.sim_time)),
-                       rr.TimeColumn("wall_time", timestamp=np.asarray(rows.wall_time))]
-            columns = [rr.ComponentColumn(d, _Concatenated(arrays), lengths=[len(a) for a in arrays])
-                       for d, arrays in zip(rows.descriptors, rows.arrays, strict=True)]
-            rr.send_columns(rows.path, indexes, columns, recording=stream)
-            self.chunks_sent += 1
-        return sent
-
-
 # ------------------------------------------------------------------------------------------ the actor
 
 
@@ -579,6 +541,11 @@ class Recorder(Actor):
         self._clamped: dict[str, tuple[str, ...]] = {}
         self._last_poses: np.ndarray | None = None  # N x 7, the poses as last logged
         self._last_pose_names: tuple[str, ...] = ()
+        self._groups_version = 0  # counts the geometries: pose paths depend on the body -> group map
+        self._pose_layout: tuple[Any, ...] | None = None  # (names, groups version) of the last poses
+        self._paths: dict[str, str] = {}  # key -> entity path
+        self._excluded: dict[str, bool] = {}  # key -> in cfg.exclude
+        self._full = False  # some held entity reached its chunk limits: write at the end of this message
 
     def on_start(self) -> Outputs:
         cfg = self.cfg
@@ -608,13 +575,19 @@ class Recorder(Actor):
             rr.AnyValues(run_id=cfg.run_id, file=self.path.name, pid=os.getpid(), host=socket.gethostname()),
         )
         where = f"; live at {self.uri}" if self.uri else ""
-        self._log(0.0, [(START_EVENT_PATH, rr.TextLog(f"recording started, run {cfg.run_id}{where}",
-                                                      level=rr.TextLogLevel.INFO))])
+        now = self.wall_clock()
+        self._log(0.0, now, self._line(START_EVENT_PATH, f"recording started, run {cfg.run_id}{where}",
+                                       rr.TextLogLevel.INFO, 0.0, now))
         log.info("recording run %s to %s%s", cfg.run_id, self.path, where)
         return None
 
     def on_any(self, key: str, msg: Message) -> Outputs:
-        if self.stream is None or any(key_matches(p, key) for p in self.cfg.exclude):
+        if self.stream is None:
+            return None
+        excluded = self._excluded.get(key)
+        if excluded is None:
+            excluded = self._excluded[key] = any(key_matches(p, key) for p in self.cfg.exclude)
+        if excluded:
             return None
         with self._lock:
             self._record(key, msg)
@@ -633,35 +606,86 @@ class Recorder(Actor):
         if style is not None and style[0] not in self._styled:
             self._styled.add(style[0])
             self.stream.log(style[0], style[1], static=True)
+        sim_time, now = msg.header.sim_time, self.wall_clock()
         if isinstance(msg, EyeImage):
             entries = self._eye(key, msg)
             if entries is None:
                 return
         elif isinstance(msg, SceneGeometry):
             self.groups = body_groups(msg)
+            self._groups_version += 1
             for path, archetype in geometry_entries(msg):
                 self.stream.log(path, archetype, static=True)
             entries = to_entries(key, msg)
         elif isinstance(msg, Poses):
-            unknown = set(msg.names) - self.groups.keys() - self._unknown_bodies
-            if unknown:
-                self._unknown_bodies |= unknown
-                log.warning("poses of bodies not in the scene geometry go to %s/%s: %s", WORLD_PATH,
-                            UNKNOWN_GROUP, ", ".join(sorted(unknown)))
-            entries = self._poses(msg)
+            entries = self._poses(msg, sim_time, now)
+        elif self.cfg.batch and not isinstance(msg, ModelMessage):
+            entries = self._columns(key, msg, sim_time, now)
         else:
             entries = to_entries(key, msg)
-            if isinstance(msg, MotorState):
-                clamped = tuple(sorted(msg.clamped))
-                if clamped != self._clamped.get(key, ()):
-                    self._clamped[key] = clamped
-                    text = f"clamped: {', '.join(clamped)}" if clamped else "no motor clamped"
-                    level = rr.TextLogLevel.WARN if clamped else rr.TextLogLevel.INFO
-                    entries.append((entity_path(key), rr.TextLog(text, level=level)))
-        self._log(msg.header.sim_time, entries)
+        if isinstance(msg, MotorState):
+            clamped = tuple(sorted(msg.clamped))
+            if clamped != self._clamped.get(key, ()):
+                self._clamped[key] = clamped
+                text = f"clamped: {', '.join(clamped)}" if clamped else "no motor clamped"
+                level = rr.TextLogLevel.WARN if clamped else rr.TextLogLevel.INFO
+                entries += self._line(self._path(key), text, level, sim_time, now)
+        self._log(sim_time, now, entries)
 
-    def _poses(self, msg: Poses) -> list[Entry]:
-        """Transforms of the bodies that moved since they were last logged (see :data:`POSE_TOLERANCE`)."""
+    def _path(self, key: str) -> str:
+        path = self._paths.get(key)
+        if path is None:
+            path = self._paths[key] = entity_path(key)
+        return path
+
+    def _line(self, path: str, text: str, level: str, sim_time: float, now: float) -> list[Entry]:
+        """A text line at ``path``: held as plain text (batching; returns nothing) or as a TextLog entry."""
+        if not self.cfg.batch:
+            return [(path, rr.TextLog(text, level=level))]
+        self._full |= self.held.text(path, text, level, sim_time, now)
+        return []
+
+    def _columns(self, key: str, msg: Message, sim_time: float, now: float) -> list[Entry]:
+        """Batching: what :func:`to_entries` gives for ``msg``, its series and text lines held as plain numbers
+        and strings (:class:`~actors.recorder_columns.RowBatcher`); returns the rest (arrays) as entries."""
+        held = self.held
+        if isinstance(msg, JointState | MotorState):
+            names = tuple(msg.names)
+            columns = named_values(key, len(names), body_fields(msg))
+            if columns:
+                fields = tuple(columns)
+                self._full |= held.series(("named", key, names, fields),
+                                          lambda: [entity_path(key, n, f) for f in fields for n in names],
+                                          np.concatenate(list(columns.values())), sim_time, now)
+            return []
+        if isinstance(msg, Touch):
+            sensors = tuple(msg.sensors)
+            force = named_values(key, len(sensors), {"force": msg.force}).get("force")
+            if force is not None:
+                self._full |= held.series(("touch", key, sensors), lambda: [entity_path(key, s) for s in sensors],
+                                          force, sim_time, now)
+            return []
+        path = self._path(key)
+        line = text_line(msg)
+        if line is not None:
+            self._full |= held.text(path, line[0], line[1], sim_time, now)
+        if isinstance(msg, Metric):
+            values, arrays = {"": float(msg.value)}, {}
+        else:
+            values, arrays = scalars_and_arrays(msg)
+        if values:
+            self._full |= held.series(
+                ("scalars", key, tuple(values)),
+                lambda: [path if isinstance(msg, Metric) else entity_path(key, n) for n in values],
+                list(values.values()), sim_time, now)
+        entries = [(entity_path(key, name), array_archetype(a)) for name, a in arrays.items()]
+        if line is None and not values and not entries:
+            self._full |= held.text(path, summary_text(msg), rr.TextLogLevel.DEBUG, sim_time, now)
+        return entries
+
+    def _poses(self, msg: Poses, sim_time: float, now: float) -> list[Entry]:
+        """Transforms of the bodies that moved since they were last logged (see :data:`POSE_TOLERANCE`); held
+        as plain poses when batching (returns nothing), else as entries."""
         poses = pose_array(msg)
         if poses is None:
             return []
@@ -672,7 +696,22 @@ class Recorder(Actor):
             self._last_poses, self._last_pose_names = poses.copy(), names
         else:
             self._last_poses[mask] = poses[mask]
-        return pose_entries(msg, self.groups, only=mask)
+        layout = (names, self._groups_version)
+        if layout != self._pose_layout:
+            self._pose_layout = layout
+            unknown = set(names) - self.groups.keys() - self._unknown_bodies
+            if unknown:
+                self._unknown_bodies |= unknown
+                log.warning("poses of bodies not in the scene geometry go to %s/%s: %s", WORLD_PATH,
+                            UNKNOWN_GROUP, ", ".join(sorted(unknown)))
+        if not self.cfg.batch:
+            return pose_entries(msg, self.groups, only=mask)
+        if mask.any():
+            groups = self.groups
+            self._full |= self.held.poses(
+                ("poses", *layout), lambda: [body_path(groups.get(n, UNKNOWN_GROUP), n) for n in names],
+                poses, mask, sim_time, now)
+        return []
 
     def _eye(self, key: str, msg: EyeImage) -> list[Entry] | None:
         """The eye's entries, the pinhole only when it changed; None for a frame skipped by ``eye_every``."""
@@ -691,13 +730,13 @@ class Recorder(Actor):
                     entries.append(frustum_entry(group, msg))
         return entries
 
-    def _log(self, sim_time: float, entries: list[Entry]) -> None:
+    def _log(self, sim_time: float, now: float, entries: list[Entry]) -> None:
+        """Log (or hold) the entries of one message received at wall-clock time ``now``."""
         stream = self.stream
         assert stream is not None
         self.sim_time = max(self.sim_time, sim_time)
-        now = self.wall_clock()
         if self.cfg.batch:
-            full = False
+            full, self._full = self._full, False
             for path, archetype in entries:
                 full |= self.held.add(path, archetype, sim_time, now)
             if full:
@@ -737,14 +776,15 @@ class Recorder(Actor):
             return
         try:
             now = self.wall_clock()
-            stop = rr.TextLog(f"recording stopped, run {self.cfg.run_id}", level=rr.TextLogLevel.INFO)
+            stop = self._line(START_EVENT_PATH, f"recording stopped, run {self.cfg.run_id}", rr.TextLogLevel.INFO,
+                              self.sim_time, now)
             if self.cfg.batch:
-                self.held.add(START_EVENT_PATH, stop, self.sim_time, now)
                 self.held.flush(stream)
             else:
                 stream.set_time("sim_time", duration=self.sim_time)
                 stream.set_time("wall_time", timestamp=now)
-                stream.log(START_EVENT_PATH, stop)
+                for path, archetype in stop:
+                    stream.log(path, archetype)
             stream.flush(timeout_sec=10.0)
         except Exception as e:  # noqa: BLE001 - closing must go on; disconnect still writes what it has
             log.warning("recorder flush failed: %r", e)

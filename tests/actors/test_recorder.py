@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
@@ -22,6 +23,7 @@ from actors.recorder import (
     entity_path,
     recording_path,
     scalar_entries,
+    scalars_and_arrays,
     series_style,
     summary_text,
     text_entries,
@@ -31,10 +33,24 @@ from runtime import registry
 from runtime.host import ActorHost
 from runtime.memory import MemoryBus
 from schemas.base import Header, NDArray
+from schemas.body import (
+    COMMAND_REJECTED_KEY,
+    EYE_KEYS,
+    JOINTS_KEY,
+    MOTORS_KEY,
+    TOUCH_KEY,
+    CommandRejected,
+    EyeImage,
+    JointState,
+    MotorState,
+    Touch,
+)
 from schemas.demo import IMAGE_KEY, Count, Image, Ping, Processed
 from schemas.metrics import Metric
 from schemas.runtime import HandlerFailed, Rejected
 from schemas.supervisor import LifecycleEvent, StageTransition, SwapRequest
+from schemas.truth import GEOMETRY_KEY, POSES_KEY, BodyGeometry, Poses, SceneGeometry, Shape
+from schemas.vision import FIXATION_KEY, FixationPoint
 from schemas.wire import encode
 from supervisor import view
 
@@ -82,6 +98,10 @@ def test_numeric_fields_become_series_under_the_key():
     rejected = Rejected(key="demo/count", reason="bad", offending_source="evil", total_rejected=7)
     series = dict(scalar_entries("rt/rejected/worker", rejected))
     assert scalar_of(series["/rt/rejected/worker/total_rejected"]) == 7
+    ping = Ping(t_ns=5, payload=NDArray.from_numpy(np.zeros(3)))
+    for m in (msg, rejected, ping, FixationPoint(tick=3, x=None, valid=True)):  # the batching recorder's one pass
+        scalars, arrays = scalars_and_arrays(m)
+        assert scalars == m.scalars() and list(arrays) == (["payload"] if m is ping else [])
 
 
 def test_stage_transition_text():
@@ -382,3 +402,108 @@ def test_a_tick_writes_the_held_rows_when_no_message_comes(tmp_path):
     finally:
         recorder.on_stop()
     assert Recorder.period_s is not None and Recorder.period_s < recorder.cfg.flush_s
+
+
+# ------------------------------------------------------------------------- batched = row by row, in content
+
+
+def _arr(a, dtype=np.float64) -> NDArray:
+    return NDArray.from_numpy(np.asarray(a, dtype=dtype))
+
+
+def every_kind_of_message(ticks: int) -> list[tuple[str, object]]:
+    """A bit of everything the recorder converts, over ``ticks`` ticks, stamped."""
+    geometry = SceneGeometry(bodies=[BodyGeometry(name=n, group="robot", shapes=[Shape(kind="box", size=(0.1,))])
+                                     for n in ("palm", "arm_1", "table")])
+    bodies = ["palm", "arm_1", "table", "ghost"]  # ghost: not in the geometry
+    rgb = np.random.default_rng(1).integers(0, 255, (12, 16, 3), dtype=np.uint8)
+    start = StageTransition(previous=None, stage="s1", reason="start")
+    messages: list[tuple[str, object]] = [(GEOMETRY_KEY, geometry), ("supervisor/stage", start)]
+    for t in range(ticks):
+        position = np.zeros((4, 3))
+        position[:2] = 0.01 * t  # palm and arm_1 move, table and ghost stay
+        quaternion = np.tile([np.cos(0.1 * t), 0.0, np.sin(0.1 * t), 0.0], (4, 1))
+        quaternion[2:] = (1.0, 0.0, 0.0, 0.0)
+        messages += [
+            (POSES_KEY, Poses(tick=t, names=bodies, position=_arr(position), quaternion=_arr(quaternion))),
+            (JOINTS_KEY, JointState(tick=t, names=["a", "b"], q=_arr([0.1 * t, -0.2]), dq=_arr([1.0, 2.0 * t]))),
+            (MOTORS_KEY, MotorState(tick=t, names=["m"], position=_arr([0.1 * t]), target=_arr([0.2]),
+                                    effort=_arr([0.3]), clamped=["m"] if t == 2 else [])),
+            (TOUCH_KEY, Touch(tick=t, sensors=["index", "palm"], force=_arr([0.5 * t, 0.0] if t != 3 else [1.0]),
+                              contact=[t > 1, False], threshold_n=0.5)),  # tick 3: a force short, skipped
+            (EYE_KEYS["left"], EyeImage(tick=t, eye="left", rgb=_arr(np.roll(rgb, t, axis=1), np.uint8),
+                                        fx=20.0, fy=20.0, cx=8.0, cy=6.0)),
+            (FIXATION_KEY, FixationPoint(tick=t, x=0.1 * t if t % 2 else None, valid=bool(t % 2))),
+            ("demo/processed", Processed(input_seq=t + 1, input_source="counter", value=2.0 * t, impl="double")),
+            ("bench/ping", Ping(t_ns=t, payload=_arr(np.arange(3) * t))),
+            ("supervisor/swap", SwapRequest(actor="worker", impl=f"v{t}")),
+            ("metrics/worker/handled", Metric(name="handled", value=t, unit="messages")),
+        ]
+    messages += [("supervisor/events", LifecycleEvent(actor="worker", kind="crashed", detail="exit 3")),
+                 ("rt/rejected/worker", Rejected(key="demo/count", reason="bad", total_rejected=1)),
+                 ("rt/failed/worker", HandlerFailed(key="demo/count", error="ValueError()", total_errors=1)),
+                 (COMMAND_REJECTED_KEY, CommandRejected(reason="NaN", command_source="babbler"))]
+    return [(key, msg.stamped(Header(seq=seq, source="test", sim_time=0.02 * seq)))
+            for seq, (key, msg) in enumerate(messages, start=1)]
+
+
+def record_directly(tmp_path: Path, messages, **config) -> Path:
+    """Feed ``messages`` to a recorder (no host), its wall clock a function of the message's position."""
+    clock = [1000.0]
+    recorder = Recorder(RecorderConfig(run_id="same", out_dir=str(tmp_path), **config), wall_clock=lambda: clock[0],
+                        batcher_config=rr.ChunkBatcherConfig.NEVER())
+    recorder.on_start()
+    for i, (key, msg) in enumerate(messages):
+        clock[0] = 1000.0 + 0.25 * i
+        recorder.on_any(key, msg)
+    recorder.on_stop()
+    return recorder.path
+
+
+def content(path: Path) -> list[tuple]:
+    """Every row of the recording but the properties (start time, pid): entity, static or its two times, and
+    the component values, in a canonical order; log_time (rr.log's alone) and row ids left out."""
+    rows = []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path.startswith("/__properties"):
+            continue
+        batch = chunk.to_record_batch()
+        columns = {name: (col.cast(pa.int64()) if pa.types.is_temporal(col.type) else col).to_pylist()
+                   for name, col in zip(batch.schema.names, batch.columns, strict=True)
+                   if name not in ("rerun.controls.RowId", "log_time")}
+        for i in range(batch.num_rows):
+            rows.append((chunk.entity_path, chunk.is_static, *sorted((k, repr(v[i])) for k, v in columns.items())))
+    return sorted(rows)
+
+
+def test_batched_rows_are_the_rows_logged_one_by_one(tmp_path):
+    """The batching recorder holds plain numbers and builds columns; ``batch = false`` logs the pure conversions'
+    archetypes (:func:`to_entries`) with ``rr.log``: the same recording, chunked differently."""
+    messages = every_kind_of_message(6)
+    config = {"eye_every": 2, "eye_jpeg_quality": 75}
+    batched = record_directly(tmp_path / "batched", messages, flush_s=0.6, **config)  # several writes
+    one_by_one = record_directly(tmp_path / "unbatched", messages, batch=False, **config)
+    assert verify(batched).returncode == 0 and verify(one_by_one).returncode == 0
+    rows = content(batched)
+    assert rows == content(one_by_one)
+    paths = {r[0] for r in rows}
+    assert {"/world/robot/palm", "/world/unknown/ghost", "/body/joints/b/dq", "/body/motors/m/effort",
+            "/body/touch/index", "/body/eyes/left/rgb", "/eyes/fixation/x", "/eyes/fixation/valid",
+            "/demo/processed/value", "/bench/ping/payload", "/supervisor/swap", "/metrics/worker/handled",
+            "/body/motors", "/body/command_rejected", "/rt/failed/worker"} <= paths
+    count = {p: sum(1 for r in rows if r[0] == p and not r[1]) for p in paths}
+    assert count["/world/robot/palm"] == 6 and count["/world/robot/table"] == 1  # the table did not move
+    assert count["/body/touch/index"] == 5 and count["/body/eyes/left/rgb"] == 3 and count["/eyes/fixation/x"] == 3
+    assert count["/body/motors"] == 2  # clamped at tick 2, free again at tick 3
+
+
+def test_jpeg_images_are_the_bytes_rerun_compresses():
+    a = np.random.default_rng(2).integers(0, 255, (12, 16, 3), dtype=np.uint8)
+    for picture in (a, a[:, :, :1], a[:, :, 0]):
+        ours = array_archetype(NDArray.from_numpy(np.ascontiguousarray(picture)), jpeg_quality=60)
+        theirs = rr.Image(picture).compress(jpeg_quality=60)
+        assert isinstance(ours, rr.EncodedImage)
+        assert ours.blob.as_arrow_array().to_pylist() == theirs.blob.as_arrow_array().to_pylist()
+        assert ours.media_type.as_arrow_array().to_pylist() == ["image/jpeg"]
+    rgba = NDArray.from_numpy(np.zeros((4, 5, 4), np.uint8))
+    assert isinstance(array_archetype(rgba, jpeg_quality=60), rr.Image)  # JPEG has no alpha: kept raw
