@@ -48,8 +48,10 @@ def experiment_config(base: SupervisorConfig, exp: Experiment, *, seed: int, sam
                       out: Path, port: int | None = None) -> SupervisorConfig:
     """``base`` turned into experiment ``exp``: one stage without gate, seeds, budget and overrides set."""
     actors = {k: v.model_copy(deep=True) for k, v in base.actors.items()}
+    # The thesis' experiments learn a fixed budget of samples (the developmental run learns until it has learned).
     values: dict[str, dict[str, Any]] = {"body": {"seed": seed}, "babbler": {"seed": seed},
-                                         "learner": {"budget": samples, "seed": seed}, "reacher": {"seed": seed + 1}}
+                                         "learner": {"stop": "budget", "budget": samples, "seed": seed},
+                                         "reacher": {"seed": seed + 1}}
     for layer in (BASE_OVERRIDES, exp.overrides(trials_of(exp, trials))):
         for actor, update in layer.items():
             values[actor] = {**values.get(actor, {}), **update}

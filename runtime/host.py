@@ -101,6 +101,8 @@ class ActorHost:
         self.last_in: dict[str, dict[str, int]] = {}
         self.out_seq: dict[str, int] = {}
         self.seen_tick: dict[str, dict[str, int]] = {}
+        self.clock_cut: dict[str, dict[str, int]] = {}
+        """The clock: per input key and source, the last sequence number of a message it has stepped with."""
         """Per input key and source, the newest tick received (tick-stamped messages only)."""
         self.sim_time = 0.0
         self.stopped = threading.Event()
@@ -244,7 +246,13 @@ class ActorHost:
     def _dispatch(self, key: str, msg: Message) -> None:
         h = msg.header
         framed = self.frames is not None and self.frames.takes(key)
-        if h.tick is not None and not isinstance(msg, Tick) and not framed:
+        if self.barrier is not None and framed:
+            # The clock: a replayed copy of a command it already stepped with has a sequence number at or below
+            # the cut; a late command from a lagging participant has a new one and acts on the next step.
+            if h.seq <= self.clock_cut.get(key, {}).get(h.source, 0):
+                self.duplicates += 1
+                return
+        elif h.tick is not None and not isinstance(msg, Tick | TickAck) and not framed:
             # Frames drop their own duplicates (one message per port and tick, the first); events need this.
             seen = self.seen_tick.setdefault(key, {})
             if h.tick <= seen.get(h.source, -1):
@@ -362,9 +370,13 @@ class ActorHost:
         frame = self.frames.take(k) if self.frames is not None else TickFrame(tick=k)
         self._call_on_clock(k, frame)
         self.last_tick = k
+        participant = self.name in tick.participants
+        if participant:  # the ack's number goes into the checkpoint, which is written before the ack goes out
+            key = ack_key(self.name)
+            self.out_seq[key] = seq = self.out_seq.get(key, 0) + 1
         self._save_checkpoint()
-        if self.name in tick.participants:
-            self._publish(ack_key(self.name), TickAck(tick=k), tick=k)
+        if participant:
+            self._publish(key, TickAck(tick=k), tick=k, seq=seq)
 
     def _call_on_clock(self, k: int, frame: TickFrame) -> None:
         self._out_tick, self._emitted_keys = k, set()
@@ -438,12 +450,21 @@ class ActorHost:
         k = prev + 1
         frame = self.frames.take(max(prev, 0)) if (self.frames is not None and prev >= 0) else \
             (self.actor.Frame(tick=0) if self.actor.Frame is not None else TickFrame(tick=0))
+        for port in (self.frames.ports if self.frames is not None else ()):
+            for m in (getattr(frame, port.field) or ()) if port.many else ():
+                cut = self.clock_cut.setdefault(self._key_of(port.key, m), {})
+                cut[m.header.source] = max(cut.get(m.header.source, 0), m.header.seq)
         self.sim_time = self.actor.tick_time(k)
         self._call_on_clock(k, frame)
         self.last_tick = k
         self._save_checkpoint()
         self.barrier.published(k, self.clock())
         self._publish(TICK_KEY, Tick(tick=k, participants=self.barrier.tick_participants), tick=k)
+
+    @staticmethod
+    def _key_of(pattern: str, msg: Message) -> str:
+        """The key a ``many`` port's message came on: commands are published on ``<prefix>/<sender>``."""
+        return pattern.replace("*", msg.header.source) if pattern.count("*") == 1 else pattern
 
     def _tick(self) -> None:
         try:
@@ -498,9 +519,10 @@ class ActorHost:
             self._publish(key, msg, tick=self._out_tick)
             self.counters["messages_out"] += 1
 
-    def _publish(self, key: str, msg: Message, tick: int | None = None) -> None:
-        seq = self.out_seq.get(key, 0) + 1
-        self.out_seq[key] = seq
+    def _publish(self, key: str, msg: Message, tick: int | None = None, seq: int | None = None) -> None:
+        if seq is None:
+            seq = self.out_seq.get(key, 0) + 1
+            self.out_seq[key] = seq
         payload = encode(msg.stamped(Header(sim_time=self.sim_time, seq=seq, source=self.name, tick=tick)))
         if tick is not None and tick == self._out_tick:
             self._cache.setdefault(tick, []).append((key, payload))
@@ -628,7 +650,7 @@ class ActorHost:
             return  # a stateless actor (the recorder) has nothing to lose between messages
         checkpoint.save(self.checkpoint_path, {
             "impl": self.actor.impl, "out_seq": self.out_seq, "last_tick": self.last_tick,
-            "seen_tick": self.seen_tick,
+            "seen_tick": self.seen_tick, "clock_cut": self.clock_cut,
             "cache": {str(t): [[k, p] for k, p in items] for t, items in self._cache.items()},
             "state": self._state_tree(),
         })
@@ -652,6 +674,7 @@ class ActorHost:
         self.out_seq = {k: int(v) for k, v in saved.get("out_seq", {}).items()}
         self.last_tick = int(saved.get("last_tick", -1))
         self.seen_tick = {k: {s: int(t) for s, t in v.items()} for k, v in saved.get("seen_tick", {}).items()}
+        self.clock_cut = {k: {s: int(q) for s, q in v.items()} for k, v in saved.get("clock_cut", {}).items()}
         self._cache = {int(t): [(k, bytes(p)) for k, p in items] for t, items in saved.get("cache", {}).items()}
         if self.frames is not None:
             self.frames.restore(self.last_tick if not self.actor.is_clock else self.last_tick - 1)

@@ -395,9 +395,6 @@ def test_restarted_from_its_checkpoint_it_continues_like_an_undisturbed_one(tmp_
     assert new.report("learning-curve") == ref.actor.report("learning-curve")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: ActorHost._run_tick (runtime/host.py) saves the checkpoint before it "
-                   "publishes the TickAck, so the ack's sequence number is not in it and the first ack after a restart "
-                   "repeats the last one's")
 def test_restart_reuses_no_sequence_number(tmp_path):
     path = tmp_path / "learner.npz"
     cfg = learner_config(budget=10_000)

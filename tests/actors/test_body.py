@@ -95,9 +95,10 @@ def test_the_isolation_check_sees_truth_in_a_frame_port_and_in_an_event_input() 
 # ------------------------------------------------------------------------------------------ the rig
 
 
-def raw_command(names: list[str], values: list[str], *, source: str, tick: int) -> bytes:
+def raw_command(names: list[str], values: list[str], *, source: str, tick: int, seq: int | None = None) -> bytes:
     """A MotorCommand envelope with literal JSON values (NaN, Infinity), as a faulty peer could send."""
-    good = MotorCommand(names=names, values=[0.0] * len(names)).stamped(Header(seq=1, source=source, tick=tick))
+    good = MotorCommand(names=names, values=[0.0] * len(names)).stamped(
+        Header(seq=seq if seq is not None else tick + 1, source=source, tick=tick))
     zeros = '"values":[' + ",".join(["0.0"] * len(names)) + "]"
     assert good.model_dump_json().count(zeros) == 1
     body = good.model_dump_json().replace(zeros, '"values":[' + ",".join(values) + "]")
