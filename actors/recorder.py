@@ -44,8 +44,10 @@ Layout of the recording (rerun-sdk 0.41):
   rotation. A re-published geometry overwrites the static shapes (a shape that disappeared stays).
 
 The conversion is pure (:func:`to_entries`, :func:`geometry_entries`, :func:`pose_entries`), testable
-without a file; :class:`Recorder` only keeps the body -> group map, sets the timelines and logs the
-entries.
+without a file: it defines the recording's content, and ``batch = false`` logs its archetypes row by row.
+The batching :class:`Recorder` writes the same rows without building an archetype per value: it holds plain
+numbers (see Chunks) and builds the columns once per write; ``tests/actors/test_recorder.py`` checks that
+both record the same rows.
 
 Files: ``{out_dir}/{run_id}.rrd``. If that file exists already (the recorder was restarted or swapped
 within the run) the next free ``{run_id}.part<N>.rrd`` is used instead, never overwriting; all parts
@@ -54,13 +56,17 @@ share the recording id ``run_id`` so the viewer merges them when opened together
 
 Chunks: every Rerun chunk costs about 1.6 kB of framing whatever it holds, so one chunk per entity per
 0.2 s (the SDK batcher's tick, 2.9 rows of a stage-1 run's ~15 ticks/s) made a 566 MB file of 338k chunks.
-The recorder holds the rows it converts (:class:`RowBatcher`, per entity) and every ``flush_s``
-(:data:`FLUSH_S`, 5 s of its wall clock) writes each entity's as one chunk (:func:`rerun.send_columns`) and
-starts the SDK's flush to the file; a message after the period, or the host's :meth:`Recorder.on_tick`
-every :data:`TICK_S` when none comes, triggers the write. ``scripts/bench_recording.py`` measures it
-against ``batch = false`` (one ``rr.log`` per row, flushed every 0.2 s: the recorder before batching): on
-2500 synthetic stage-1 ticks, 89 % smaller. Static data (the geometry, series styles) goes through the SDK
-batcher as before.
+The recorder holds the rows of each entity (:class:`~actors.recorder_columns.RowBatcher`: the floats of the
+scalar series, the bodies' positions and quaternions, the text lines and their time stamps as plain numbers
+and strings; images, pinholes and tensors as archetypes) and every ``flush_s`` (:data:`FLUSH_S`, 5 s of its
+wall clock) builds the columns (``rr.Scalars.columns``, ``rr.Transform3D.columns``, ``rr.TextLog.columns``,
+``rr.TimeColumn``), writes each entity's rows as one chunk (:func:`rerun.send_columns`) and starts the
+SDK's flush to the file; a message after the period, or the host's :meth:`Recorder.on_tick` every
+:data:`TICK_S` when none comes, triggers the write. ``scripts/bench_recording.py`` measures it against
+``batch = false`` (one ``rr.log`` per row, flushed every 0.2 s: the recorder before batching): on 1000
+synthetic stage-1 ticks, 89 % smaller, and 0.16 of its CPU time (1.1 ms a tick, a fifth of it JPEG encoding;
+holding archetypes per row instead of plain numbers took 4.3 ms). Static data (the geometry, series styles)
+goes through the SDK batcher as before.
 
 Durability: a hard kill (SIGKILL) loses the rows held since the last write, at most the last ``flush_s``
 (5 s, about 70 ticks of a stage-1 run; ``flush_s + TICK_S`` when messages stop coming), and whatever the

@@ -29,6 +29,7 @@ from actors.recorder import (
     text_entries,
     to_entries,
 )
+from actors.recorder_columns import RowBatcher
 from runtime import registry
 from runtime.host import ActorHost
 from runtime.memory import MemoryBus
@@ -507,3 +508,26 @@ def test_jpeg_images_are_the_bytes_rerun_compresses():
         assert ours.media_type.as_arrow_array().to_pylist() == ["image/jpeg"]
     rgba = NDArray.from_numpy(np.zeros((4, 5, 4), np.uint8))
     assert isinstance(array_archetype(rgba, jpeg_quality=60), rr.Image)  # JPEG has no alpha: kept raw
+
+
+def test_held_rows_are_plain_numbers_until_written(tmp_path):
+    held = RowBatcher(max_rows=3)
+    paths = ["/s/a", "/s/b"]
+    assert not held.series("k", lambda: paths, [1.0, 2.0], 0.0, 1000.0)
+    assert not held.series("k", lambda: paths, [3.0, 4.0], 0.1, 1000.1)
+    assert held.rows == 4
+    assert held.series("k", lambda: paths, [5.0, 6.0], 0.2, 1000.2)  # 3 rows: time to write
+    poses = np.array([[0, 0, 0, 1, 0, 0, 0], [1, 2, 3, 0, 0, 0, 1]], dtype=float)
+    assert not held.poses("p", lambda: ["/w/a", "/w/b"], poses, np.array([False, True]), 0.2, 1000.2)
+    assert not held.text("/t", "hello", "WARN", 0.2, 1000.2)
+    assert held.rows == 8
+    stream = rr.RecordingStream("baltazar", recording_id="held", batcher_config=rr.ChunkBatcherConfig.NEVER())
+    stream.set_sinks(rr.FileSink(str(tmp_path / "held.rrd")))
+    assert held.flush(stream) == 8 and held.rows == 0 and held.chunks_sent == 4  # /s/a, /s/b, /w/b, /t
+    stream.flush()
+    stream.disconnect()
+    chunks = {c.entity_path: c for c in RrdReader(tmp_path / "held.rrd").stream().to_chunks()}
+    assert "/w/a" not in chunks  # never moved
+    assert chunks["/s/b"].to_record_batch().column("Scalars:scalars").to_pylist() == [[2.0], [4.0], [6.0]]
+    assert chunks["/w/b"].to_record_batch().column("Transform3D:quaternion").to_pylist() == [[[0.0, 0.0, 1.0, 0.0]]]
+    assert chunks["/t"].to_record_batch().column("TextLog:level").to_pylist() == [["WARN"]]
