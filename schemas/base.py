@@ -52,6 +52,7 @@ class NDArray(Frozen):
 
     On the wire ``data`` is carried out of band, in the binary tail of the envelope, never as JSON:
     serialised with a ``bufs`` list in the context, ``data`` becomes an index into that list.
+    ``data`` is ``bytes``, or a read-only ``memoryview`` on an array's memory after ``from_numpy(a, copy=False)``.
     """
 
     dtype: str
@@ -98,9 +99,17 @@ class NDArray(Frozen):
         return self
 
     @classmethod
-    def from_numpy(cls, a: np.ndarray) -> NDArray:
+    def from_numpy(cls, a: np.ndarray, *, copy: bool = True) -> NDArray:
+        """``a``'s dtype, shape and C-order bytes. ``copy=False`` shares ``a``'s memory instead (a read-only view,
+        no copy; the encoder then copies it once, into the envelope): for an array handed over and never written
+        again, such as a freshly rendered image. Equal to the copying one, but not hashable."""
         a = np.asarray(a, order="C")  # keeps 0-d shapes, unlike ascontiguousarray
-        return cls(dtype=a.dtype.str, shape=a.shape, data=a.tobytes())
+        if copy:
+            return cls(dtype=a.dtype.str, shape=a.shape, data=a.tobytes())
+        if a.dtype.str not in _ALLOWED_DTYPES:
+            raise ValueError(f"unsupported dtype {a.dtype.str!r}")
+        view = memoryview(a.reshape(-1).view(np.uint8)).toreadonly()  # size matches dtype and shape by construction
+        return cls.model_construct(dtype=a.dtype.str, shape=tuple(int(d) for d in a.shape), data=view)
 
     def to_numpy(self) -> np.ndarray:
         """A read-only view on the bytes (no copy)."""

@@ -1,0 +1,48 @@
+"""``NDArray.from_numpy(a, copy=False)``: a read-only view on the array's memory, equal to the copying one and
+the same on the wire."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from schemas.base import Header, NDArray
+from schemas.demo import IMAGE_KEY, Image
+from schemas.wire import decode, encode
+
+ARRAYS = [
+    np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3),
+    np.float64(2.5) * np.ones(()),
+    np.zeros((0, 3)),
+    np.array([True, False, True]),
+    np.arange(12).reshape(3, 4)[:, ::2],  # not contiguous: made so, once
+    np.linspace(0, 1, 7, dtype=np.float32),
+]
+
+
+@pytest.mark.parametrize("a", ARRAYS, ids=lambda a: f"{a.dtype}{a.shape}")
+def test_shared_equals_copied(a: np.ndarray) -> None:
+    copied, shared = NDArray.from_numpy(a), NDArray.from_numpy(a, copy=False)
+    assert shared == copied
+    assert (shared.dtype, shared.shape) == (copied.dtype, copied.shape)
+    back = shared.to_numpy()
+    assert np.array_equal(back, a) and back.shape == a.shape and not back.flags.writeable
+
+
+def test_shared_shares_memory_and_encodes_the_same() -> None:
+    a = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3)
+    shared = NDArray.from_numpy(a, copy=False)
+    assert np.shares_memory(shared.to_numpy(), a)
+    header = Header(seq=1, source="t")
+    payload = encode(Image(frame=shared).stamped(header))
+    assert payload == encode(Image(frame=NDArray.from_numpy(a)).stamped(header))
+    got = decode(IMAGE_KEY, payload)
+    assert isinstance(got.frame.data, bytes) and np.array_equal(got.frame.to_numpy(), a)
+
+
+@pytest.mark.parametrize("bad", [np.array(["a"]), np.arange(3, dtype=">f8")], ids=["str", "big-endian"])
+def test_shared_refuses_what_validation_refuses(bad: np.ndarray) -> None:
+    with pytest.raises(ValueError, match="unsupported dtype"):
+        NDArray.from_numpy(bad, copy=False)
+    with pytest.raises(ValueError, match="unsupported dtype"):
+        NDArray.from_numpy(bad)
