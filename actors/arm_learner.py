@@ -404,20 +404,25 @@ class ArmLearner(Actor):
         if st.samples >= c.max_samples:
             return True
         if evaluated:
-            st.streak = st.streak + 1 if self._criteria_hold() else 0
-        return st.samples >= c.min_samples and st.streak >= c.window
+            st.streak = st.streak + 1 if self._accurate() else 0
+        return st.samples >= c.min_samples and st.streak >= c.window and self._enough_body_data()
 
-    def _criteria_hold(self) -> bool:
+    def _accurate(self) -> bool:
+        """The online maps' criteria: their held-out fractions within 0.05 rad at the last evaluation."""
         c, st = self.config, self.state
         if len(st.heldout) < c.min_heldout or not st.curve:
             return False
         last = st.curve[-1]
-        smm_ok = min(last["fraction"].values()) >= c.smm_within
-        armhead_ok = last.get("armhead", 0.0) >= c.armhead_within
+        return min(last["fraction"].values()) >= c.smm_within and last.get("armhead", 0.0) >= c.armhead_within
+
+    def _enough_body_data(self) -> bool:
+        """The batch-fitted maps' criteria (data only grows: no window needed)."""
+        c = self.config
+        if not c.body_maps:
+            return True
         body = self.body
-        body_ok = not c.body_maps or (len(body.arm) >= min(c.min_arm_samples, body.max_arm)
-                                      and len(body.hand) >= min(c.min_hand_images, body.max_hand))
-        return smm_ok and armhead_ok and body_ok
+        return (len(body.arm) >= min(c.min_arm_samples, body.max_arm)
+                and len(body.hand) >= min(c.min_hand_images, body.max_hand))
 
     def _prediction(self, tick: int, s: dict[str, float]) -> HandPrediction:
         m = self.maps["head_arm"]
