@@ -16,7 +16,7 @@ from pydantic import BaseModel, ValidationError
 
 import schemas.all  # noqa: F401 - declares every key
 from schemas.base import Header, Message, NDArray
-from schemas.body import CommandRejected, EyeImage, JointState, MotorCommand, MotorState, Tick, TickAck, Touch
+from schemas.body import CommandRejected, EyeImage, JointState, MotorCommand, MotorState, Touch
 from schemas.demo import Count, Image, Ping, Processed
 from schemas.learning import (
     BabblingState,
@@ -29,7 +29,7 @@ from schemas.learning import (
 )
 from schemas.metrics import Metric
 from schemas.registry import KEYS
-from schemas.runtime import Ack, ActorStatus, Counters, HandlerFailed, Handover, Rejected
+from schemas.runtime import Ack, ActorStatus, Counters, HandlerFailed, Handover, Rejected, Tick, TickAck
 from schemas.supervisor import (
     ActorSummary,
     LifecycleEvent,
@@ -91,8 +91,8 @@ EXAMPLES: list[Message] = [
     Rejected(key="demo/count", reason="bad magic", offending_source=None, total_rejected=1),
     Rejected(key="demo/count", reason="wrong schema", offending_source="mallory", total_rejected=2),
     HandlerFailed(key="demo/count", error="ValueError('x')", total_errors=1),
-    Handover(actor="worker", last_in={"demo/count": {"counter": 41}}, out_seq={"demo/processed": 41},
-             state_json='{"handled": 41}'),
+    Handover(actor="worker", last_in={"demo/count": {"counter": 41}}, out_seq={"demo/processed": 41}, last_tick=7,
+             state=NDArray.from_numpy(np.frombuffer(b"BZCK\x01state", dtype=np.uint8))),
     Ack(ok=True, detail="replayed 2, skipped 1"),
     StageTransition(previous=None, stage="warm-up", reason="start"),
     StageTransition(previous="warm-up", stage="practice", reason="handled >= 100",
