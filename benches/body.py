@@ -7,30 +7,37 @@ What a user gets, at each eye resolution (160x120, 320x240, 640x480):
   :func:`runtime.process.run_actor_process` exactly as ``baltazar run`` starts it, a client of this
   process's Zenoh router. No supervisor and no participants: the lockstep clock steps as fast as it can
   (``stage_timeout_s = 0``). This process subscribes to ``body/eyes/*`` and ``clock/tick`` and counts what
-  arrives in a timed window after a warm-up: ``stereo_fps`` is the number of complete stereo pairs
-  received per second (each frame rendered, read back, encoded into an :class:`~schemas.body.EyeImage`,
-  published and delivered through the router, along with the tick's joints, motors, touch and poses);
-  ``steps_per_s`` is the physics steps behind them (received ticks per second x substeps).
+  arrives: ``stereo_fps`` is the number of complete stereo pairs received per second (each frame rendered,
+  read back, encoded into an :class:`~schemas.body.EyeImage`, published and delivered through the router,
+  along with the tick's joints, motors, touch and poses); ``steps_per_s`` is the physics steps behind them
+  (received ticks per second x substeps).
 * **bare SAPIEN**: a child process builds the *same* scene (the body's own
   :class:`~sim.body_sim.BodySim` from the same config: robot, world, demonstrator, both eye cameras,
-  shader, picture format), lets the body's control loop settle it for the warm-up (so both render the
-  same state; the demonstrator then stays where it is), then runs the step/render loop written
-  directly against SAPIEN:
+  shader, picture format), lets the body's control loop settle it for the warm-up, then runs, on command,
+  the step/render loop written directly against SAPIEN:
   ``substeps`` x ``scene.step()``, ``scene.update_render()``, ``take_picture()`` and ``get_picture`` to
   an RGB array for both cameras. No controller, touch, demonstrator animation, messages or transport.
 
-Also measured, in the bare child at 320x240, to show where the time goes: ``bare_physics_steps_per_s``
-(``scene.step()`` alone) and ``sim_stereo_fps`` / ``sim_steps_per_s``: the body's simulation layer
-without the actor (``BodySim.step_control()`` + ``render_eyes()``: hand controller, touch, demonstrator).
+Both processes live side by side and are measured in **alternating windows** (at most :data:`ROUND_S` each,
+order reversed every round): while one side runs, the other is held (the actor process stopped by SIGSTOP,
+the bare loop idle), so both meet the same spells of a shared, busy machine, and each ratio compares adjacent
+windows. Also measured at 320x240, in the bare child, to show where the time goes: ``sim_stereo_fps`` /
+``sim_steps_per_s``, the body's simulation layer without the actor (``BodySim.step_control()`` +
+``render_eyes()``: hand controller, touch, demonstrator), in windows of its own alternating with the other
+two, and ``bare_physics_steps_per_s`` (``scene.step()`` alone, once at the end).
 
-Ratios: ``overhead_ratio = bare_stereo_fps / stereo_fps`` (target <= :data:`OVERHEAD_TARGET`), and the
-stereo rate target :data:`STEREO_FPS_TARGET` at 320x240. Both are reported, never asserted. With
-``repeat`` > 1 every figure is the median over the repeats.
+Ratios: ``overhead_ratio = bare_stereo_fps / stereo_fps`` (target <= :data:`OVERHEAD_TARGET`) and
+``sim_overhead_ratio = sim_stereo_fps / stereo_fps`` (the actor path alone: messages, encoding, host,
+Zenoh), and the stereo rate target :data:`STEREO_FPS_TARGET` at 320x240. Reported, never asserted. Every
+figure is the median over the windows of all ``repeat`` runs, every ratio the median of adjacent windows'.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -45,6 +52,11 @@ HEADLINE = (320, 240)
 OVERHEAD_TARGET = 1.2
 STEREO_FPS_TARGET = 20.0
 STARTUP_TIMEOUT_S = 60.0
+ROUND_S = 1.0
+"""Longest window of one side in one round [s]: the actor is held (SIGSTOP) for about two of them, well inside
+Zenoh's 10 s lease."""
+SETTLE_S = 0.25
+"""Skipped at the start of each window [s]: frames in flight from before a hold, and the first one after."""
 
 _ROLE = "from benches.body import _child_main; _child_main()"
 _BODY = (
@@ -70,9 +82,10 @@ def body_config(width: int, height: int, **overrides: Any) -> dict[str, Any]:
 # ------------------------------------------------------------------------------------------- bare side
 
 
-def _bare(width: int, height: int, warmup_s: float, window_s: float, extras: bool,
-          overrides: dict[str, Any]) -> dict[str, Any]:
-    """The same scene as the body actor's, driven by a plain SAPIEN loop."""
+def _bare_server(width: int, height: int, warmup_s: float, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The same scene as the body actor's, driven on command (stdin lines ``bare``, ``sim``, ``idle``, ``quit``)
+    by a plain SAPIEN loop (``bare``) or by the body's simulation layer (``sim``); returns every frame's end time
+    (``time.perf_counter``, the system's monotonic clock, comparable across processes) per mode."""
     import numpy as np
 
     from actors.body import Body, BodyConfig
@@ -83,7 +96,7 @@ def _bare(width: int, height: int, warmup_s: float, window_s: float, extras: boo
     if len(cameras) != 2:
         raise RuntimeError(f"expected two eye cameras, found {len(cameras)}")
 
-    def tick() -> list[Any]:
+    def bare_tick() -> list[Any]:
         for _ in range(substeps):
             scene.step()
         scene.update_render()
@@ -91,60 +104,55 @@ def _bare(width: int, height: int, warmup_s: float, window_s: float, extras: boo
             cam.take_picture()
         return [np.ascontiguousarray(cam.get_picture("Color")[..., :3]) for cam in cameras]
 
+    def sim_tick() -> list[Any]:
+        sim.step_control()
+        return list(sim.render_eyes())
+
     # Settle with the body's own control loop (robot at its home targets, demonstrator where its script
     # is after the warm-up), so that the bare loop starts from the state the actor renders.
     for _ in range(max(1, round(warmup_s / cfg.control_dt))):
         sim.step_control()
     for _ in range(3):
-        images = tick()
-    n, t0 = 0, time.perf_counter()
-    while True:
-        images = tick()
-        n += 1
-        elapsed = time.perf_counter() - t0
-        if elapsed >= window_s and n >= 2:
-            break
+        images = bare_tick()
     if images[0].shape != (height, width, 3) or images[0].dtype != np.uint8:
         raise RuntimeError(f"bare images are {images[0].shape} {images[0].dtype}, not {height}x{width}x3 uint8")
-    out: dict[str, Any] = {"stereo_fps": n / elapsed, "steps_per_s": n * substeps / elapsed, "ticks": n,
-                           "substeps": substeps, "shader": cfg.shader}
-    if extras:
-        # physics alone, then the simulation layer (controller, touch, demonstrator) without the actor
-        k, t0 = 0, time.perf_counter()
-        while (elapsed := time.perf_counter() - t0) < min(1.0, window_s) or k < substeps:
-            scene.step()
-            k += 1
-        out["physics_steps_per_s"] = k / elapsed
-        for _ in range(2):
-            sim.step_control()
-            sim.render_eyes()
-        k, t0 = 0, time.perf_counter()
-        while (elapsed := time.perf_counter() - t0) < window_s or k < 2:
-            sim.step_control()
-            sim.render_eyes()
-            k += 1
-        out["sim_stereo_fps"] = k / elapsed
-        out["sim_steps_per_s"] = k * substeps / elapsed
+    frames: dict[str, list[float]] = {"bare": [], "sim": []}
+    ticks = {"bare": bare_tick, "sim": sim_tick}
+    mode = ["idle"]
+    changed = threading.Event()
+
+    def read_commands() -> None:
+        for line in sys.stdin:
+            mode[0] = line.strip()
+            changed.set()
+            if mode[0] == "quit":
+                return
+        mode[0] = "quit"
+        changed.set()
+
+    threading.Thread(target=read_commands, daemon=True).start()
+    print(json.dumps({"ready": True}), flush=True)
+    while (m := mode[0]) != "quit":
+        if m not in ticks:
+            changed.wait(0.5)
+            changed.clear()
+            continue
+        ticks[m]()
+        frames[m].append(time.perf_counter())
+    # physics alone, once, to show where the time goes
+    k, t0 = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - t0) < 0.5 or k < substeps:
+        scene.step()
+        k += 1
     sim.close()
-    return out
-
-
-def _bench_bare(width: int, height: int, warmup_s: float, window_s: float, extras: bool,
-                overrides: dict[str, Any]) -> dict[str, Any]:
-    args = dict(width=width, height=height, warmup_s=warmup_s, window_s=window_s, extras=extras,
-                overrides=overrides)
-    child = _Child(_ROLE, ["bare", json.dumps(args)])
-    try:
-        return child.result(STARTUP_TIMEOUT_S + 4 * window_s + 30)
-    finally:
-        child.close()
+    return {"frames": frames, "substeps": substeps, "shader": cfg.shader, "physics_steps_per_s": k / elapsed}
 
 
 def _child_main() -> None:
     role, args = sys.argv[1], json.loads(sys.argv[2])
     if role != "bare":
         raise SystemExit(f"unknown role {role}")
-    print(json.dumps(_bare(**args)), flush=True)
+    print(json.dumps(_bare_server(**args)), flush=True)
 
 
 # ------------------------------------------------------------------------------------------ actor side
@@ -178,102 +186,155 @@ class _Counter:
             return {k: sum(1 for t in v if t0 <= t < t1) for k, v in self.times.items()}
 
 
-def _bench_actor(router: Any, endpoint: str, width: int, height: int, warmup_s: float, window_s: float,
-                 overrides: dict[str, Any]) -> dict[str, Any]:
-    from schemas.body import EYE_KEYS, TICK_KEY
+def _wait_ready(child: _Child, what: str) -> None:
+    assert child.proc.stdout is not None
+    line = child.proc.stdout.readline()
+    if not line.startswith("{"):
+        raise RuntimeError(f"{what} did not start: {child.stderr()}")
+
+
+def _bench_pair(router: Any, endpoint: str, width: int, height: int, warmup_s: float, window_s: float,
+                extras: bool, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The body actor and the bare loop alive side by side, measured in alternating windows: while one runs
+    the other is held (the actor process stopped with SIGSTOP, the bare loop idle), so that both see the same
+    spells of a busy machine. ``window_s`` per side is split into rounds of at most :data:`ROUND_S`; the order
+    within a round alternates (actor, bare[, sim] then [sim,] bare, actor)."""
+    from schemas.body import EYE_KEYS
+    from schemas.runtime import TICK_KEY
     from schemas.wire import decode
 
     counter = _Counter()
     subs = [router.declare_subscriber("body/eyes/*", counter.eye), router.declare_subscriber(TICK_KEY, counter.tick)]
     config = body_config(width, height, **overrides)
-    child = _Child(_BODY, [endpoint, json.dumps(config)], stdout=subprocess.DEVNULL)
+    substeps = int(config.get("substeps", 8))
+    rounds = max(2, math.ceil(window_s / ROUND_S))
+    win = window_s / rounds
+    bare: _Child | None = None
+    actor: _Child | None = None
+    windows: dict[str, list[tuple[float, float]]] = {"actor": [], "bare": [], "sim": []}
     try:
+        # The bare side first: it builds its scene, settles and idles; then the actor starts.
+        args = dict(width=width, height=height, warmup_s=warmup_s, overrides=overrides)
+        bare = _Child(_ROLE, ["bare", json.dumps(args)], stdin=subprocess.PIPE)
+        _wait_ready(bare, "the bare SAPIEN loop")
+        assert bare.proc.stdin is not None
+        command = bare.proc.stdin
+        actor = _Child(_BODY, [endpoint, json.dumps(config)], stdout=subprocess.DEVNULL)
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
         while not counter.first.wait(0.1):
-            if child.proc.poll() is not None:
-                raise RuntimeError(f"the body actor exited ({child.proc.returncode}): {child.stderr()}")
+            if actor.proc.poll() is not None:
+                raise RuntimeError(f"the body actor exited ({actor.proc.returncode}): {actor.stderr()}")
             if time.monotonic() > deadline:
-                raise RuntimeError(f"no eye image from the body actor in {STARTUP_TIMEOUT_S:.0f} s: {child.stderr()}")
+                raise RuntimeError(f"no eye image from the body actor in {STARTUP_TIMEOUT_S:.0f} s: {actor.stderr()}")
         time.sleep(warmup_s)
-        t0 = time.perf_counter()
-        time.sleep(window_s)
-        t1 = time.perf_counter()
-        rss = _peak_rss_mb(child.proc.pid)
-        if child.proc.poll() is not None:
-            raise RuntimeError(f"the body actor exited ({child.proc.returncode}): {child.stderr()}")
+        os.kill(actor.proc.pid, signal.SIGSTOP)
+
+        def window(side: str) -> None:
+            if side == "actor":
+                os.kill(actor.proc.pid, signal.SIGCONT)
+            else:
+                command.write(side + "\n")
+                command.flush()
+            time.sleep(SETTLE_S)  # frames in flight from before the hold, and the first one after it
+            t0 = time.perf_counter()
+            time.sleep(win)
+            windows[side].append((t0, time.perf_counter()))
+            if side == "actor":
+                os.kill(actor.proc.pid, signal.SIGSTOP)
+            else:
+                command.write("idle\n")
+                command.flush()
+
+        sides = ["actor", "bare", *(["sim"] if extras else [])]
+        for r in range(rounds):
+            for side in sides if r % 2 == 0 else sides[::-1]:
+                window(side)
+        os.kill(actor.proc.pid, signal.SIGCONT)
+        rss = _peak_rss_mb(actor.proc.pid)
+        if actor.proc.poll() is not None:
+            raise RuntimeError(f"the body actor exited ({actor.proc.returncode}): {actor.stderr()}")
+        command.write("quit\n")
+        command.flush()
+        bare_out = bare.result(STARTUP_TIMEOUT_S)
     finally:
         for sub in subs:
             sub.undeclare()
-        child.close()
-    n = counter.count(t0, t1)
-    elapsed = t1 - t0
-    stereo = min(n["left"], n["right"])
-    if stereo == 0 or counter.last_left is None:
-        raise RuntimeError(f"no stereo pair from the body actor in a {window_s:.1f} s window")
+        if actor is not None:
+            if actor.proc.poll() is None:
+                os.kill(actor.proc.pid, signal.SIGCONT)  # a stopped process would not act on SIGTERM
+            actor.close()
+        if bare is not None:
+            bare.close()
+    if counter.last_left is None:
+        raise RuntimeError("no stereo pair from the body actor")
     last = decode(EYE_KEYS["left"], counter.last_left.to_bytes())
     if tuple(last.rgb.shape) != (height, width, 3):
         raise RuntimeError(f"the body published {last.rgb.shape} images, not {height}x{width}x3")
-    substeps = int(config.get("substeps", 8))
-    return {
-        "stereo_fps": stereo / elapsed,
-        "steps_per_s": n["tick"] * substeps / elapsed,
-        "ticks": n["tick"],
-        "left": n["left"],
-        "right": n["right"],
-        "peak_rss_mb": rss,
-    }
+
+    def rate(times: list[float], t0: float, t1: float) -> float:
+        return sum(1 for t in times if t0 <= t < t1) / (t1 - t0)
+
+    out: dict[str, Any] = {"stereo_fps": [], "steps_per_s": [], "bare_stereo_fps": [], "sim_stereo_fps": [],
+                           "peak_rss_mb": rss, "substeps": bare_out["substeps"], "shader": bare_out["shader"],
+                           "physics_steps_per_s": bare_out["physics_steps_per_s"], "rounds": rounds}
+    for t0, t1 in windows["actor"]:
+        n = counter.count(t0, t1)
+        out["stereo_fps"].append(min(n["left"], n["right"]) / (t1 - t0))
+        out["steps_per_s"].append(n["tick"] * substeps / (t1 - t0))
+    for side in ("bare", "sim"):
+        out[f"{side}_stereo_fps"] = [rate(bare_out["frames"][side], t0, t1) for t0, t1 in windows[side]]
+    if min(out["stereo_fps"]) <= 0 or min(out["bare_stereo_fps"]) <= 0:
+        raise RuntimeError(f"a window without frames: actor {out['stereo_fps']}, bare {out['bare_stereo_fps']}")
+    out["ratios"] = [b / a for a, b in zip(out["stereo_fps"], out["bare_stereo_fps"], strict=True)]
+    out["sim_ratios"] = [s / a for a, s in zip(out["stereo_fps"], out["sim_stereo_fps"], strict=False)]
+    return out
 
 
 # --------------------------------------------------------------------------------------------- run
 
 
 def _once(resolutions: tuple[tuple[int, int], ...], warmup_s: float, window_s: float, headline_window_s: float,
-          port: int | None, overrides: dict[str, Any]) -> dict[str, Any]:
+          port: int | None, overrides: dict[str, Any]) -> dict[tuple[int, int], dict[str, Any]]:
     import zenoh
 
     from runtime.zenoh_config import router_config
 
-    out: dict[Any, Any] = {}
+    out: dict[tuple[int, int], dict[str, Any]] = {}
     head = headline_resolution(resolutions)
     endpoint = f"tcp/127.0.0.1:{port or _free_port()}"
     router = zenoh.open(router_config([endpoint]))
     try:
-        # Interleaved per resolution, so that a slow spell of the machine hits both sides alike.
         for w, h in resolutions:
             window = headline_window_s if (w, h) == head else window_s
-            out[("actor", w, h)] = _bench_actor(router, endpoint, w, h, warmup_s, window, overrides)
-            out[("bare", w, h)] = _bench_bare(w, h, warmup_s, window, (w, h) == head, overrides)
+            out[(w, h)] = _bench_pair(router, endpoint, w, h, warmup_s, window, (w, h) == head, overrides)
     finally:
         router.close()
     return out
 
 
-def _median(values: list[float]) -> float:
-    return statistics.median(values)
-
-
 def measure(*, resolutions: tuple[tuple[int, int], ...] = RESOLUTIONS, warmup_s: float = 1.0,
             window_s: float = 2.0, headline_window_s: float = 3.0, repeat: int = 1, port: int | None = None,
             overrides: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Run the benchmark (``repeat`` times; medians) and return the flat result (module docstring)."""
+    """Run the benchmark (``repeat`` times) and return the flat result (module docstring): every figure is the
+    median over the windows of all runs, every ratio the median of the ratios of adjacent windows."""
     if repeat < 1 or not resolutions or window_s <= 0 or headline_window_s <= 0:
         raise ValueError("repeat >= 1, at least one resolution and positive windows are needed")
     resolutions = tuple((int(w), int(h)) for w, h in resolutions)
     overrides = dict(overrides or {})
     runs = [_once(resolutions, warmup_s, window_s, headline_window_s, port, overrides) for _ in range(repeat)]
 
-    def med(side: str, w: int, h: int, field: str) -> float:
-        return _median([r[(side, w, h)][field] for r in runs])
+    def med(res: tuple[int, int], field: str) -> float:
+        return statistics.median(v for r in runs for v in r[res][field])
 
     result: dict[str, Any] = {}
-    for w, h in resolutions:
-        r = res_name(w, h)
-        fps, bare_fps = med("actor", w, h, "stereo_fps"), med("bare", w, h, "stereo_fps")
-        result[f"stereo_fps_{r}"] = round(fps, 2)
-        result[f"bare_stereo_fps_{r}"] = round(bare_fps, 2)
-        result[f"steps_per_s_{r}"] = round(med("actor", w, h, "steps_per_s"), 1)
-        result[f"bare_steps_per_s_{r}"] = round(med("bare", w, h, "steps_per_s"), 1)
-        result[f"overhead_ratio_{r}"] = round(bare_fps / fps, 3)
+    for res in resolutions:
+        r = res_name(*res)
+        substeps = runs[0][res]["substeps"]
+        result[f"stereo_fps_{r}"] = round(med(res, "stereo_fps"), 2)
+        result[f"bare_stereo_fps_{r}"] = round(med(res, "bare_stereo_fps"), 2)
+        result[f"steps_per_s_{r}"] = round(med(res, "steps_per_s"), 1)
+        result[f"bare_steps_per_s_{r}"] = round(med(res, "bare_stereo_fps") * substeps, 1)
+        result[f"overhead_ratio_{r}"] = round(med(res, "ratios"), 3)
     head = headline_resolution(resolutions)
     hr = res_name(*head)
     headline = {
@@ -284,16 +345,18 @@ def measure(*, resolutions: tuple[tuple[int, int], ...] = RESOLUTIONS, warmup_s:
         "bare_steps_per_s": result[f"bare_steps_per_s_{hr}"],
         "overhead_ratio": result[f"overhead_ratio_{hr}"],
     }
-    first_bare = runs[0][("bare", *head)]
+    first = runs[0][head]
     extras = {
-        "bare_physics_steps_per_s": round(med("bare", *head, "physics_steps_per_s"), 1),
-        "sim_stereo_fps": round(med("bare", *head, "sim_stereo_fps"), 2),
-        "sim_steps_per_s": round(med("bare", *head, "sim_steps_per_s"), 1),
-        "substeps": first_bare["substeps"],
-        "shader": first_bare["shader"],
+        "bare_physics_steps_per_s": round(statistics.median(r[head]["physics_steps_per_s"] for r in runs), 1),
+        "sim_stereo_fps": round(med(head, "sim_stereo_fps"), 2),
+        "sim_steps_per_s": round(med(head, "sim_stereo_fps") * first["substeps"], 1),
+        "sim_overhead_ratio": round(med(head, "sim_ratios"), 3),
+        "substeps": first["substeps"],
+        "shader": first["shader"],
         "repeat": repeat,
+        "rounds": first["rounds"],
         "window_s": headline_window_s,
-        "actor_peak_rss_mb": max((r[("actor", *head)]["peak_rss_mb"] or 0.0) for r in runs) or None,
+        "actor_peak_rss_mb": max((r[head]["peak_rss_mb"] or 0.0) for r in runs) or None,
         "overhead_target_met": headline["overhead_ratio"] <= OVERHEAD_TARGET,
         "stereo_fps_target_met": headline["stereo_fps"] >= STEREO_FPS_TARGET,
     }
@@ -334,8 +397,9 @@ def _print_table(r: dict[str, Any]) -> None:
         f"targets at {r['resolution']}: overhead <= {OVERHEAD_TARGET:g}x bare {ok(r['overhead_target_met'])}; "
         f">= {STEREO_FPS_TARGET:g} stereo fps {ok(r['stereo_fps_target_met'])}\n"
         f"where the time goes at {r['resolution']}: physics alone {r['bare_physics_steps_per_s']:.0f} steps/s; "
-        f"the sim layer without the actor {r['sim_stereo_fps']:.1f} stereo fps; "
-        f"medians of {r['repeat']} run(s)"
+        f"the sim layer without the actor {r['sim_stereo_fps']:.1f} stereo fps "
+        f"({r.get('sim_overhead_ratio', float('nan')):.2f}x the actor); "
+        f"medians of {r['repeat']} run(s) x {r.get('rounds', 1)} alternating windows"
     )
 
 

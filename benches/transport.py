@@ -83,13 +83,14 @@ def _ping_wire_size() -> int:
 class _Child:
     """A Python child process running one role of this module; stderr goes to a temporary file."""
 
-    def __init__(self, code: str, args: list[str], stdout: int | None = subprocess.PIPE) -> None:
+    def __init__(self, code: str, args: list[str], stdout: int | None = subprocess.PIPE,
+                 stdin: int | None = subprocess.DEVNULL) -> None:
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
         env.setdefault("PYTHONUNBUFFERED", "1")
         self.err = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(
-            [sys.executable, "-c", code, *args], stdout=stdout, stderr=self.err, stdin=subprocess.DEVNULL,
+            [sys.executable, "-c", code, *args], stdout=stdout, stderr=self.err, stdin=stdin,
             env=env, cwd=str(ROOT), text=True,
         )
 
@@ -118,8 +119,9 @@ class _Child:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=3)
-        if self.proc.stdout:
-            self.proc.stdout.close()
+        for pipe in (self.proc.stdout, self.proc.stdin):
+            if pipe:
+                pipe.close()
         self.err.close()
 
 

@@ -12,6 +12,7 @@ from pydantic import (
     Field,
     SerializationInfo,
     ValidationInfo,
+    ValidatorFunctionWrapHandler,
     field_serializer,
     field_validator,
     model_validator,
@@ -52,7 +53,8 @@ class NDArray(Frozen):
 
     On the wire ``data`` is carried out of band, in the binary tail of the envelope, never as JSON:
     serialised with a ``bufs`` list in the context, ``data`` becomes an index into that list.
-    ``data`` is ``bytes``, or a read-only ``memoryview`` on an array's memory after ``from_numpy(a, copy=False)``.
+    ``data`` is ``bytes``, or a read-only ``memoryview``: on an array's memory after ``from_numpy(a, copy=False)``,
+    on the received payload after decoding (no copy either way).
     """
 
     dtype: str
@@ -67,15 +69,19 @@ class NDArray(Frozen):
         bufs.append(data)
         return len(bufs) - 1
 
-    @field_validator("data", mode="before")
+    @field_validator("data", mode="wrap")
     @classmethod
-    def _data_in(cls, v: Any, info: ValidationInfo) -> Any:
+    def _data_in(cls, v: Any, handler: ValidatorFunctionWrapHandler, info: ValidationInfo) -> Any:
+        """An int is an index into the envelope's buffers (decoding). A read-only byte view, such as a decoded
+        envelope's slice, is kept as it is (no copy; it keeps the payload alive); a writable one is copied."""
         if isinstance(v, int) and not isinstance(v, bool):
             bufs = info.context.get("bufs") if isinstance(info.context, dict) else None
             if bufs is None or not 0 <= v < len(bufs):
                 raise ValueError(f"array refers to missing buffer {v}")
-            return bytes(bufs[v])
-        return v
+            v = bufs[v]
+        if isinstance(v, memoryview):
+            return v if v.readonly and v.format == "B" and v.ndim == 1 else v.tobytes()
+        return handler(v)
 
     @field_validator("dtype")
     @classmethod

@@ -1,5 +1,5 @@
 """``NDArray.from_numpy(a, copy=False)``: a read-only view on the array's memory, equal to the copying one and
-the same on the wire."""
+the same on the wire; decoding keeps a view on the payload; a writable view is copied."""
 
 from __future__ import annotations
 
@@ -37,7 +37,16 @@ def test_shared_shares_memory_and_encodes_the_same() -> None:
     payload = encode(Image(frame=shared).stamped(header))
     assert payload == encode(Image(frame=NDArray.from_numpy(a)).stamped(header))
     got = decode(IMAGE_KEY, payload)
-    assert isinstance(got.frame.data, bytes) and np.array_equal(got.frame.to_numpy(), a)
+    assert np.array_equal(got.frame.to_numpy(), a) and not got.frame.to_numpy().flags.writeable
+    # decoding copies nothing either: the array is a view on the payload
+    assert np.shares_memory(got.frame.to_numpy(), np.frombuffer(payload, dtype=np.uint8))
+
+
+def test_a_writable_view_is_copied() -> None:
+    buf = bytearray(b"abc")
+    arr = NDArray(dtype="|u1", shape=(3,), data=memoryview(buf))
+    buf[0] = ord("z")
+    assert bytes(arr.to_numpy()) == b"abc"
 
 
 @pytest.mark.parametrize("bad", [np.array(["a"]), np.arange(3, dtype=">f8")], ids=["str", "big-endian"])
