@@ -312,7 +312,8 @@ class Body(Actor):
         left, right = sim.render_eyes()
         fx, fy, cx, cy = sim.intrinsics
         for eye, img in (("left", left), ("right", right)):
-            out.append((EYE_KEYS[eye], EyeImage(tick=k, eye=eye, rgb=NDArray.from_numpy(img),
+            # A view, not a copy: the image is fresh each tick and nothing writes to it.
+            out.append((EYE_KEYS[eye], EyeImage(tick=k, eye=eye, rgb=NDArray.from_numpy(img, copy=False),
                                                 fx=fx, fy=fy, cx=cx, cy=cy)))
         force = sim.read_touch()
         thr = sim.config.touch_threshold_n

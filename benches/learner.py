@@ -218,7 +218,7 @@ class _Series:
 
 def _measure_run(port: int, seconds: float, warmup_s: float, body_only: bool) -> dict[str, Any]:
     """One supervisor run of the pipeline (or of body and eyes alone): rates over the timed window."""
-    from schemas.body import TICK_KEY
+    from schemas.runtime import TICK_KEY
     from schemas.learning import PROGRESS_KEY
     from schemas.wire import decode
     from supervisor.supervisor import Options, Supervisor

@@ -178,6 +178,8 @@ class ActorHost:
         if self.barrier is not None and self.state == "active":
             if self.settings.mode == ClockMode.REALTIME:
                 return max(0.0, min(0.1, self._next_realtime - self.clock()))
+            if self.last_tick >= 0 and not self._replay_due and not self.barrier.missing():
+                return 0.0  # nobody to wait for: step at once (a 2 ms poll per tick was most of the body's overhead)
             return self.settings.poll_s
         return 0.1 if not self._ticks else 0.02
 

@@ -11,6 +11,7 @@ matrix, exact zeros and ones) and take a scalar or an array of angles; the rest 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -50,8 +51,14 @@ def rot_z(a: Any) -> np.ndarray:
 
 def axis_angle(axis: Any, angle: float) -> np.ndarray:
     """3 x 3 rotation by ``angle`` [rad] about ``axis`` (3-vector, normalised here; right-hand rule)."""
-    a = np.asarray(axis, dtype=np.float64)
-    return Rotation.from_rotvec(a / np.linalg.norm(a) * float(angle)).as_matrix()
+    # Rodrigues' formula, closed form: the demonstrator's kinematics calls this ~60 times a tick, where scipy's
+    # Rotation object costs ten times more.
+    x, y, z = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    c, s = math.cos(angle), math.sin(angle)
+    t = 1.0 - c
+    return np.array([[c + t * x * x, t * x * y - s * z, t * x * z + s * y],
+                     [t * x * y + s * z, c + t * y * y, t * y * z - s * x],
+                     [t * x * z - s * y, t * y * z + s * x, c + t * z * z]])
 
 
 def quat_about(axis: Any, angle: float) -> np.ndarray:
@@ -67,8 +74,27 @@ def quat_to_matrix(q: Any) -> np.ndarray:
 
 
 def matrix_to_quat(m: Any) -> np.ndarray:
-    """Unit quaternion (w, x, y, z), w >= 0, of the rotation part of ``m`` (3 x 3 or 4 x 4)."""
-    return _wxyz(Rotation.from_matrix(np.asarray(m, dtype=np.float64)[:3, :3]))
+    """Unit quaternion (w, x, y, z), w >= 0, of the rotation part of ``m`` (3 x 3 or 4 x 4; orthonormal).
+
+    Shepperd's method (closed form, the largest of the four squares first): per link and tick in the demonstrator.
+    """
+    r = np.asarray(m, dtype=np.float64)[:3, :3]
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = r.ravel().tolist()
+    tr = m00 + m11 + m22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = ((m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s)
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
+    out = np.array(q) / math.sqrt(sum(v * v for v in q))
+    return -out if out[0] < 0.0 else out
 
 
 def _wxyz(r: Rotation) -> np.ndarray:

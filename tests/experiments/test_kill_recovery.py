@@ -17,8 +17,8 @@ import pytest
 
 pytestmark = [pytest.mark.integration, pytest.mark.sim]
 
-KILL_ORDER = ("learner", "babbler", "eyes", "body", "reacher", "learner")
-SAMPLES, SEED = 300, 3
+KILL_ORDER = ("learner", "babbler", "eyes", "body", "reacher", "evaluator")
+SAMPLES, SEED = 600, 3
 
 
 def _children(pid: int) -> dict[str, int]:
@@ -40,7 +40,7 @@ def _children(pid: int) -> dict[str, int]:
     return out
 
 
-def run_fig_2_7(out: Path, port: int, kill: tuple[str, ...] = (), every_s: float = 6.0) -> tuple[dict, list[str]]:
+def run_fig_2_7(out: Path, port: int, kill: tuple[str, ...] = (), every_s: float = 5.0) -> tuple[dict, list[str]]:
     cmd = [sys.executable, "-m", "supervisor.cli", "experiment", "fig-2.7", "--samples", str(SAMPLES),
            "--seed", str(SEED), "--out", str(out), "--port", str(port)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -69,3 +69,23 @@ def test_poses_compose_and_invert() -> None:
     assert np.allclose(r.compose(r.invert(ab), ab), np.eye(4), atol=1e-12)
     assert np.allclose(r.invert(a), np.linalg.inv(a), atol=1e-12)
     assert np.array_equal(r.pose(), np.eye(4)) and np.array_equal(r.compose(), np.eye(4))
+
+
+def test_closed_forms_agree_with_scipy():
+    from scipy.spatial.transform import Rotation
+
+    from skills.rotations import axis_angle, matrix_to_quat
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        axis, angle = rng.normal(size=3), rng.uniform(-np.pi, np.pi)
+        ref = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle)
+        np.testing.assert_allclose(axis_angle(axis, angle), ref.as_matrix(), atol=1e-12)
+        x, y, z, w = ref.as_quat(canonical=True)
+        q = matrix_to_quat(ref.as_matrix())
+        assert q[0] >= 0
+        np.testing.assert_allclose(q if abs(w) > 1e-9 else q * np.sign(q[np.flatnonzero(q)[0]]),
+                                   [w, x, y, z] if abs(w) > 1e-9 else np.array([w, x, y, z]), atol=1e-12)
+    for m in (np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])):
+        q = matrix_to_quat(m)
+        np.testing.assert_allclose(Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix(), m, atol=1e-12)

@@ -194,7 +194,9 @@ def test_stage1_is_the_default_run_and_gates_on_the_thesis_thresholds() -> None:
     cfg = load_config(CONFIG_DIR / "stage1.toml")
     gate = {c.metric: c.threshold for c in cfg.stages[0].advance}
     assert gate == {"metrics/learner/smm_within_0_05": 0.9, "metrics/reacher/reach_in_view": 0.99,
-                    "metrics/evaluator/reach_within_8cm": 0.99}
+                    "metrics/evaluator/reach_within_8cm": 0.99, "metrics/evaluator/reach_trials": 100}
+    learner = cfg.actors["learner"].config
+    assert learner["stop"] == "learned" and learner["max_samples"] == 2000  # performance-driven, not a budget
     assert cfg.run.stop_at_stage == cfg.stages[1].name
     assert set(cfg.stages[0].participants) == {"eyes", "babbler", "learner", "reacher"}
 
