@@ -37,7 +37,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from runtime.actor import Actor, ActorConfig, Outputs
-from runtime.lockstep import ClockSettings, TickFrame, port
+from runtime.lockstep import ClockMode, ClockSettings, TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState
 from schemas.base import NDArray
@@ -203,7 +203,7 @@ class Body(Actor):
 
     def clock_settings(self) -> ClockSettings:
         c = self.cfg
-        return ClockSettings(mode=c.clock, period_s=c.control_dt, ack_timeout_s=c.ack_timeout_s,
+        return ClockSettings(mode=ClockMode(c.clock), period_s=c.control_dt, ack_timeout_s=c.ack_timeout_s,
                              stage_timeout_s=c.stage_timeout_s, start_timeout_s=c.start_timeout_s, poll_s=c.poll_s)
 
     def tick_time(self, tick: int) -> float:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any, ClassVar
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -172,16 +173,18 @@ class FrameAssembler:
         self.slots = {t: s for t, s in self.slots.items() if t > taken}
 
 
-class ClockMode:
+class ClockMode(StrEnum):
     LOCKSTEP = "lockstep"
+    """Tick k+1 once every participant acknowledged tick k (or timed out): the same seed gives the same run."""
     REALTIME = "realtime"
+    """One tick per period of wall time; acknowledgements ignored."""
 
 
 @dataclass(frozen=True)
 class ClockSettings:
     """How the clock actor's host runs the barrier. Times in seconds of wall clock."""
 
-    mode: str = ClockMode.LOCKSTEP
+    mode: ClockMode = ClockMode.LOCKSTEP
     period_s: float = 1.0 / 30.0
     """Realtime: one tick per period. Lockstep: unused (as fast as the participants allow)."""
     ack_timeout_s: float = 2.0

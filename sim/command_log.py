@@ -25,31 +25,44 @@ MODES: tuple[str, ...] = ("position", "velocity")
 
 
 class CommandLog:
-    """Commands by tick; ``n_motors`` values per row."""
+    """Commands by tick; ``n_motors`` values per row. Rows live in growing numpy buffers (capacity doubles), so
+    :meth:`arrays` is a view, not a copy: the body snapshots its log every tick."""
 
     def __init__(self, n_motors: int) -> None:
         self.n_motors = n_motors
-        self._ticks: list[int] = []
-        self._modes: list[int] = []
-        self._rows: list[np.ndarray] = []
+        self._n = 0
+        self._ticks = np.zeros(64, dtype=np.int64)
+        self._modes = np.zeros(64, dtype=np.int8)
+        self._values = np.full((64, n_motors), np.nan)
 
     def __len__(self) -> int:
-        return len(self._ticks)
+        return self._n
+
+    def _grow(self) -> None:
+        cap = 2 * len(self._ticks)
+        self._ticks = np.concatenate([self._ticks, np.zeros(cap - len(self._ticks), dtype=np.int64)])
+        self._modes = np.concatenate([self._modes, np.zeros(cap - len(self._modes), dtype=np.int8)])
+        self._values = np.concatenate([self._values, np.full((cap - len(self._values), self.n_motors), np.nan)])
 
     def append(self, tick: int, mode: str, index: Sequence[int], values: np.ndarray) -> None:
         """One command: motor indices and their (float64) values, as given (unclamped)."""
-        row = np.full(self.n_motors, np.nan)
-        row[np.asarray(index, dtype=np.int64)] = values
-        self._ticks.append(int(tick))
-        self._modes.append(MODES.index(mode))
-        self._rows.append(row)
+        if self._n == len(self._ticks):
+            self._grow()
+        i = self._n
+        self._values[i] = np.nan
+        self._values[i, np.asarray(index, dtype=np.int64)] = values
+        self._ticks[i] = int(tick)
+        self._modes[i] = MODES.index(mode)
+        self._n += 1
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """``cmd_tick`` (R,) int64, ``cmd_mode`` (R,) int8, ``cmd_values`` (R, n_motors) float64."""
-        values = np.array(self._rows, dtype=np.float64).reshape(len(self._rows), self.n_motors)
-        return {"cmd_tick": np.array(self._ticks, dtype=np.int64),
-                "cmd_mode": np.array(self._modes, dtype=np.int8),
-                "cmd_values": values}
+        """``cmd_tick`` (R,) int64, ``cmd_mode`` (R,) int8, ``cmd_values`` (R, n_motors) float64: read-only views
+        (rows never change once appended; a grown buffer leaves the old views valid)."""
+        out = {"cmd_tick": self._ticks[: self._n], "cmd_mode": self._modes[: self._n],
+               "cmd_values": self._values[: self._n]}
+        for a in out.values():
+            a.flags.writeable = False
+        return out
 
     @classmethod
     def from_arrays(cls, cmd_tick: np.ndarray, cmd_mode: np.ndarray, cmd_values: np.ndarray) -> CommandLog:
@@ -62,13 +75,18 @@ class CommandLog:
         if np.any(np.diff(ticks) < 0) or np.any((modes < 0) | (modes >= len(MODES))):
             raise ValueError("command log: ticks must not decrease and modes must be 0 or 1")
         log = cls(values.shape[1])
-        log._ticks = [int(t) for t in ticks]
-        log._modes = [int(m) for m in modes]
-        log._rows = list(values)
+        n = len(ticks)
+        cap = max(64, 1 << max(0, n - 1).bit_length())
+        log._ticks = np.zeros(cap, dtype=np.int64)
+        log._modes = np.zeros(cap, dtype=np.int8)
+        log._values = np.full((cap, values.shape[1]), np.nan)
+        log._ticks[:n], log._modes[:n], log._values[:n] = ticks, modes.astype(np.int8), values
+        log._n = n
         return log
 
     def by_tick(self) -> Iterator[tuple[int, str, np.ndarray, np.ndarray]]:
         """(tick, mode, motor indices, values) per command, in order."""
-        for tick, mode, row in zip(self._ticks, self._modes, self._rows, strict=True):
+        for i in range(self._n):
+            row = self._values[i]
             idx = np.flatnonzero(~np.isnan(row))
-            yield tick, MODES[mode], idx, row[idx]
+            yield int(self._ticks[i]), MODES[int(self._modes[i])], idx, row[idx]
