@@ -178,7 +178,9 @@ def pipeline_config(port: int, out_dir: Path, body_only: bool = False, config: s
                                      "duration_s": 0.0, "out_dir": out_dir})
     actors = dict(cfg.actors)
     learner = actors["learner"]
-    actors["learner"] = learner.model_copy(update={"config": {**learner.config, "budget": HUGE_BUDGET}})
+    # A fixed budget it never reaches (the shipped config stops when the maps are learned, after ~400 samples).
+    config = {**learner.config, "stop": "budget", "budget": HUGE_BUDGET}
+    actors["learner"] = learner.model_copy(update={"config": config})
     for name in ("reacher", "evaluator"):
         actors.pop(name, None)
     names, participants = ((BASELINE_ACTORS, BASELINE_PARTICIPANTS) if body_only
@@ -218,8 +220,8 @@ class _Series:
 
 def _measure_run(port: int, seconds: float, warmup_s: float, body_only: bool) -> dict[str, Any]:
     """One supervisor run of the pipeline (or of body and eyes alone): rates over the timed window."""
-    from schemas.runtime import TICK_KEY
     from schemas.learning import PROGRESS_KEY
+    from schemas.runtime import TICK_KEY
     from schemas.wire import decode
     from supervisor.supervisor import Options, Supervisor
 
