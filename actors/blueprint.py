@@ -3,7 +3,7 @@
 One tab per developmental stage (the run's ``[[stages]]``, in order; a single ``run`` tab if none are
 given), each the same layout around that stage's gate:
 
-* left, two thirds of the width: the 3D scene from ground truth (``/world``: bodies, the eyes' frustums)
+* left, two thirds of the width: the 3D scene the simulator logs (``/world``: bodies, the eyes' frustums)
   above the two eye images side by side (``/body/eyes/left`` and ``/body/eyes/right``, each under its
   pinhole);
 * right: the stage's gate metrics (the metric keys of its ``advance`` conditions, each plotted at

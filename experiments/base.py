@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, TypeVar
 
@@ -47,7 +48,7 @@ class Series:
     values: dict[str, list[float]]
 
 
-class Experiment(Generic[R]):
+class Experiment(ABC, Generic[R]):
     """One of the thesis' experiments. Subclasses set the class attributes and implement :meth:`plot` and
     :meth:`summary`; the rest has defaults."""
 
@@ -78,13 +79,13 @@ class Experiment(Generic[R]):
             raise ReportError(f"the {self.reporter}'s {self.name} report does not match {self.report.__name__}: "
                               f"{where}{more}") from None
 
+    @abstractmethod
     def plot(self, fig: Any, report: R) -> None:
         """Draw the thesis-like figure on a matplotlib ``Figure`` (Agg) of size :attr:`figsize`."""
-        raise NotImplementedError
 
+    @abstractmethod
     def summary(self, report: R) -> list[str]:
         """1-6 human lines for the terminal: our numbers against the thesis'."""
-        raise NotImplementedError
 
     def series(self, report: R) -> Series | None:
         """The report's curves for ``NAME.rrd`` (besides the plot, the report and the summary)."""

@@ -15,6 +15,9 @@ def test_thesis_numbers_and_overrides():
 
 
 def test_summary_gives_each_motor_against_the_mean():
-    lines = EXP.summary(stored("hand-map"))
-    assert len(lines) == 5 and "238 of 1200" in lines[0] and "thesis" in lines[0]
-    assert "  m_thumb_rot: 0.329 vs 0.346 for the mean" in lines
+    report = stored("hand-map")
+    lines = EXP.summary(report)
+    assert len(lines) == 1 + len(report.motors)
+    assert f"{report.test} of {report.samples}" in lines[0] and "thesis" in lines[0]
+    for m in report.motors:
+        assert f"  {m}: {report.rmse_rad[m]:.3g} vs {report.mean_predictor_rmse_rad[m]:.3g} for the mean" in lines
