@@ -131,16 +131,46 @@ def clean_mask(mask: np.ndarray, kernel_size: int = 3) -> np.ndarray:
     return cv2.morphologyEx(opened, cv2.MORPH_CLOSE, kernel)
 
 
-def largest_component(mask: np.ndarray, min_area: int = 1) -> np.ndarray | None:
-    """The largest 8-connected component of ``mask`` as a 0/255 uint8 mask, or None if none has ``min_area`` px."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats((mask > 0).astype(np.uint8), connectivity=8)
+def _largest_label(binary: np.ndarray, min_area: int) -> tuple[np.ndarray, int, tuple[int, int, int, int]] | None:
+    """(labels, label, bounding box x, y, w, h) of the largest 8-connected component of a 0/non-zero uint8 image,
+    or None if none has ``min_area`` px."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
     if n <= 1:
         return None
     areas = stats[1:, cv2.CC_STAT_AREA]
     best = int(np.argmax(areas))
     if areas[best] < max(1, min_area):
         return None
-    return np.where(labels == best + 1, 255, 0).astype(np.uint8)
+    x, y, w, h = (int(v) for v in stats[best + 1, :4])
+    return labels, best + 1, (x, y, w, h)
+
+
+def largest_component(mask: np.ndarray, min_area: int = 1) -> np.ndarray | None:
+    """The largest 8-connected component of ``mask`` as a 0/255 uint8 mask, or None if none has ``min_area`` px."""
+    found = _largest_label((mask > 0).astype(np.uint8), min_area)
+    if found is None:
+        return None
+    labels, label, _ = found
+    return np.where(labels == label, 255, 0).astype(np.uint8)
+
+
+def _blob(name: str, m: dict[str, float], offset: tuple[int, int], bbox: tuple[int, int, int, int],
+          shape: tuple[int, ...]) -> Blob:
+    """The blob of ``cv2.moments`` ``m`` of a region whose pixel (0, 0) is image pixel ``offset`` (raw moments
+    shift with it, central ones do not)."""
+    m00 = m["m00"]
+    u, v = m["m10"] / m00 + offset[0], m["m01"] / m00 + offset[1]
+    mu20, mu02, mu11 = m["mu20"] / m00, m["mu02"] / m00, m["mu11"] / m00
+    theta = 0.5 * math.atan2(2.0 * mu11, mu20 - mu02)
+    half_trace = 0.5 * (mu20 + mu02)
+    root = math.sqrt(max(0.0, (0.5 * (mu20 - mu02)) ** 2 + mu11**2))
+    lam_major, lam_minor = half_trace + root, max(0.0, half_trace - root)
+    x, y, w, h = bbox
+    rows, cols = shape[:2]
+    return Blob(name=name, area=float(m00), u=float(u), v=float(v), theta=float(theta),
+                semi_major=2.0 * math.sqrt(lam_major), semi_minor=2.0 * math.sqrt(lam_minor),
+                bbox=(int(x), int(y), int(w), int(h)),
+                at_border=bool(x == 0 or y == 0 or x + w >= cols or y + h >= rows))
 
 
 def blob_from_mask(mask: np.ndarray, name: str = "") -> Blob | None:
@@ -151,29 +181,9 @@ def blob_from_mask(mask: np.ndarray, name: str = "") -> Blob | None:
     """
     binary = (np.asarray(mask) > 0).astype(np.uint8)
     m = cv2.moments(binary, binaryImage=True)
-    m00 = m["m00"]
-    if m00 <= 0:
+    if m["m00"] <= 0:
         return None
-    u, v = m["m10"] / m00, m["m01"] / m00
-    mu20, mu02, mu11 = m["mu20"] / m00, m["mu02"] / m00, m["mu11"] / m00
-    theta = 0.5 * math.atan2(2.0 * mu11, mu20 - mu02)
-    half_trace = 0.5 * (mu20 + mu02)
-    root = math.sqrt(max(0.0, (0.5 * (mu20 - mu02)) ** 2 + mu11**2))
-    lam_major, lam_minor = half_trace + root, max(0.0, half_trace - root)
-    x, y, w, h = cv2.boundingRect(binary)
-    rows, cols = binary.shape[:2]
-    at_border = x == 0 or y == 0 or x + w >= cols or y + h >= rows
-    return Blob(
-        name=name,
-        area=float(m00),
-        u=float(u),
-        v=float(v),
-        theta=float(theta),
-        semi_major=2.0 * math.sqrt(lam_major),
-        semi_minor=2.0 * math.sqrt(lam_minor),
-        bbox=(int(x), int(y), int(w), int(h)),
-        at_border=bool(at_border),
-    )
+    return _blob(name, m, (0, 0), cv2.boundingRect(binary), binary.shape)
 
 
 def find_blobs(
@@ -204,26 +214,9 @@ def largest_blob(mask: np.ndarray, min_area: int = 1, name: str = "") -> Blob | 
     rx, ry, rw, rh = cv2.boundingRect(mask)
     if rw == 0 or rh == 0:
         return None
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask[ry : ry + rh, rx : rx + rw], connectivity=8)
-    if n <= 1:
+    found = _largest_label(mask[ry : ry + rh, rx : rx + rw], min_area)
+    if found is None:
         return None
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    best = int(np.argmax(areas))
-    if areas[best] < max(1, min_area):
-        return None
-    x, y, w, h = (int(v) for v in stats[best + 1, :4])
-    labels = labels[y : y + h, x : x + w]
-    x, y = x + rx, y + ry
-    sub = (labels == best + 1).astype(np.uint8)
-    m = cv2.moments(sub, binaryImage=True)
-    m00 = m["m00"]
-    u, v = m["m10"] / m00 + x, m["m01"] / m00 + y
-    mu20, mu02, mu11 = m["mu20"] / m00, m["mu02"] / m00, m["mu11"] / m00
-    theta = 0.5 * math.atan2(2.0 * mu11, mu20 - mu02)
-    half_trace = 0.5 * (mu20 + mu02)
-    root = math.sqrt(max(0.0, (0.5 * (mu20 - mu02)) ** 2 + mu11**2))
-    lam_major, lam_minor = half_trace + root, max(0.0, half_trace - root)
-    rows, cols = mask.shape[:2]
-    return Blob(name=name, area=float(m00), u=float(u), v=float(v), theta=float(theta),
-                semi_major=2.0 * math.sqrt(lam_major), semi_minor=2.0 * math.sqrt(lam_minor),
-                bbox=(x, y, w, h), at_border=bool(x == 0 or y == 0 or x + w >= cols or y + h >= rows))
+    labels, label, (x, y, w, h) = found
+    sub = (labels[y : y + h, x : x + w] == label).astype(np.uint8)
+    return _blob(name, cv2.moments(sub, binaryImage=True), (x + rx, y + ry), (x + rx, y + ry, w, h), mask.shape)
