@@ -138,9 +138,9 @@ class FrameAssembler:
         """The single-message ports frame ``tick`` waits for."""
         return [p for p in self.ports if not p.many and tick - p.lag >= 0]
 
-    def missing(self, tick: int) -> list[str]:
-        slot = self.slots.get(tick)
-        have = slot.values if slot else {}
+    def missing(self, tick: int, slot: _Slot | None = None) -> list[str]:
+        """The single-message ports of frame ``tick`` (or of ``slot``, taken out already) that have no message."""
+        have = (slot or self.slots.get(tick) or _Slot()).values
         return [p.field for p in self.expected(tick) if p.field not in have]
 
     def ready(self, tick: int) -> bool:
@@ -148,7 +148,7 @@ class FrameAssembler:
 
     def take(self, tick: int) -> TickFrame:
         slot = self.slots.pop(tick, _Slot())
-        missing = self.missing_from(slot, tick)
+        missing = self.missing(tick, slot)
         for t in [t for t in self.slots if t <= tick]:
             del self.slots[t]
         self.taken = max(self.taken, tick)
@@ -159,9 +159,6 @@ class FrameAssembler:
                 msgs = sorted(slot.many.get(p.field, []), key=lambda m: (m.header.source, m.header.seq))
                 values[p.field] = tuple(msgs)
         return self.frame_cls(tick=tick, missing=tuple(missing), **values)
-
-    def missing_from(self, slot: _Slot, tick: int) -> list[str]:
-        return [p.field for p in self.expected(tick) if p.field not in slot.values]
 
     def newest_ready(self) -> int | None:
         """The newest tick whose frame is complete (realtime use: older incomplete ones are skipped)."""
