@@ -58,9 +58,11 @@ def test_crashed_actor_restarts_from_its_checkpoint(tmp_path, port):
         out = run.stop()
     assert "worker: crashed - exit code 3" in out and "worker: restarting" in out
     assert actor_state(status, "worker")["state"] == "running"
-    # What it learned before the crash (59 handled) survives: the metric never goes back.
-    assert handled == sorted(handled)
-    assert 59 in handled and max(handled) > 60
+    # What it learned before the crash (59 handled) survives: the metric never goes back or repeats, and the
+    # first input handled after the restart is the 60th. (Its last metric before os._exit, 59, may die unsent in
+    # the Zenoh session's queue: a hard crash flushes nothing.)
+    assert handled == sorted(set(handled))
+    assert 60 in handled and max(handled) > 60 and max(v for v in handled if v < 60) >= 58
 
 
 def test_actor_that_keeps_crashing_is_given_up(tmp_path, port):
