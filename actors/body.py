@@ -117,6 +117,7 @@ class BodyConfig(ActorConfig):
     start_timeout_s: float = Field(30.0, gt=0, description="lockstep: tick 0 waits this long (starting)")
     poll_s: float = Field(0.002, gt=0, description="lockstep: how often the host lets the body check acks")
     publish_truth: bool = True
+    hand_plate: bool = Field(False, description="the servo's four-point target on the back of the hand")
     demo_motion: bool = Field(False, description="play `motion` (a run without learners)")
     motion: tuple[Keyframe, ...] = DEFAULT_MOTION
 
@@ -219,6 +220,7 @@ class Body(Actor):
             scene=c.scene, seed=c.seed, demonstrator=c.demonstrator, demo_script=c.demo_script,
             width=c.width, height=c.height, fovy_deg=c.fovy_deg, substeps=c.substeps,
             physics_hz=c.physics_hz, shader=c.shader, touch_threshold_n=c.touch_threshold_n,
+            hand_plate=c.hand_plate,
         ))
 
     def on_start(self) -> Outputs:

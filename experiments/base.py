@@ -58,6 +58,18 @@ class Experiment(ABC, Generic[R]):
     report: ClassVar[type[Report]]  #: the report's model (R)
     figsize: ClassVar[tuple[float, float]] = (7.0, 4.5)  #: inches, of NAME.png
     default_trials: ClassVar[int] = 0  #: ``--trials`` when not given (0: the experiment has no trials)
+    config: ClassVar[str] = "stage1"  #: the run config (supervisor/configs/NAME.toml) it starts from
+    result_key: ClassVar[str] = ""  #: variant experiments: the key whose first message ends a variant's run
+    variant_timeout_s: ClassVar[float] = 600.0  #: variant experiments: the ceiling of one run
+
+    def variants(self, trials: int) -> list[tuple[str, dict[str, dict[str, Any]]]]:
+        """Several runs instead of one: ``(label, actor overrides)`` per run (an override may set ``impl``);
+        empty for a one-run experiment (the default)."""
+        return []
+
+    def combine(self, results: dict[str, Any]) -> R:
+        """Variant experiments: the report from each variant's result message, by label."""
+        raise NotImplementedError(f"{self.name} has no variants")
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
         """Actor config values, by actor, set on top of the runner's (seeds, sample budget, no trials)."""

@@ -45,20 +45,38 @@ def trials_of(exp: Experiment, trials: int | None) -> int:
 
 
 def experiment_config(base: SupervisorConfig, exp: Experiment, *, seed: int, samples: int, trials: int | None,
-                      out: Path, port: int | None = None) -> SupervisorConfig:
-    """``base`` turned into experiment ``exp``: one stage without gate, seeds, budget and overrides set."""
+                      out: Path, port: int | None = None,
+                      extra: dict[str, dict[str, Any]] | None = None) -> SupervisorConfig:
+    """``base`` turned into experiment ``exp``: one stage without gate, seeds, budget and overrides set (the
+    runner's own values only for the actors ``base`` has; ``exp``'s overrides and ``extra`` must name actors it
+    has)."""
     actors = {k: v.model_copy(deep=True) for k, v in base.actors.items()}
     # The thesis' experiments learn a fixed budget of samples (the developmental run learns until it has learned).
-    values: dict[str, dict[str, Any]] = {"body": {"seed": seed}, "babbler": {"seed": seed},
+    runner: dict[str, dict[str, Any]] = {"body": {"seed": seed}, "babbler": {"seed": seed},
                                          "learner": {"stop": "budget", "budget": samples, "seed": seed},
-                                         "reacher": {"seed": seed + 1}}
-    for layer in (BASE_OVERRIDES, exp.overrides(trials_of(exp, trials))):
-        for actor, update in layer.items():
+                                         "reacher": {"seed": seed + 1}, "servo": {"seed": seed}}
+    values: dict[str, dict[str, Any]] = {}
+    for actor, update in [*runner.items(), *BASE_OVERRIDES.items()]:
+        if actor in actors:
             values[actor] = {**values.get(actor, {}), **update}
-    for actor, update in values.items():
+    impls: dict[str, str] = {}
+    for layer in (exp.overrides(trials_of(exp, trials)), extra or {}):
+        for actor, update in layer.items():
+            update = dict(update)
+            if "impl" in update:
+                impls[actor] = str(update.pop("impl"))
+            values[actor] = {**values.get(actor, {}), **update}
+    for actor in {**values, **impls}:
         if actor not in actors:
             raise ExperimentError(f"experiment {exp.name} sets actor {actor!r}, which the config does not have")
-        actors[actor] = actors[actor].model_copy(update={"config": {**actors[actor].config, **update}})
+    for actor, update in values.items():
+        spec_update: dict[str, Any] = {"config": {**actors[actor].config, **update}}
+        if actor in impls:
+            spec_update["impl"] = impls[actor]
+        actors[actor] = actors[actor].model_copy(update=spec_update)
+    for actor, impl in impls.items():
+        if actor not in values:
+            actors[actor] = actors[actor].model_copy(update={"impl": impl})
     first = base.stages[0].model_copy(update={"advance": []})
     if exp.reporter not in first.actors:
         raise ExperimentError(f"experiment {exp.name} is reported by {exp.reporter!r}, which the config's first stage "
@@ -72,7 +90,7 @@ def experiment_config(base: SupervisorConfig, exp: Experiment, *, seed: int, sam
 
 
 def run_experiment(name: str, *, seed: int = 0, samples: int = 2000, trials: int | None = None,
-                   out: Path = Path("results"), port: int | None = None, config: Path = Path("stage1"),
+                   out: Path = Path("results"), port: int | None = None, config: Path | None = None,
                    timeout_s: float | None = None, progress_every_s: float | None = None,
                    on_event: Callable[[str, str], None] = lambda level, text: None) -> Result:
     """Run experiment ``name`` and write its files; raises :class:`UnknownExperiment` or :class:`ExperimentError`."""
@@ -82,6 +100,10 @@ def run_experiment(name: str, *, seed: int = 0, samples: int = 2000, trials: int
 
     exp = lookup(name)
     out = Path(out)
+    config = Path(exp.config) if config is None else config
+    if exp.variants(trials_of(exp, trials)):
+        return _run_variants(exp, seed=seed, samples=samples, trials=trials, out=out, port=port, config=config,
+                             timeout_s=timeout_s, progress_every_s=progress_every_s, on_event=on_event)
     n_trials = trials_of(exp, trials)
     cfg = experiment_config(load_config(config), exp, seed=seed, samples=samples, trials=trials, out=out,
                             port=port)
@@ -128,3 +150,77 @@ def run_experiment(name: str, *, seed: int = 0, samples: int = 2000, trials: int
                               f"{limit:.0f} s; actor logs in {sup.run_dir / 'logs'}")
     run = RunInfo(experiment=name, seed=seed, run_id=sup.run_id, recording=str(out / f"{sup.run_id}.rrd"))
     return Result(exp, report, run, write_outputs(exp, report, out, run))
+
+
+def _run_variants(exp: Experiment, *, seed: int, samples: int, trials: int | None, out: Path, port: int | None,
+                  config: Path, timeout_s: float | None, progress_every_s: float | None,
+                  on_event: Callable[[str, str], None]) -> Result:
+    """One supervised run per :meth:`Experiment.variants` entry, each ending on its first message on
+    :attr:`Experiment.result_key`; :meth:`Experiment.combine` makes the report of them. The runs' recordings are
+    merged into ``OUT/NAME-runs.rrd`` (``rerun rrd merge``), the report's ``recording``."""
+    from schemas.wire import WireError, decode
+    from supervisor.supervisor import Options, Supervisor
+
+    base = load_config(config)
+    n_trials = trials_of(exp, trials)
+    results: dict[str, Any] = {}
+    run_ids: list[str] = []
+    recordings: list[Path] = []
+    for label, overrides in exp.variants(n_trials):
+        cfg = experiment_config(base, exp, seed=seed, samples=samples, trials=trials, out=out, port=port,
+                                extra=overrides)
+        limit = timeout_s if timeout_s is not None else exp.variant_timeout_s
+        sup = Supervisor(cfg, Options(duration_s=limit, progress_every_s=progress_every_s), on_event)
+        got: dict[str, Any] = {}
+
+        def on_result(key: str, payload: bytes, sup: Supervisor = sup, got: dict[str, Any] = got,
+                      linger: float = cfg.run.linger_s) -> None:
+            try:
+                msg = decode(key, payload)
+            except WireError as e:
+                got.setdefault("error", f"bad {key}: {e.reason}")
+                sup.stop_requested.set()
+                return
+            if "result" not in got:
+                got["result"] = msg
+                sup.stop_at = time.monotonic() + linger
+
+        sup.install_signal_handlers()
+        try:
+            sup.start()
+            assert sup.bus is not None
+            sup.bus.subscribe(exp.result_key, on_result)
+            on_event("info", f"experiment {exp.name} [{label}]: run {sup.run_id}, seed {seed}")
+            sup.run()
+        finally:
+            sup.shutdown()
+        if "error" in got or "result" not in got:
+            raise ExperimentError(f"experiment {exp.name} [{label}]: {got.get('error', 'no result')} within "
+                                  f"{limit:.0f} s; actor logs in {sup.run_dir / 'logs'}")
+        results[label] = got["result"]
+        run_ids.append(sup.run_id)
+        recordings.append(out / f"{sup.run_id}.rrd")
+    report = exp.combine(results)
+    merged = merge_recordings(recordings, out / f"{exp.name}-runs.rrd")
+    run = RunInfo(experiment=exp.name, seed=seed, run_id=",".join(run_ids), recording=str(merged))
+    return Result(exp, report, run, write_outputs(exp, report, out, run))
+
+
+def merge_recordings(paths: list[Path], target: Path) -> Path:
+    """``rerun rrd merge`` of ``paths`` into ``target`` (one file to open in the viewer); the parts are removed."""
+    import shutil
+    import subprocess
+    import sys
+
+    existing = [p for p in paths if p.is_file()]
+    if not existing:
+        raise ExperimentError(f"no recording among {', '.join(map(str, paths))}")
+    rerun = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    with open(target, "wb") as f:
+        done = subprocess.run([rerun, "rrd", "merge", *map(str, existing)], stdout=f, stderr=subprocess.PIPE,
+                              check=False)
+    if done.returncode != 0:
+        raise ExperimentError(f"rerun rrd merge failed: {done.stderr.decode(errors='replace').strip()[-300:]}")
+    for p in existing:
+        p.unlink()
+    return target

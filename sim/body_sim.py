@@ -106,6 +106,7 @@ class BodySimConfig(BaseModel):
     touch_threshold_n: float = Field(0.05, ge=0)
     grip_squeeze_rad: float = Field(0.1, ge=0, description="a stopped segment's target past its contact")
     initial: dict[str, float] | None = Field(None, description="start joint positions (None: sim.robot.HOME)")
+    hand_plate: bool = Field(False, description="the servo target on the back of the hand (sim.hand_plate)")
 
     @property
     def dt(self) -> float:
@@ -247,6 +248,13 @@ class BodySim:
         self._pad_shapes = [s for name in self.sensor_names for s in pads[name]]  # keeps the wrappers alive
         self._touch_impulse = np.zeros(len(self.sensor_names))
         self._touch = np.zeros(len(self.sensor_names))
+
+        # ---- the servo target (visual only; it follows the palm before every picture)
+        self.plate = None
+        if c.hand_plate:
+            from sim.hand_plate import HandPlate
+
+            self.plate = HandPlate(scene)
 
         # ---- eyes
         self.cameras: list[Any] = []
@@ -408,6 +416,8 @@ class BodySim:
         """(left, right) RGB images, ``height`` x ``width`` x 3 uint8, of the current state."""
         if not self.cameras:
             raise RuntimeError("BodySim was built with render=False")
+        if self.plate is not None:
+            self.plate.follow(self._links["palm"].entity_pose)
         self.scene.update_render()
         out = []
         for cam in self.cameras:

@@ -140,3 +140,26 @@ class Continuity:
 def converged(tasks: Sequence[Task]) -> bool:
     """Every task's error norm is within its tolerance: the next task may join the stack."""
     return all(t.norm <= t.tol for t in tasks)
+
+
+def merge_tasks(tasks: Sequence[Task], name: str = "full") -> Task:
+    """All ``tasks`` as one task without priorities (classical visual servoing, Fig. 2.14's "full task"): the
+    errors and Jacobians stacked, each block's error pre-multiplied by its own gain so that the one-task law
+    still drives block ``i`` as ``e_dot_i = -lambda_i e_i``."""
+    if not tasks:
+        raise ValueError("nothing to merge")
+    e = np.concatenate([t.gain(t.norm) * t.e for t in tasks])
+    J = np.vstack([t.J for t in tasks])
+    return Task(name, e, J, Gain(1.0), tol=float(np.linalg.norm([t.tol for t in tasks])))
+
+
+def condition_number(J: np.ndarray, cap: float = 1e12) -> float:
+    """``sigma_max / sigma_min`` of ``J`` (``(m, n)``, over its ``min(m, n)`` singular values), capped at ``cap``
+    (a rank-deficient matrix gives ``cap``, not infinity)."""
+    J = np.atleast_2d(np.asarray(J, dtype=np.float64))
+    if J.size == 0:
+        return cap
+    s = np.linalg.svd(J, compute_uv=False)
+    if s[0] <= 0.0 or s[-1] <= s[0] / cap:
+        return cap
+    return float(s[0] / s[-1])

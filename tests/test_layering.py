@@ -96,7 +96,13 @@ def test_only_recorder_body_and_eval_actors_see_truth(path: Path) -> None:
     assert lines == [], f"{rel(path)} refers to the truth/ key space on line(s) {lines}"
 
 
-@pytest.mark.parametrize("path", [p for p in ACTORS if not _is(p, "body", "eval")], ids=rel)
+# The servo's ``analytic`` baseline (issue 9) is the one control actor that may use a kinematic model (a coarse one).
+ANALYTIC_BASELINE = "servo_analytic"
+
+
+@pytest.mark.parametrize("path", [p for p in ACTORS if not _is(p, "body", "eval", ANALYTIC_BASELINE)], ids=rel)
 def test_no_learning_or_control_actor_uses_the_analytic_kinematics(path: Path) -> None:
-    # The robot learns its maps; sim.kinematics is for tests and evaluation only.
-    assert offending(path, ("sim.kinematics",)) == [], f"{rel(path)} imports the analytic kinematics"
+    # The robot learns its maps; sim.kinematics (and the coarse model built on it) is for tests, evaluation and
+    # the analytic servo baseline only.
+    assert offending(path, ("sim.kinematics", "sim.coarse_model")) == [], \
+        f"{rel(path)} imports the analytic kinematics"
