@@ -46,7 +46,7 @@ from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState, Array, RngScope, new_rng_state
-from schemas.base import Message
+from schemas.base import Message, NDArray
 from schemas.body import EYE_KEYS, JOINTS_KEY, EyeImage, JointState, MotorCommand, command_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.servo import EPISODE_KEY, STATUS_KEY, Outcome, ServoEpisode, ServoLaw, ServoPhase, ServoStatus
@@ -95,7 +95,11 @@ class ServoConfig(ActorConfig):
     alpha: float = Field(0.1, gt=0, le=2, description="Broyden gain (eq. 2.15; 0.1 as in Table 3.1)")
     forgetting: float = Field(0.9995, gt=0, le=1, description="RLS forgetting factor of correlation")
     inverse_forgetting: float = Field(0.995, gt=0, le=1, description="RLS forgetting factor of direct-inverse")
-    p0: float = Field(1e4, gt=0, description="RLS prior variance")
+    p0: float = Field(1e4, gt=0, description="RLS prior variance of a fresh estimator [1/rad^2]")
+    adopt_p0: float = Field(400.0, gt=0, description="correlation's prior variance on a J it adopts [1/rad^2]: "
+                            "the matrix counts as the evidence of ~100 motions of 5 mrad, not as nothing")
+    adopt_p0_inverse: float = Field(0.05, gt=0, description="direct-inverse's prior variance on an H it adopts "
+                                    "[1/feature unit^2]")
     min_motion: float = Field(1e-4, ge=0, description="no update for ||dq|| below this [rad]")
     seed: int = 0
 
@@ -354,7 +358,8 @@ class Servo(Actor):
         return ServoStatus(tick=tick, impl=self.impl, law=c.law, phase=st.phase, iteration=st.iteration,
                            active=active if in_servo else [], errors=errors,
                            condition=st.cond_active[-1] if st.cond_active else None,
-                           lost_reason=moments.why_lost(rgb) if rgb is not None else None)
+                           lost_reason=moments.why_lost(rgb) if rgb is not None else None,
+                           jacobian=NDArray.from_numpy(np.vstack(st.J)) if st.J else None)
 
 
 # ----------------------------------------------------------------------------------------- the estimators
@@ -381,8 +386,8 @@ class CorrelationServo(Servo):
     forgetting_of: ClassVar[str] = "forgetting"
 
     def _adopt(self, previous: str) -> None:
-        if previous not in self.own:  # its covariances are not ours: start them at the prior, keep J
-            self.state.P = [self.config.p0 * np.eye(self.n) for _ in self.dims]
+        if previous not in self.own:  # its covariances are not ours: keep J, trusted as a prior
+            self.state.P = [self.config.adopt_p0 * np.eye(self.n) for _ in self.dims]
 
     def _forgetting(self) -> float:
         return self.config.forgetting
@@ -413,9 +418,9 @@ class DirectInverseServo(Servo):
     impl = "direct-inverse"
 
     def _adopt(self, previous: str) -> None:
-        st, p0 = self.state, self.config.p0
+        st = self.state
         st.H = [pinv(J, rel=1e-6) for J in st.J]
-        st.PH = [p0 * np.eye(m) for m in self.dims]
+        st.PH = [self.config.adopt_p0_inverse * np.eye(m) for m in self.dims]
 
     def _learn(self, i: int, dq: np.ndarray, de: np.ndarray) -> None:
         st, c = self.state, self.config

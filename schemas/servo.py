@@ -16,7 +16,7 @@ from enum import StrEnum
 
 from pydantic import Field
 
-from schemas.base import Message
+from schemas.base import Message, NDArray
 from schemas.registry import KEYS
 
 
@@ -59,6 +59,7 @@ class ServoStatus(Message):
     errors: list[float] | None = Field(None, description="||e_i|| per configured task; None while lost")
     condition: float | None = Field(None, ge=0, description="condition number of the stacked active Jacobian")
     lost_reason: str | None = None
+    jacobian: NDArray | None = Field(None, description="every task's Jacobian stacked (sum m_i x n), as learned")
 
 
 class ServoEpisode(Message):

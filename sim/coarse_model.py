@@ -85,11 +85,13 @@ def feature_jacobian(feature: Callable[[np.ndarray], np.ndarray], points_px: np.
     fx, fy, cx, cy = intrinsics
     c, model_points, twist = plate_twists(q, joints, model, eye)
     pts = np.asarray(points_px, dtype=np.float64)
-    # The measured points are matched to the model's by the nearest projection (the features do not depend on
-    # the order, but each point's velocity does).
+    # The measured points are matched to the model's by the nearest projection about their centroids (the
+    # features do not depend on the order, but each point's velocity does; the coarse camera puts the whole
+    # pattern tens of pixels off).
     proj = np.column_stack([cx - fx * model_points[:, 1] / model_points[:, 0],
                             cy - fy * model_points[:, 2] / model_points[:, 0]])
-    order = [int(np.argmin(np.linalg.norm(proj - p, axis=1))) for p in pts]
+    proj, rel = proj - proj.mean(axis=0), pts - pts.mean(axis=0)
+    order = [int(np.argmin(np.linalg.norm(proj - p, axis=1))) for p in rel]
     d_points = np.zeros((2 * len(pts), len(joints)))
     for k, p in enumerate(pts):
         P = model_points[order[k]]

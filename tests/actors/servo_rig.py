@@ -47,6 +47,7 @@ class Run:
     statuses: list[ServoStatus] = field(default_factory=list)
     episode: ServoEpisode | None = None
     ticks: int = 0
+    commands: list[tuple[int, MotorCommand]] = field(default_factory=list)
 
 
 def drive(actor: Servo, sim: BodySim, ticks: int, *, run: Run | None = None, start_tick: int = 0,
@@ -60,6 +61,7 @@ def drive(actor: Servo, sim: BodySim, ticks: int, *, run: Run | None = None, sta
             if key == COMMAND_KEY:
                 assert isinstance(msg, MotorCommand)
                 sim.apply_command(msg.mode, msg.names, msg.values)
+                run.commands.append((tick, msg))
             elif key == STATUS_KEY:
                 run.statuses.append(msg)  # type: ignore[arg-type]
             elif key == EPISODE_KEY:

@@ -90,3 +90,26 @@ def test_bad_shapes_are_refused():
         Task("t", [1.0, 2.0], np.zeros((3, 4)))
     with pytest.raises(ValueError, match="columns"):
         stack_law([Task("a", [1.0], np.zeros((1, 3))), Task("b", [1.0], np.zeros((1, 4)))])
+
+
+def test_merge_tasks_drives_each_block_at_its_own_rate() -> None:
+    from skills.servo import merge_tasks
+
+    rng = np.random.default_rng(3)
+    J1, J2 = rng.normal(size=(2, 6)), rng.normal(size=(1, 6))
+    t1 = Task("a", np.array([1.0, -2.0]), J1, Gain(2.0), tol=0.1)
+    t2 = Task("b", np.array([0.5]), J2, Gain(0.5), tol=0.2)
+    full = merge_tasks([t1, t2])
+    assert full.J.shape == (3, 6) and full.e.shape == (3,)
+    qdot = stack_law([full]).theta_dot
+    # One full-rank-in-task-space task: every block decreases exactly at its own gain.
+    np.testing.assert_allclose(J1 @ qdot, -2.0 * t1.e, atol=1e-9)
+    np.testing.assert_allclose(J2 @ qdot, -0.5 * t2.e, atol=1e-9)
+
+
+def test_condition_number_is_the_singular_value_ratio_and_capped() -> None:
+    from skills.servo import condition_number
+
+    assert condition_number(np.diag([10.0, 2.0, 1.0])) == pytest.approx(10.0)
+    assert condition_number(np.array([[1.0, 0.0], [0.0, 0.0]])) == 1e12
+    assert condition_number(np.zeros((2, 3))) == 1e12
