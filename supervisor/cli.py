@@ -265,7 +265,8 @@ def experiment(
     trials: Annotated[int | None, typer.Option(min=1, help="Trials (default: the experiment's; fig-2.8 3).")] = None,
     out: Annotated[Path, typer.Option(help="Folder for NAME.json, NAME.png, NAME.rrd and the run.")] = Path("results"),
     port: Annotated[int | None, typer.Option(help="Router port on 127.0.0.1 (default: config, 7447).")] = None,
-    config: Annotated[Path, typer.Option(help="Stage-1 config the experiment starts from.")] = Path("stage1"),
+    config: Annotated[Path | None, typer.Option(
+        help="Config the experiment starts from (default: the experiment's: stage1, or servo for fig-2.1x).")] = None,
 ) -> None:
     """Run one of the thesis' chapter-2 experiments through the real actors in lockstep."""
     from experiments.base import UnknownExperiment, lookup
@@ -307,6 +308,22 @@ def bench_learner(
 
     bench.run(as_json, samples=samples, kernels=kernels or list(bench.KERNELS), repeat=repeat, seconds=seconds,
               port=port, pipeline=pipeline)
+
+
+@bench_app.command("servo")
+def bench_servo(
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    repeat: Annotated[int, typer.Option(min=1, help="Repeats of the law timings and closed-loop runs; medians.")] = 3,
+    seconds: Annotated[float, typer.Option(min=2, help="Measured window of each closed-loop run [s].")] = 15.0,
+    iterations: Annotated[int, typer.Option(min=10, help="Iterations timed per repeat and stack size.")] = 300,
+    port: Annotated[int | None, typer.Option(help="Router port (default: a free one).")] = None,
+    loop: Annotated[bool, typer.Option(help="Also measure body + servo in lockstep against body + eyes.")] = True,
+) -> None:
+    """Control-law cost per iteration for stacks of 1 to 4 tasks (with detection, features and Broyden updates)
+    against numpy's pinv, and closed-loop servo ticks/s in lockstep against body and eyes alone."""
+    from benches import servo as bench
+
+    bench.run(as_json, iterations=iterations, repeat=repeat, seconds=seconds, port=port, loop=loop)
 
 
 def main(argv: list[str] | None = None) -> int:
