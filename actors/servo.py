@@ -11,7 +11,8 @@ the stack changes), which it sends to the body as a velocity command for the nex
 records the features it sees there as ``s*`` (the robot learns its goal by seeing it, not from a model); the arm
 goes to ``start``; the estimator learns from ``explore_motions`` small random motions around it; the arm goes back
 to ``start``; then the servo runs until every task has converged (``||e_i|| <= tol_i`` for ``hold_iterations``),
-or reports the target out of reach after ``reach_iterations``. The laws (:class:`~schemas.servo.ServoLaw`):
+or reports the target out of reach after ``reach_iterations`` (or lost, when it has not been seen for
+``lost_ticks_max``). The laws (:class:`~schemas.servo.ServoLaw`):
 ``sequencing`` adds a task when those in the stack have converged; ``all_at_once`` stacks every task from the
 start; ``full_task`` servoes all the features as one task (no priorities).
 
@@ -25,7 +26,8 @@ start; ``full_task`` servoes all the features as one task (no priorities).
 
 **Faults.** Features lost (a point out of the image or hidden, the plate not found): the servo sends nothing
 (velocity commands hold the arm where it is), reports the reason in ``servo/status`` and resumes when the
-features return; the estimators skip the gap. A singular or ill-conditioned Jacobian: the pseudo-inverse drops
+features return (after ``lost_ticks_max`` the episode ends as ``lost``: never a hang); the estimators skip the
+gap. A singular or ill-conditioned Jacobian: the pseudo-inverse drops
 singular values under 10 % of the largest (:func:`skills.servo.pinv`) and the status reports the condition
 number. Not converged within ``reach_iterations``: the episode ends as ``unreachable``.
 
@@ -47,12 +49,23 @@ from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState, Array, RngScope, new_rng_state
 from schemas.base import Message, NDArray
-from schemas.body import EYE_KEYS, JOINTS_KEY, EyeImage, JointState, MotorCommand, command_key
+from schemas.body import EYE_KEYS, JOINTS_KEY, MOTORS_KEY, EyeImage, JointState, MotorCommand, MotorState, command_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.servo import EPISODE_KEY, STATUS_KEY, Outcome, ServoEpisode, ServoLaw, ServoPhase, ServoStatus
 from skills import jacobian as jac
 from skills import moments
-from skills.servo import Continuity, Gain, Task, condition_number, converged, merge_tasks, pinv, stack_law
+from skills.servo import (
+    Continuity,
+    Gain,
+    Task,
+    condition_number,
+    converged,
+    merge_tasks,
+    pinv,
+    release,
+    stack_law,
+    without_joints,
+)
 
 log = logging.getLogger("baltazar.servo")
 
@@ -79,11 +92,12 @@ class ServoConfig(ActorConfig):
     tasks: list[TaskName] = Field(default_factory=lambda: ["centering", "orientation"], min_length=1)
     law: ServoLaw = ServoLaw.SEQUENCING
     gain: dict[str, float] = Field(default_factory=lambda: {"centering": 1.5, "zoom": 1.5, "orientation": 1.5,
-                                                              "perspective": 1.5},
+                                                              "perspective": 1.0},
                                    description="lambda per task [1/s] (eq. 2.23)")
     tol: dict[str, float] = Field(default_factory=lambda: {"centering": 1.0, "zoom": 0.3, "orientation": 0.01,
-                                                             "perspective": 0.002},
-                                  description="||e_i|| under which a task has converged (px, px, rad, 1)")
+                                                             "perspective": 0.01},
+                                  description="||e_i|| under which a task has converged (px, px, rad, 1: the "
+                                  "perspective features of a 6 cm plate at 55 cm are weak, their noise ~0.005)")
     mu: float = Field(5.0, gt=0, description="decay of the continuity term [1/s] (eq. 2.25)")
     hold_iterations: int = Field(5, ge=1, description="iterations a stack stays converged before the next task")
     settle_ticks: int = Field(40, ge=1, description="ticks to settle after a position move")
@@ -92,8 +106,9 @@ class ServoConfig(ActorConfig):
     explore_spring: float = Field(1.0, ge=0, description="pull back to the start posture [1/s]")
     max_speed: float = Field(0.6, gt=0, description="norm limit of the commanded joint velocity [rad/s]")
     reach_iterations: int = Field(600, ge=1, description="iterations after which the target is out of reach")
+    lost_ticks_max: int = Field(150, ge=1, description="ticks the target may stay lost before the episode ends")
     alpha: float = Field(0.1, gt=0, le=2, description="Broyden gain (eq. 2.15; 0.1 as in Table 3.1)")
-    forgetting: float = Field(0.9995, gt=0, le=1, description="RLS forgetting factor of correlation")
+    forgetting: float = Field(0.99, gt=0, le=1, description="RLS forgetting factor of correlation")
     inverse_forgetting: float = Field(0.995, gt=0, le=1, description="RLS forgetting factor of direct-inverse")
     p0: float = Field(1e4, gt=0, description="RLS prior variance of a fresh estimator [1/rad^2]")
     adopt_p0: float = Field(400.0, gt=0, description="correlation's prior variance on a J it adopts [1/rad^2]: "
@@ -131,12 +146,15 @@ class ServoState(ActorState):
     cond_active: list[float] = []
     cond_all: list[float] = []
     lost_ticks: int = 0
+    lost_for: int = 0
+    blocked: dict[int, float] = {}  #: joint index -> sign of the velocity that took it to its limit
     swaps: list[int] = []
     outcome: Outcome = Outcome.RUNNING
 
 
 class ServoFrame(TickFrame):
     joints: JointState | None = port(JOINTS_KEY)
+    motors: MotorState | None = port(MOTORS_KEY)
     left: EyeImage | None = port(EYE_KEYS["left"])
     right: EyeImage | None = port(EYE_KEYS["right"])
 
@@ -216,7 +234,7 @@ class Servo(Actor):
         elif st.phase == ServoPhase.EXPLORE:
             out += self._explore(q, s)
         else:
-            out += self._servo(tick, q, s, target, image, rgb)
+            out += self._servo(tick, q, s, target, image, rgb, frame.motors)
         out.append((STATUS_KEY, self._status(tick, s, rgb if s is None else None)))
         return out
 
@@ -282,24 +300,41 @@ class Servo(Actor):
                      Gain(c.gain[name]), c.tol[name]) for i, name in enumerate(c.tasks)]
 
     def _servo(self, tick: int, q: np.ndarray, s: list[np.ndarray] | None, target: Any, image: EyeImage,
-               rgb: np.ndarray) -> list[tuple[str, Message]]:
+               rgb: np.ndarray, motors: MotorState | None = None) -> list[tuple[str, Message]]:
         st, c = self.state, self.config
         if s is None:
             if st.phase != ServoPhase.LOST:
                 log.warning("servo: features lost (%s); holding the arm", moments.why_lost(rgb))
             st.phase = ServoPhase.LOST
             st.lost_ticks += 1
+            st.lost_for += 1
+            if st.lost_for >= c.lost_ticks_max:
+                log.warning("servo: the target has been lost for %d ticks; episode ended", st.lost_for)
+                return self._finish(Outcome.LOST, q)
             return []  # silence: velocity commands last one period, so the arm holds
         if st.phase == ServoPhase.LOST:
             log.info("servo: features back; resuming")
             st.phase = ServoPhase.SERVO
+        st.lost_for = 0
         tasks = self._tasks(q, s, target.points, image)
         if c.law == ServoLaw.SEQUENCING:
             active = tasks[:st.k]
         else:
             active = tasks
         stack = [merge_tasks(active)] if c.law == ServoLaw.FULL_TASK else active
+        # Joint limits (the body reports the motors it held at one): a held joint leaves the law until the law
+        # without it would move it back.
         qdot_n = stack_law(stack, self.n).theta_dot
+        if motors is not None and st.last_qdot is not None:
+            for name in motors.clamped:
+                if name in c.joints:
+                    j = c.joints.index(name)
+                    st.blocked.setdefault(j, float(np.sign(st.last_qdot[j])))
+        st.blocked = release(st.blocked, qdot_n)
+        if st.blocked:
+            mask = np.zeros(self.n, dtype=bool)
+            mask[list(st.blocked)] = True
+            qdot_n = stack_law(without_joints(stack, mask), self.n).theta_dot
         t = st.iteration * self.dt
         if st.stack_changed:
             previous = st.last_qdot if st.last_qdot is not None else np.zeros(self.n)

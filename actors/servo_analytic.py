@@ -1,10 +1,11 @@
 """The ``analytic`` servo: the baseline whose Jacobians come from a coarse kinematic model (thesis section 2.4.4).
 
-The one servo implementation that uses a kinematic model, on purpose: the thesis compares its learned Jacobians
-with the analytic ``J_i = L_si J_q`` (eq. 2.27) of a "coarsely calibrated" robot. The model and its errors are
-:class:`sim.coarse_model.CoarseModel` (config ``model``: link lengths +-10 %, the camera turned 5 deg, the depth
-x 2 by default). It learns nothing (no exploration); it writes its Jacobians into the shared state, so a swap to
-a learning implementation starts from them (the thesis' "Broyden initialised with the analytic matrix").
+The one servo implementation that uses a kinematic model, on purpose: the thesis compares its learned Jacobians with
+the analytic ``J_i = L_si J_q`` (eq. 2.27) of a "coarsely calibrated" robot. The model and its errors are
+:class:`sim.coarse_model.CoarseModel` (config ``model``: link lengths +-10 %, the camera turned 5 deg, the depth x
+2, every joint's zero 3 deg off by default). It learns nothing (no exploration); it writes its Jacobians into the
+shared state, so a swap to a learning implementation starts from them (the thesis' "Broyden initialised with the
+analytic matrix").
 """
 
 from __future__ import annotations

@@ -1,11 +1,11 @@
 """``fig-2.13``: Experiment 2 of section 2.4.4, all four tasks in sequence, analytic against correlation.
 
 The stack: centering, zoom, rotation (orientation), perspective (third-order moments); each joins when the tasks
-above it have converged. The analytic Jacobian comes from the coarse model (link lengths +-10 %, camera turned
-5 deg, depth x 2); the correlation learns it online. Per estimator and per added task: the perturbation of task 1
-(centering) while that task converges, mean and max [px]; and whether every task converged. Thesis (Fig. 2.13):
-"the analytical solution is not able to ensure the stack priorities"; the correlation's perturbations are lower on
-average and in amplitude.
+above it have converged. The analytic Jacobian comes from the coarse model (link lengths +-10 %, camera turned 5
+deg, depth x 2, joint zeros +-3 deg); the correlation learns it online. Per estimator and per added task: the
+perturbation of task 1 (centering) while that task converges, mean and max [px]; and whether every task converged.
+Thesis (Fig. 2.13): "the analytical solution is not able to ensure the stack priorities"; the correlation's
+perturbations are lower on average and in amplitude.
 """
 
 from __future__ import annotations

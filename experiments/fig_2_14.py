@@ -3,8 +3,9 @@
 Broyden learns the four tasks' Jacobians (centering, zoom, rotation, perspective) online under three control laws:
 sequencing (a task joins when those above converged), all tasks at once (the same stack, every task from the first
 iteration) and one full-rank task of all the features (classical visual servoing). Each iteration the condition
-number of the stacked learned Jacobian (6 x 6) is recorded. The estimator starts from a short bootstrap of small
-motions (``explore_motions`` here: the thesis learns from the servo's own trajectory). Thesis (Fig. 2.14): the
+number of the stacked learned Jacobian (6 x 6) is recorded. The estimator starts from a shorter exploration than
+in the other experiments (:data:`BOOTSTRAP_MOTIONS` small motions), so that what it learns from the servo's own
+trajectory weighs more. Thesis (Fig. 2.14): the
 sequencing keeps the matrix well conditioned; the full task's condition number grows until the servo fails.
 """
 
@@ -19,7 +20,7 @@ from schemas.servo import EPISODE_KEY, Outcome
 
 TASKS = ["centering", "zoom", "orientation", "perspective"]
 LAWS = ("sequencing", "all_at_once", "full_task")
-BOOTSTRAP_MOTIONS = 12
+BOOTSTRAP_MOTIONS = 100
 
 
 class ConditionNumbers(Report):

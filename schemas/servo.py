@@ -44,6 +44,7 @@ class ServoLaw(StrEnum):
 class Outcome(StrEnum):
     CONVERGED = "converged"
     UNREACHABLE = "unreachable"  #: not converged within ``reach_iterations``
+    LOST = "lost"  #: the target left the view and did not come back within ``lost_ticks_max``
     RUNNING = "running"
 
 

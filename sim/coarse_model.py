@@ -37,6 +37,16 @@ class CoarseModel(BaseModel):
     forearm_scale: float = Field(0.9, gt=0, description="l2 of the model / the true l2 (-10 %)")
     camera_yaw_deg: float = Field(5.0, description="the model's camera turned about its vertical image axis")
     depth_factor: float = Field(2.0, gt=0, description="estimated depth / the model's depth")
+    joint_offset_deg: list[float] = Field(default_factory=lambda: [3.0, -3.0, 3.0, -3.0, 3.0, -3.0],
+                                          description="per arm joint, the model's zero minus the true one (no home "
+                                                      "sensor: the thesis' Baltazar lacked one) [deg]")
+
+    def model_q(self, q: Mapping[str, float], joints: Sequence[str]) -> dict[str, float]:
+        """The joint values as the model reads them: each arm joint off by its home error."""
+        out = dict(q)
+        for name, off in zip(joints, self.joint_offset_deg, strict=False):
+            out[name] = q[name] + np.radians(off)
+        return out
 
     def params(self, true: RobotParams = DEFAULT) -> RobotParams:
         arm = dataclasses.replace(true.arm, l1=true.arm.l1 * self.upper_arm_scale,
@@ -54,6 +64,7 @@ def plate_twists(q: Mapping[str, float], joints: Sequence[str], model: CoarseMod
     """By the coarse model, in its camera frame (x forward, y left, z up) [m]: the plate's centre (3,), its points
     (N, 3), and its twist about the centre per joint (6, n): rows (v, w) per unit joint velocity."""
     params = model.params()
+    q = model.model_q(q, joints)
 
     def plate(qq: Mapping[str, float]) -> np.ndarray:
         poses = kin.link_poses(qq, params)

@@ -163,3 +163,17 @@ def condition_number(J: np.ndarray, cap: float = 1e12) -> float:
     if s[0] <= 0.0 or s[-1] <= s[0] / cap:
         return cap
     return float(s[0] / s[-1])
+
+
+def without_joints(tasks: Sequence[Task], blocked: np.ndarray) -> list[Task]:
+    """The tasks with the columns of the ``blocked`` joints (a boolean mask, ``(n,)``) zeroed: the law then
+    solves them with the other joints only (a joint held at its limit cannot move; left in, its column would
+    take the motion the task needs and nothing would happen)."""
+    keep = ~np.asarray(blocked, dtype=bool)
+    return [Task(t.name, t.e, t.J * keep, t.gain, t.tol) for t in tasks]
+
+
+def release(blocked: dict[int, float], theta_dot_free: np.ndarray) -> dict[int, float]:
+    """Joints blocked at a limit (index -> the sign of the velocity that hit it) that the unconstrained law now
+    moves away from it are released."""
+    return {j: s for j, s in blocked.items() if np.sign(theta_dot_free[j]) == s}

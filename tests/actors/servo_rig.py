@@ -11,7 +11,7 @@ import numpy as np
 
 from actors.servo import COMMAND_KEY, Servo, ServoFrame
 from schemas.base import Header, Message, NDArray
-from schemas.body import EyeImage, JointState, MotorCommand
+from schemas.body import EyeImage, JointState, MotorCommand, MotorState
 from schemas.servo import EPISODE_KEY, STATUS_KEY, ServoEpisode, ServoStatus
 from sim.body_sim import BodySim, BodySimConfig
 from sim.robot import HOME
@@ -29,8 +29,13 @@ def _header(tick: int) -> Header:
     return Header(sim_time=tick / 30.0, seq=tick + 1, source="body", tick=tick)
 
 
-def frame_of(sim: BodySim, tick: int, occlude: Callable[[np.ndarray], np.ndarray] | None = None) -> ServoFrame:
+def frame_of(sim: BodySim, tick: int, occlude: Callable[[np.ndarray], np.ndarray] | None = None,
+             clamped: list[str] | None = None) -> ServoFrame:
     names, q, dq = sim.read_joints()
+    pos, target, effort = sim.read_motors()
+    motors = MotorState(tick=tick, names=list(sim.motor_names), position=NDArray.from_numpy(pos),
+                        target=NDArray.from_numpy(target), effort=NDArray.from_numpy(effort),
+                        clamped=list(clamped or []))
     left, right = sim.render_eyes()
     if occlude is not None:
         right = occlude(right.copy())
@@ -38,7 +43,8 @@ def frame_of(sim: BodySim, tick: int, occlude: Callable[[np.ndarray], np.ndarray
     joints = JointState(tick=tick, names=list(names), q=NDArray.from_numpy(q), dq=NDArray.from_numpy(dq))
     eyes = {e: EyeImage(tick=tick, eye=e, rgb=NDArray.from_numpy(img), fx=fx, fy=fy, cx=cx, cy=cy)
             for e, img in (("left", left), ("right", right))}
-    return ServoFrame(tick=tick, joints=joints.stamped(_header(tick)), left=eyes["left"].stamped(_header(tick)),
+    return ServoFrame(tick=tick, joints=joints.stamped(_header(tick)), motors=motors.stamped(_header(tick)),
+                      left=eyes["left"].stamped(_header(tick)),
                       right=eyes["right"].stamped(_header(tick)))
 
 
@@ -48,6 +54,7 @@ class Run:
     episode: ServoEpisode | None = None
     ticks: int = 0
     commands: list[tuple[int, MotorCommand]] = field(default_factory=list)
+    clamped: list[str] = field(default_factory=list)  #: what the body would report in the next MotorState
 
 
 def drive(actor: Servo, sim: BodySim, ticks: int, *, run: Run | None = None, start_tick: int = 0,
@@ -56,11 +63,12 @@ def drive(actor: Servo, sim: BodySim, ticks: int, *, run: Run | None = None, sta
     run = run or Run()
     for tick in range(start_tick, start_tick + ticks):
         occ = (lambda img, t=tick: occlude(t, img)) if occlude is not None else None
-        out = actor.on_clock(tick, frame_of(sim, tick, occ)) or []
+        out = actor.on_clock(tick, frame_of(sim, tick, occ, run.clamped)) or []
+        run.clamped = []
         for key, msg in out:
             if key == COMMAND_KEY:
                 assert isinstance(msg, MotorCommand)
-                sim.apply_command(msg.mode, msg.names, msg.values)
+                run.clamped = sim.apply_command(msg.mode, msg.names, msg.values)
                 run.commands.append((tick, msg))
             elif key == STATUS_KEY:
                 run.statuses.append(msg)  # type: ignore[arg-type]

@@ -110,6 +110,8 @@ def test_velocity_commands_only_while_servoing() -> None:
     for tick in range(200):
         phase = actor.state.phase
         out = actor.on_clock(tick, frame_of(sim, tick)) or []
+        if actor.state.phase == ServoPhase.DONE:
+            phase = ServoPhase.DONE  # the episode's end: hold the arm where it is (a position command)
         for key, msg in out:
             if key == COMMAND_KEY:
                 sim.apply_command(msg.mode, msg.names, msg.values)
@@ -118,3 +120,18 @@ def test_velocity_commands_only_while_servoing() -> None:
     assert {m for p, m in modes if p == ServoPhase.SERVO} == {"velocity"}
     assert {m for p, m in modes if p in (ServoPhase.GOAL, ServoPhase.START)} == {"position"}
     assert actor.state.explored == 0  # the analytic baseline learns nothing
+    if actor.state.phase == ServoPhase.DONE:
+        assert modes[-1] == (ServoPhase.DONE, "position")
+
+
+def test_a_target_that_never_returns_ends_the_episode_as_lost() -> None:
+    actor = servo("broyden", lost_ticks_max=20)
+
+    def cover(tick: int, rgb: np.ndarray) -> np.ndarray:
+        if actor.state.phase in (ServoPhase.SERVO, ServoPhase.LOST) and actor.state.iteration >= 5:
+            rgb[:, :] = 128
+        return rgb
+
+    run = drive(actor, servo_sim(), 600, occlude=cover)
+    assert run.episode is not None and run.episode.outcome == Outcome.LOST
+    assert run.episode.lost_ticks == 20 and run.episode.iterations == 5

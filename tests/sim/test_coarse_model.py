@@ -15,7 +15,8 @@ from skills import moments
 F = 120 / np.tan(np.radians(20))  # the servo config's 40 deg lens, 320 x 240
 INTRINSICS = (F, F, 160.0, 120.0)
 ARM = list(START)
-EXACT = CoarseModel(upper_arm_scale=1.0, forearm_scale=1.0, camera_yaw_deg=0.0, depth_factor=1.0)
+EXACT = CoarseModel(upper_arm_scale=1.0, forearm_scale=1.0, camera_yaw_deg=0.0, depth_factor=1.0,
+                    joint_offset_deg=[0.0] * 6)
 
 
 def _q() -> dict[str, float]:

@@ -113,3 +113,17 @@ def test_condition_number_is_the_singular_value_ratio_and_capped() -> None:
     assert condition_number(np.diag([10.0, 2.0, 1.0])) == pytest.approx(10.0)
     assert condition_number(np.array([[1.0, 0.0], [0.0, 0.0]])) == 1e12
     assert condition_number(np.zeros((2, 3))) == 1e12
+
+
+def test_a_blocked_joint_leaves_the_law_and_is_released_when_the_law_turns_back() -> None:
+    from skills.servo import release, without_joints
+
+    rng = np.random.default_rng(5)
+    task = Task("a", np.array([1.0, -0.5]), rng.normal(size=(2, 4)), Gain(1.0))
+    blocked = np.array([False, True, False, False])
+    qdot = stack_law(without_joints([task], blocked)).theta_dot
+    assert qdot[1] == 0.0
+    np.testing.assert_allclose(task.J @ qdot, -task.e, atol=1e-9)  # the other three joints still do the task
+    free = np.array([0.2, -0.3, 0.1, 0.0])
+    assert release({1: -1.0}, free) == {1: -1.0}  # still pushing into the limit: stays blocked
+    assert release({1: 1.0}, free) == {}  # the law now moves it away: released
