@@ -135,3 +135,15 @@ def test_a_target_that_never_returns_ends_the_episode_as_lost() -> None:
     run = drive(actor, servo_sim(), 600, occlude=cover)
     assert run.episode is not None and run.episode.outcome == Outcome.LOST
     assert run.episode.lost_ticks == 20 and run.episode.iterations == 5
+
+
+def test_a_singular_jacobian_is_truncated_and_its_condition_reported() -> None:
+    # Nothing learned (no exploration, Broyden from zero): the pseudo-inverse of a zero matrix is zero, so the
+    # servo commands no motion, reports the condition number as the cap, and ends as out of reach.
+    actor = servo("broyden", explore_motions=0, reach_iterations=30)
+    run = drive(actor, servo_sim(), 400)
+    servoing = [s for s in run.statuses if s.phase == ServoPhase.SERVO]
+    assert servoing and all(s.condition == 1e12 for s in servoing[1:])
+    velocities = [m.values for t, m in run.commands if m.mode == "velocity"]
+    assert velocities and all(np.all(np.isfinite(v)) and np.allclose(v, 0.0) for v in velocities)
+    assert run.episode is not None and run.episode.outcome == Outcome.UNREACHABLE

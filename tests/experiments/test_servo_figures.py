@@ -105,3 +105,22 @@ def test_fig_2_14_reports_condition_numbers_per_law(tmp_path: Path) -> None:
     assert len(report.condition_number.sequencing) == 50 and len(report.condition_number.full_task) == 70
     assert report.laws["full_task"].condition_max == pytest.approx(100.0)
     assert_png(write_outputs(exp, report, tmp_path)[1])
+
+
+@pytest.mark.parametrize("name", ["fig-2.11", "fig-2.13", "fig-2.14"])
+def test_the_stored_results_have_the_issue_s_keys(name: str) -> None:
+    import json
+
+    from tests.experiments.conftest import RESULTS, stored
+
+    report = stored(name)  # validates docs/results/NAME.json against the experiment's model
+    data = json.loads((RESULTS / f"{name}.json").read_text())
+    if name == "fig-2.14":
+        assert set(data["condition_number"]) == {"sequencing", "all_at_once", "full_task"}
+        assert all(len(v) > 10 for v in data["condition_number"].values())
+    else:
+        keys = {"fig-2.11": {"perturbation_px", "recovery_iterations", "converged"},
+                "fig-2.13": {"perturbation_mean_px", "perturbation_max_px", "converged"}}[name]
+        assert all(keys <= set(r) for r in data["estimators"].values())
+    assert report is not None
+    assert (RESULTS / f"{name}.png").stat().st_size > 2000

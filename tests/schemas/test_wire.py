@@ -30,6 +30,7 @@ from schemas.learning import (
 from schemas.metrics import Metric
 from schemas.registry import KEYS
 from schemas.runtime import Ack, ActorStatus, Counters, HandlerFailed, Handover, Rejected, Tick, TickAck
+from schemas.servo import Outcome, ServoEpisode, ServoLaw, ServoPhase, ServoStatus
 from schemas.supervisor import (
     ActorSummary,
     LifecycleEvent,
@@ -79,6 +80,15 @@ def count_meta(**body: Any) -> dict[str, Any]:
 _rgb = NDArray.from_numpy(np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3))
 
 EXAMPLES: list[Message] = [
+    ServoStatus(tick=12, impl="broyden", law=ServoLaw.SEQUENCING, phase=ServoPhase.SERVO, iteration=3,
+                active=["centering"], errors=[12.5, 0.2], condition=41.0,
+                jacobian=NDArray.from_numpy(np.arange(18, dtype=np.float64).reshape(3, 6))),
+    ServoStatus(tick=13, impl="analytic", law=ServoLaw.FULL_TASK, phase=ServoPhase.LOST, iteration=3, active=[],
+                lost_reason="3 points of 4"),
+    ServoEpisode(impl="correlation", law=ServoLaw.ALL_AT_ONCE, tasks=["centering", "orientation"],
+                 outcome=Outcome.CONVERGED, explore_motions=250, iterations=2, task_start=[0, 0],
+                 errors=[[3.0, 0.1], [1.0, 0.01]], centering_px=[[2.0, -2.2], [0.5, 0.8]],
+                 condition_active=[10.0, 11.0], condition_all=[10.0, 11.0], lost_ticks=0, swaps=[1]),
     Count(value=3),
     Count(value=-(2**70)),
     Processed(input_seq=4, input_source="counter", value=8.0, impl="double"),

@@ -117,8 +117,8 @@ def test_view_missing_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -
 
 
 @pytest.mark.parametrize("command", [[], ["run"], ["status"], ["swap"], ["view"], ["actor"], ["bench"],
-                                     ["bench", "transport"], ["bench", "body"], ["bench", "learner"], ["bench", "servo"],
-                                     ["experiment"]], ids=lambda c: " ".join(c) or "baltazar")
+                                     ["bench", "transport"], ["bench", "body"], ["bench", "learner"],
+                                     ["bench", "servo"], ["experiment"]], ids=lambda c: " ".join(c) or "baltazar")
 def test_help(capsys: pytest.CaptureFixture[str], command: list[str]) -> None:
     code = main([*command, "--help"])
     captured = capsys.readouterr()
