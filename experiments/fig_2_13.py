@@ -2,10 +2,10 @@
 
 The stack: centering, zoom, rotation (orientation), perspective (third-order moments); each joins when the tasks
 above it have converged. The analytic Jacobian comes from the coarse model (link lengths +-10 %, camera turned 5
-deg, depth x 2, joint zeros +-3 deg); the correlation learns it online. Per estimator and per added task: the
-perturbation of task 1 (centering) while that task converges, mean and max [px]; and whether every task converged.
-Thesis (Fig. 2.13): "the analytical solution is not able to ensure the stack priorities"; the correlation's
-perturbations are lower on average and in amplitude.
+deg, depth x 2, joint zeros +-3 deg); the correlation learns it online; a third run uses a coarser model
+(:data:`COARSER`). Per estimator and per added task: the perturbation of task 1 (centering) while that task
+converges, mean and max [px]; and whether every task converged. Thesis (Fig. 2.13): "the analytical solution is not
+able to ensure the stack priorities"; the correlation's perturbations are lower on average and in amplitude.
 """
 
 from __future__ import annotations
@@ -20,6 +20,10 @@ from schemas.servo import EPISODE_KEY
 
 TASKS = ["centering", "zoom", "orientation", "perspective"]
 ESTIMATORS = ("analytic", "correlation")
+#: A third, coarser model (three times the default errors, the depth still x 2): where the default one still holds
+#: the priorities on this (rigid, simulated) arm, this one shows what the thesis' coarsely calibrated robot did.
+COARSER = {"upper_arm_scale": 1.3, "forearm_scale": 0.7, "camera_yaw_deg": 15.0,
+           "joint_offset_deg": [9.0, -9.0, 9.0, -9.0, 9.0, -9.0]}
 
 
 class SequenceResult(Report):
@@ -45,10 +49,12 @@ class Fig213(Experiment[Fig213Report]):
     report = Fig213Report
     config = "servo"
     result_key = EPISODE_KEY
-    figsize = (11.0, 6.5)
+    figsize = (15.0, 6.5)
 
     def variants(self, trials: int) -> list[tuple[str, dict[str, dict[str, Any]]]]:
-        return [(name, {"servo": {"impl": name, "tasks": TASKS, "law": "sequencing"}}) for name in ESTIMATORS]
+        runs = [(name, {"servo": {"impl": name, "tasks": TASKS, "law": "sequencing"}}) for name in ESTIMATORS]
+        return runs + [("analytic-coarser", {"servo": {"impl": "analytic", "tasks": TASKS, "law": "sequencing",
+                                                       "model": COARSER}})]
 
     def combine(self, results: dict[str, Any]) -> Fig213Report:
         out = {}
@@ -83,7 +89,7 @@ class Fig213(Experiment[Fig213Report]):
         for name, r in report.estimators.items():
             pairs = ", ".join(f"{t} {m:.2g}/{x:.2g}" for t, m, x in
                               zip(r.added, r.perturbation_mean_px, r.perturbation_max_px, strict=True))
-            lines.append(f"  {name:12s} {pairs or 'no task added'}; "
+            lines.append(f"  {name:16s} {pairs or 'no task added'}; "
                          f"{'every task converged' if r.converged else 'NOT converged'} in {r.iterations}")
         return lines
 

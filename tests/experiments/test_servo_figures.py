@@ -65,6 +65,7 @@ def test_each_servo_experiment_runs_the_servo_config_once_per_variant(name: str,
         servo = cfg.actors["servo"]
         assert servo.impl == overrides["servo"]["impl"]
         assert servo.config["seed"] == 3 and cfg.actors["body"].config["seed"] == 3
+        assert set(servo.config) - {"seed"} == set(overrides["servo"]) - {"impl"}
         assert "impl" not in servo.config and servo.config["tasks"] == overrides["servo"]["tasks"]
 
 
