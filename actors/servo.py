@@ -97,7 +97,7 @@ class ServoConfig(ActorConfig):
     tol: dict[str, float] = Field(default_factory=lambda: {"centering": 1.0, "zoom": 0.3, "orientation": 0.01,
                                                              "perspective": 0.01},
                                   description="||e_i|| under which a task has converged (px, px, rad, 1: the "
-                                  "perspective features of a 6 cm plate at 55 cm are weak, their noise ~0.005)")
+                                  "perspective of a 6 cm plate at 55 cm is weak; moving, it jitters by ~0.005)")
     mu: float = Field(5.0, gt=0, description="decay of the continuity term [1/s] (eq. 2.25)")
     hold_iterations: int = Field(5, ge=1, description="iterations a stack stays converged before the next task")
     settle_ticks: int = Field(40, ge=1, description="ticks to settle after a position move")
