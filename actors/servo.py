@@ -60,6 +60,7 @@ from skills.servo import (
     Task,
     condition_number,
     converged,
+    equilibrated,
     merge_tasks,
     pinv,
     release,
@@ -145,6 +146,7 @@ class ServoState(ActorState):
     centering: list[list[float]] = []
     cond_active: list[float] = []
     cond_all: list[float] = []
+    cond_all_eq: list[float] = []
     lost_ticks: int = 0
     lost_for: int = 0
     blocked: dict[int, float] = {}  #: joint index -> sign of the velocity that took it to its limit
@@ -348,7 +350,9 @@ class Servo(Actor):
         st.errors.append([t_.norm for t_ in tasks])
         st.centering.append(tasks[0].e.tolist() if c.tasks[0] == "centering" else [math.nan, math.nan])
         st.cond_active.append(condition_number(np.vstack([t_.J for t_ in active])))
-        st.cond_all.append(condition_number(np.vstack([t_.J for t_ in tasks])))
+        J_all = np.vstack([t_.J for t_ in tasks])
+        st.cond_all.append(condition_number(J_all))
+        st.cond_all_eq.append(condition_number(equilibrated(J_all)))
         st.iteration += 1
         out: list[tuple[str, Message]] = [
             (COMMAND_KEY, MotorCommand(mode="velocity", names=list(c.joints), values=qdot.tolist()))]
@@ -371,7 +375,8 @@ class Servo(Actor):
         episode = ServoEpisode(
             impl=self.impl, law=c.law, tasks=list(c.tasks), outcome=outcome, explore_motions=st.explored,
             iterations=st.iteration, task_start=list(st.task_start), errors=st.errors, centering_px=st.centering,
-            condition_active=st.cond_active, condition_all=st.cond_all, lost_ticks=st.lost_ticks,
+            condition_active=st.cond_active, condition_all=st.cond_all, condition_all_equilibrated=st.cond_all_eq,
+            lost_ticks=st.lost_ticks,
             swaps=list(st.swaps))
         return [self._move(dict(zip(c.joints, q.tolist(), strict=True))),
                 (EPISODE_KEY, episode),

@@ -34,12 +34,15 @@ class LawResult(Report):
     iterations: int
     condition_median: float
     condition_max: float
+    equilibrated_median: float
+    equilibrated_max: float
 
 
 class Fig214Report(Report):
     tasks: list[str]
     bootstrap_motions: int
     condition_number: ConditionNumbers  #: per law, per iteration: cond of the stacked Broyden Jacobian
+    condition_number_equilibrated: ConditionNumbers  #: the same, every row scaled to unit norm (unit-free)
     laws: dict[str, LawResult]
 
 
@@ -51,7 +54,7 @@ class Fig214(Experiment[Fig214Report]):
     report = Fig214Report
     config = "servo"
     result_key = EPISODE_KEY
-    figsize = (8.0, 4.5)
+    figsize = (12.0, 4.5)
 
     def variants(self, trials: int) -> list[tuple[str, dict[str, dict[str, Any]]]]:
         return [(law, {"servo": {"impl": "broyden", "tasks": TASKS, "law": law,
@@ -59,32 +62,44 @@ class Fig214(Experiment[Fig214Report]):
 
     def combine(self, results: dict[str, Any]) -> Fig214Report:
         conds = {law: [float(x) for x in results[law].condition_all] for law in LAWS}
+        eq = {law: [float(x) for x in results[law].condition_all_equilibrated] for law in LAWS}
+
+        def stat(f: Any, xs: list[float]) -> float:
+            return float(f(xs)) if xs else float("nan")
+
         laws = {law: LawResult(converged=results[law].outcome == Outcome.CONVERGED,
                                iterations=results[law].iterations,
-                               condition_median=float(np.median(conds[law])) if conds[law] else float("nan"),
-                               condition_max=float(np.max(conds[law])) if conds[law] else float("nan"))
+                               condition_median=stat(np.median, conds[law]), condition_max=stat(np.max, conds[law]),
+                               equilibrated_median=stat(np.median, eq[law]), equilibrated_max=stat(np.max, eq[law]))
                 for law in LAWS}
         return Fig214Report(tasks=TASKS, bootstrap_motions=BOOTSTRAP_MOTIONS,
-                            condition_number=ConditionNumbers(**conds), laws=laws)
+                            condition_number=ConditionNumbers(**conds),
+                            condition_number_equilibrated=ConditionNumbers(**eq), laws=laws)
 
     def plot(self, fig: Any, report: Fig214Report) -> None:
-        ax = fig.subplots()
+        raw_ax, eq_ax = fig.subplots(1, 2)
         for law in LAWS:
-            c = getattr(report.condition_number, law)
             r = report.laws[law]
-            ax.plot(c, label=f"{law} ({'converged' if r.converged else 'not converged'})")
-        ax.set(yscale="log", xlabel="iteration", ylabel="condition number",
-               title="Condition number of the learned (Broyden) Jacobian (thesis fig. 2.14)")
-        ax.legend(fontsize="small")
+            label = f"{law} ({'converged' if r.converged else 'not converged'})"
+            raw_ax.plot(getattr(report.condition_number, law), label=label)
+            eq_ax.plot(getattr(report.condition_number_equilibrated, law), label=label)
+        raw_ax.set(yscale="log", xlabel="iteration", ylabel="condition number", title="as learned (mixed units)")
+        eq_ax.set(yscale="log", xlabel="iteration", ylabel="condition number", title="rows scaled to unit norm")
+        raw_ax.legend(fontsize="small")
+        fig.suptitle("Condition number of the Broyden-learned stacked Jacobian (thesis fig. 2.14)", fontsize="medium")
 
     def summary(self, report: Fig214Report) -> list[str]:
-        lines = ["Condition number of the Broyden-learned stacked Jacobian, median / max over the servo"]
+        lines = ["Condition number of the Broyden-learned stacked Jacobian, median / max over the servo "
+                 "(as learned; rows at unit norm)"]
         for law in LAWS:
             r = report.laws[law]
-            lines.append(f"  {law:12s} {fmt(r.condition_median)} / {fmt(r.condition_max)}, "
+            lines.append(f"  {law:12s} {fmt(r.condition_median)} / {fmt(r.condition_max)}; "
+                         f"{fmt(r.equilibrated_median)} / {fmt(r.equilibrated_max)}; "
                          f"{'converged' if r.converged else 'NOT converged'} in {r.iterations}")
         return lines
 
     def series(self, report: Fig214Report) -> Series:
         values = {f"condition/{law}": getattr(report.condition_number, law) for law in LAWS}
+        values |= {f"condition_equilibrated/{law}": getattr(report.condition_number_equilibrated, law)
+                   for law in LAWS}
         return Series("iteration", list(range(max(len(v) for v in values.values()))), values)

@@ -77,6 +77,8 @@ class ServoEpisode(Message):
     centering_px: list[list[float]] = Field(description="per iteration, the centering error (x_g, y_g) [px]")
     condition_active: list[float] = Field(description="per iteration, cond of the stacked active Jacobian")
     condition_all: list[float] = Field(description="per iteration, cond of all tasks' Jacobians stacked")
+    condition_all_equilibrated: list[float] = Field(
+        default_factory=list, description="the same with every row scaled to unit norm (independent of units)")
     lost_ticks: int = Field(0, ge=0, description="servo ticks spent holding with the target lost")
     swaps: list[int] = Field(default_factory=list, description="iterations where the estimator changed")
 

@@ -177,3 +177,11 @@ def release(blocked: dict[int, float], theta_dot_free: np.ndarray) -> dict[int, 
     """Joints blocked at a limit (index -> the sign of the velocity that hit it) that the unconstrained law now
     moves away from it are released."""
     return {j: s for j, s in blocked.items() if np.sign(theta_dot_free[j]) == s}
+
+
+def equilibrated(J: np.ndarray) -> np.ndarray:
+    """``J`` with every row scaled to unit norm (zero rows kept): its condition number then measures how
+    independent the rows' directions are, whatever the units of the features (pixels, radians, none)."""
+    J = np.atleast_2d(np.asarray(J, dtype=np.float64))
+    norms = np.linalg.norm(J, axis=1, keepdims=True)
+    return np.divide(J, norms, out=np.zeros_like(J), where=norms > 0)

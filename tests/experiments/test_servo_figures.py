@@ -28,7 +28,8 @@ def episode(impl: str = "broyden", tasks: tuple[str, ...] = ("centering", "orien
     rows = [[float(e1[i])] + [0.1 * np.exp(-max(0, i - s) / 10.0) for s in starts[1:]] for i in it]
     return ServoEpisode(impl=impl, law=law, tasks=list(tasks), outcome=outcome, explore_motions=250, iterations=n,
                         task_start=list(starts), errors=rows, centering_px=[[r[0], 0.0] for r in rows],
-                        condition_active=[10.0] * n, condition_all=list(np.linspace(10, 100, n)))
+                        condition_active=[10.0] * n, condition_all=list(np.linspace(10, 100, n)),
+                        condition_all_equilibrated=list(np.linspace(2, 5, n)))
 
 
 def test_the_perturbation_is_the_peak_after_a_task_joins_and_the_recovery_counts_from_its_start() -> None:
@@ -105,6 +106,8 @@ def test_fig_2_14_reports_condition_numbers_per_law(tmp_path: Path) -> None:
     report = exp.combine(results)
     assert len(report.condition_number.sequencing) == 50 and len(report.condition_number.full_task) == 70
     assert report.laws["full_task"].condition_max == pytest.approx(100.0)
+    assert report.laws["full_task"].equilibrated_max == pytest.approx(5.0)
+    assert len(report.condition_number_equilibrated.all_at_once) == 60
     assert_png(write_outputs(exp, report, tmp_path)[1])
 
 

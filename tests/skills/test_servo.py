@@ -127,3 +127,16 @@ def test_a_blocked_joint_leaves_the_law_and_is_released_when_the_law_turns_back(
     free = np.array([0.2, -0.3, 0.1, 0.0])
     assert release({1: -1.0}, free) == {1: -1.0}  # still pushing into the limit: stays blocked
     assert release({1: 1.0}, free) == {}  # the law now moves it away: released
+
+
+def test_equilibrated_rows_make_the_condition_number_unit_free() -> None:
+    from skills.servo import condition_number, equilibrated
+
+    J = np.array([[100.0, 0.0, 1.0], [0.0, 0.01, 0.0], [0.0, 0.0, 0.0]])
+    E = equilibrated(J)
+    np.testing.assert_allclose(np.linalg.norm(E[:2], axis=1), 1.0)
+    assert np.all(E[2] == 0.0)
+    # Rescaling a feature (px -> mm) changes the raw condition number, not the equilibrated one.
+    scaled = J[:2] * np.array([[1000.0], [1.0]])
+    assert condition_number(scaled) != pytest.approx(condition_number(J[:2]))
+    assert condition_number(equilibrated(scaled)) == pytest.approx(condition_number(equilibrated(J[:2])))
