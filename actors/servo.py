@@ -32,7 +32,8 @@ singular values under 10 % of the largest (:func:`skills.servo.pinv`) and the st
 number. Not converged within ``reach_iterations``: the episode ends as ``unreachable``.
 
 Outputs: ``body/command/servo``, ``servo/status`` (every tick), ``servo/episode`` (once),
-``metrics/servo/{converged,iterations,condition}``.
+``metrics/servo/error_<task>`` and ``metrics/servo/condition`` (every servo iteration: the recording's curves),
+``metrics/servo/{converged,iterations}`` (at the end).
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ log = logging.getLogger("baltazar.servo")
 
 COMMAND_KEY = command_key("servo")
 TaskName = Literal["centering", "zoom", "orientation", "perspective"]
+UNITS = {"centering": "px", "zoom": "px", "orientation": "rad", "perspective": ""}
 ARM = ["arm_1", "arm_2", "arm_3", "arm_4", "arm_5", "arm_6"]
 
 # The servo postures (found once offline with sim.kinematics, as an experimenter places a robot; the robot itself
@@ -356,6 +358,10 @@ class Servo(Actor):
         st.iteration += 1
         out: list[tuple[str, Message]] = [
             (COMMAND_KEY, MotorCommand(mode="velocity", names=list(c.joints), values=qdot.tolist()))]
+        # The curves a viewer plots (the recording's metrics view): each task's error and the conditioning.
+        out += [(metric_key(self.name, f"error_{t_.name}"), Metric(name=f"error_{t_.name}", value=t_.norm,
+                                                                   unit=UNITS[t_.name])) for t_ in tasks]
+        out.append((metric_key(self.name, "condition"), Metric(name="condition", value=st.cond_active[-1])))
         st.converged_for = st.converged_for + 1 if converged(active) else 0
         if st.converged_for >= c.hold_iterations:
             if c.law == ServoLaw.SEQUENCING and st.k < len(tasks):

@@ -55,6 +55,7 @@ class Run:
     ticks: int = 0
     commands: list[tuple[int, MotorCommand]] = field(default_factory=list)
     clamped: list[str] = field(default_factory=list)  #: what the body would report in the next MotorState
+    metrics: dict[str, list[float]] = field(default_factory=dict)  #: key -> values, in order
 
 
 def drive(actor: Servo, sim: BodySim, ticks: int, *, run: Run | None = None, start_tick: int = 0,
@@ -74,6 +75,8 @@ def drive(actor: Servo, sim: BodySim, ticks: int, *, run: Run | None = None, sta
                 run.statuses.append(msg)  # type: ignore[arg-type]
             elif key == EPISODE_KEY:
                 run.episode = msg  # type: ignore[assignment]
+            elif key.startswith("metrics/"):
+                run.metrics.setdefault(key, []).append(msg.value)  # type: ignore[attr-defined]
         sim.step_control()
         run.ticks = tick + 1
         if run.episode is not None:

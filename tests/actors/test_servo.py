@@ -43,6 +43,10 @@ def test_broyden_servo_converges_task_by_task_and_reports_the_episode() -> None:
     assert 0 < start2 < ep.iterations
     assert np.all(e[start2 - 5:start2, 0] <= 1.0)  # rotation joined once centering had converged
     assert len(ep.condition_all) == ep.iterations and all(c >= 1 for c in ep.condition_all)
+    # The recording's curves: one error metric per task and iteration, the episode's numbers.
+    np.testing.assert_allclose(run.metrics["metrics/servo/error_centering"], e[:, 0])
+    np.testing.assert_allclose(run.metrics["metrics/servo/error_orientation"], e[:, 1])
+    assert run.metrics["metrics/servo/converged"] == [1.0]
 
 
 def test_lost_features_hold_the_arm_and_the_servo_resumes() -> None:
