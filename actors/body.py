@@ -118,12 +118,23 @@ class BodyConfig(ActorConfig):
     poll_s: float = Field(0.002, gt=0, description="lockstep: how often the host lets the body check acks")
     publish_truth: bool = True
     hand_plate: bool = Field(False, description="the servo's four-point target on the back of the hand")
+    initial: dict[str, float] | None = Field(None, description="start joint positions [rad] (None: sim.robot.HOME; "
+                                             "joints not named keep HOME's)")
     demo_motion: bool = Field(False, description="play `motion` (a run without learners)")
     motion: tuple[Keyframe, ...] = DEFAULT_MOTION
 
     @property
     def control_dt(self) -> float:
         return self.substeps / self.physics_hz
+
+    @model_validator(mode="after")
+    def _initial_names_joints(self) -> BodyConfig:
+        from sim.robot import ALL_JOINTS  # light: tables only, no SAPIEN
+
+        unknown = sorted(set(self.initial or {}) - set(ALL_JOINTS))
+        if unknown:
+            raise ValueError(f"initial names unknown joints {unknown}")
+        return self
 
     @model_validator(mode="after")
     def _motion_names_motors(self) -> BodyConfig:
@@ -220,8 +231,15 @@ class Body(Actor):
             scene=c.scene, seed=c.seed, demonstrator=c.demonstrator, demo_script=c.demo_script,
             width=c.width, height=c.height, fovy_deg=c.fovy_deg, substeps=c.substeps,
             physics_hz=c.physics_hz, shader=c.shader, touch_threshold_n=c.touch_threshold_n,
-            hand_plate=c.hand_plate,
+            hand_plate=c.hand_plate, initial=self._initial(),
         ))
+
+    def _initial(self) -> dict[str, float] | None:
+        if self.cfg.initial is None:
+            return None
+        from sim.robot import HOME
+
+        return {**HOME, **self.cfg.initial}
 
     def on_start(self) -> Outputs:
         if self.sim is None:

@@ -25,12 +25,17 @@ from schemas.base import Message
 from schemas.learning import REPORT_KEY, TRIAL_KEY, ExperimentReport, ReachTrial, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.truth import POSES_KEY, Poses
+from schemas.world import NEAR_SPACE_EVAL_KEY, NEAR_SPACE_KEY, NearSpaceEvaluation, NearSpaceMap, ObjectError
 
 log = logging.getLogger(__name__)
 
 
 class EvaluatorConfig(ActorConfig):
     link: str = "hand_marker"
+    object_colours: dict[str, str] = Field(
+        default_factory=lambda: {"red": "small_sphere", "yellow": "large_sphere", "blue": "box",
+                                 "magenta": "block"},
+        description="the near-space map's object ids (colours) -> the scene's object names (sim/scenes/*.toml)")
     within_m: float = Field(0.08, gt=0, description="section 3.1.3: the reach lands within 8 cm")
     keep_ticks: int = Field(600, ge=10, description="hand positions kept (a trial spans < 100 ticks)")
 
@@ -43,6 +48,8 @@ class EvaluatorState(ActorState):
     trials: list[dict[str, Any]] = []
     waiting: list[ReachTrial] = []
     """Trials whose ticks' poses have not arrived yet."""
+    world: dict[str, list[float]] = {}
+    """The latest world pose (x, y, z, qw, qx, qy, qz) of the head base and of each scene object."""
 
 
 class EvaluatorFrame(TickFrame):
@@ -52,11 +59,11 @@ class EvaluatorFrame(TickFrame):
 @register
 class ReachEvaluator(Actor):
     name = "evaluator"
-    inputs = {TRIAL_KEY: "on_trial"}
+    inputs = {TRIAL_KEY: "on_trial", NEAR_SPACE_KEY: "on_near_space"}
     Frame = EvaluatorFrame
     State = EvaluatorState
     state: EvaluatorState
-    outputs = (METRIC_KEY, REPORT_KEY)
+    outputs = (METRIC_KEY, REPORT_KEY, NEAR_SPACE_EVAL_KEY)
     Config = EvaluatorConfig
 
     def __init__(self, config: EvaluatorConfig | None = None) -> None:
@@ -81,6 +88,12 @@ class ReachEvaluator(Actor):
             keep = self.config.keep_ticks - 1
             st.ticks = np.append(st.ticks[-keep:], np.int64(tick))
             st.hand = np.vstack([st.hand[-keep:], p[None].astype(float)])
+        if msg is not None:
+            wanted = {"head_base", *self.config.object_colours.values()}
+            pos, quat = msg.position.to_numpy().reshape(-1, 3), msg.quaternion.to_numpy().reshape(-1, 4)
+            for i, name in enumerate(msg.names):
+                if name in wanted:
+                    st.world[name] = [*map(float, pos[i]), *map(float, quat[i])]
         out: list[tuple[str, Message]] = []
         waiting, st.waiting = st.waiting, []
         for trial in waiting:
@@ -120,4 +133,32 @@ class ReachEvaluator(Actor):
              Metric(name="reach_distance_median", value=float(np.median(dist)), unit="m")),
             (report_key("reach"), ExperimentReport(name="reach", data_json=json.dumps(report))),
         ]
+        return out
+
+    # ------------------------------------------------------------------------------------ the near-space map
+
+    def on_near_space(self, msg: NearSpaceMap) -> Outputs:
+        """A complete map against the objects' true centres, in the head base frame (section 3.1.1)."""
+        if not msg.complete or "head_base" not in self.state.world:
+            return None
+        from skills.rotations import quat_to_matrix
+
+        base = self.state.world["head_base"]
+        R, t = quat_to_matrix(base[3:]), np.asarray(base[:3])
+        errors, seen = [], set()
+        for obj in msg.objects:
+            name = self.config.object_colours.get(obj.id)
+            if name is None or name not in self.state.world:
+                continue
+            true = R.T @ (np.asarray(self.state.world[name][:3]) - t)
+            errors.append(ObjectError(id=obj.id, object=name, error_m=float(np.linalg.norm(true - obj.head_xyz)),
+                                      true_head_xyz=(float(true[0]), float(true[1]), float(true[2]))))
+            seen.add(name)
+        missing = sorted(n for n in self.config.object_colours.values() if n in self.state.world and n not in seen)
+        out: list[tuple[str, Message]] = [(NEAR_SPACE_EVAL_KEY, NearSpaceEvaluation(
+            tick=msg.tick, objects=errors, missing=missing))]
+        if errors:
+            worst = max(e.error_m for e in errors)
+            out.append((metric_key(self.name, "near_space_error_max"),
+                        Metric(name="near_space_error_max", value=worst, unit="m")))
         return out

@@ -15,6 +15,9 @@ right, positive tilt looks up, positive vergence turns each eye inward. So a tar
 (``du > 0``) gives positive pan, one below it (``dv > 0``) negative tilt, and a crossed disparity
 (``u_l > u_r``: the target is nearer than the fixation point) more vergence.
 
+An :class:`~schemas.world.AttendGoal` on ``eyes/attend`` changes the colour they fixate (the near-space map's
+search, section 3.1.1; None: back to the configured ``target``).
+
 A :class:`~schemas.learning.GazeGoal` on ``eyes/goal`` with ``hold`` makes the eyes hold that gaze (mode
 ``holding``: no reflex) until a goal without ``hold`` releases them: the open-loop reach test looks where the
 target was while the hand arrives (section 3.1.3).
@@ -57,6 +60,7 @@ from schemas.vision import (
     GazeState,
     StereoFeatures,
 )
+from schemas.world import ATTEND_KEY, AttendGoal
 from skills.blobs import DEFAULT_RANGES, Blob, find_blobs
 from skills.stereo import hand_direction, psi_from_vergence, stereo_features, triangulate_gaze, vergence_distance
 
@@ -109,6 +113,8 @@ def _valid_rgb(msg: EyeImage) -> np.ndarray | None:
 class EyesState(ActorState):
     hold: GazeGoal | None = None
     """The gaze to hold (the open-loop reach test), None: the reflexes run."""
+    attend: str | None = None
+    """The colour to fixate instead of the configured target (``eyes/attend``: the near-space map's search)."""
     pairs_handled: int = 0
     pairs_dropped: int = 0
     target_lost: int = 0
@@ -127,7 +133,7 @@ class Eyes(Actor):
     """Blob and stereo features of both eyes, and the saccade / pursuit / vergence reflexes."""
 
     name = "eyes"
-    inputs = {GAZE_GOAL_KEY: "on_goal"}
+    inputs = {GAZE_GOAL_KEY: "on_goal", ATTEND_KEY: "on_attend"}
     Frame = EyesFrame
     State = EyesState
     state: EyesState
@@ -158,6 +164,18 @@ class Eyes(Actor):
     def on_goal(self, msg: GazeGoal) -> Outputs:
         self.state.hold = msg if msg.hold else None
         return None
+
+    def on_attend(self, msg: AttendGoal) -> Outputs:
+        if msg.colour is not None and msg.colour not in {r.name for r in DEFAULT_RANGES}:
+            log.warning("eyes: attend to unknown colour %r ignored", msg.colour)
+            return None
+        self.state.attend = msg.colour
+        return None
+
+    @property
+    def target(self) -> str:
+        """The colour being fixated: the one attended to, else the configured target."""
+        return self.state.attend or self.config.target
 
     def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
         """Tick k's images and joints: features, gaze and the reflex command; an incomplete pair gives none."""
@@ -192,7 +210,7 @@ class Eyes(Actor):
             lost=[n for n in names if blobs_l.get(n) is None and blobs_r.get(n) is None],
             camera=(left.fx, left.fy, left.cx, left.cy),
         ))]
-        target = self.config.target
+        target = self.target
         bl, br = blobs_l.get(target), blobs_r.get(target)
         features = stereo_features(bl, br)
         y = None if features is None else (float(features[0]), float(features[1]), float(features[2]))

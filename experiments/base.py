@@ -62,9 +62,9 @@ class Experiment(ABC, Generic[R]):
     result_key: ClassVar[str] = ""  #: variant experiments: the key whose first message ends a variant's run
     variant_timeout_s: ClassVar[float] = 600.0  #: variant experiments: the ceiling of one run
 
-    def variants(self, trials: int) -> list[tuple[str, dict[str, dict[str, Any]]]]:
+    def variants(self, trials: int, seed: int = 0) -> list[tuple[str, dict[str, dict[str, Any]]]]:
         """Several runs instead of one: ``(label, actor overrides)`` per run (an override may set ``impl``);
-        empty for a one-run experiment (the default)."""
+        empty for a one-run experiment (the default). ``seed``: the run's ``--seed``."""
         return []
 
     def combine(self, results: dict[str, Any]) -> R:

@@ -72,7 +72,7 @@ class Fig211(Experiment[Fig211Report]):
     thesis = THESIS
     figsize = (12.0, 4.5)
 
-    def variants(self, trials: int) -> list[tuple[str, dict[str, dict[str, Any]]]]:
+    def variants(self, trials: int, seed: int = 0) -> list[tuple[str, dict[str, dict[str, Any]]]]:
         return [(name, {"servo": {"impl": name, "tasks": ["centering", "orientation"], "law": "sequencing"}})
                 for name in ESTIMATORS]
 

@@ -51,7 +51,7 @@ class Fig213(Experiment[Fig213Report]):
     result_key = EPISODE_KEY
     figsize = (15.0, 6.5)
 
-    def variants(self, trials: int) -> list[tuple[str, dict[str, dict[str, Any]]]]:
+    def variants(self, trials: int, seed: int = 0) -> list[tuple[str, dict[str, dict[str, Any]]]]:
         runs = [(name, {"servo": {"impl": name, "tasks": TASKS, "law": "sequencing"}}) for name in ESTIMATORS]
         return runs + [("analytic-coarser", {"servo": {"impl": "analytic", "tasks": TASKS, "law": "sequencing",
                                                        "model": COARSER}})]

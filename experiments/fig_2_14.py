@@ -56,7 +56,7 @@ class Fig214(Experiment[Fig214Report]):
     result_key = EPISODE_KEY
     figsize = (12.0, 4.5)
 
-    def variants(self, trials: int) -> list[tuple[str, dict[str, dict[str, Any]]]]:
+    def variants(self, trials: int, seed: int = 0) -> list[tuple[str, dict[str, dict[str, Any]]]]:
         return [(law, {"servo": {"impl": "broyden", "tasks": TASKS, "law": law,
                                  "explore_motions": BOOTSTRAP_MOTIONS}}) for law in LAWS]
 

@@ -101,7 +101,7 @@ def run_experiment(name: str, *, seed: int = 0, samples: int = 2000, trials: int
     exp = lookup(name)
     out = Path(out)
     config = Path(exp.config) if config is None else config
-    if exp.variants(trials_of(exp, trials)):
+    if exp.variants(trials_of(exp, trials), seed):
         return _run_variants(exp, seed=seed, samples=samples, trials=trials, out=out, port=port, config=config,
                              timeout_s=timeout_s, progress_every_s=progress_every_s, on_event=on_event)
     n_trials = trials_of(exp, trials)
@@ -166,7 +166,7 @@ def _run_variants(exp: Experiment, *, seed: int, samples: int, trials: int | Non
     results: dict[str, Any] = {}
     run_ids: list[str] = []
     recordings: list[Path] = []
-    for label, overrides in exp.variants(n_trials):
+    for label, overrides in exp.variants(n_trials, seed):
         cfg = experiment_config(base, exp, seed=seed, samples=samples, trials=trials, out=out, port=port,
                                 extra=overrides)
         limit = timeout_s if timeout_s is not None else exp.variant_timeout_s

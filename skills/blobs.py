@@ -88,7 +88,8 @@ class Blob:
 GREEN = ColorRange("green", (45, 100, 60), (75, 255, 255))  # the robot's hand marker
 RED = ColorRange("red", (170, 100, 60), (10, 255, 255))  # hue wraps around 0
 YELLOW = ColorRange("yellow", (22, 100, 60), (38, 255, 255))
-BLUE = ColorRange("blue", (105, 100, 60), (130, 255, 255))
+# Blue needs more saturation than the others: the robot's blue-grey arm (0.35, 0.45, 0.60) is S ~ 106 when lit.
+BLUE = ColorRange("blue", (105, 160, 60), (130, 255, 255))
 MAGENTA = ColorRange("magenta", (140, 100, 60), (165, 255, 255))
 CYAN = ColorRange("cyan", (80, 100, 60), (100, 255, 255))  # the robot's elbow marker (between green and blue)
 DEFAULT_RANGES: tuple[ColorRange, ...] = (GREEN, CYAN, RED, YELLOW, BLUE, MAGENTA)

@@ -108,3 +108,19 @@ def hand_direction(pan: float, tilt: float, u_mean: float, v_mean: float,
     and a fixed head would give the image coordinates times ``1/f``. The additive form ignores the small
     coupling of pan and tilt away from the image centre; the learned maps absorb it."""
     return (pan + math.atan2(u_mean - cx, fx), tilt - math.atan2(v_mean - cy, fy))
+
+
+def head_base_point(pan: float, tilt: float, p_head: tuple[float, float, float] | np.ndarray,
+                    tilt_offset_m: float = 0.15) -> np.ndarray:
+    """A point of the cyclopean eye frame (``head``: Table A.1 frame 2, gaze +x) in the head base (frame 0, fixed
+    to the torso: x forward, y right, z down) [m], through the head's two rows of Table A.1 (MDH):
+    ``T_0_2 = Rz(pan) Rx(-90 deg) Tx(a_1) Rz(tilt)``, ``a_1`` = ``tilt_offset_m`` (the tilt axis 15 cm in front
+    of the pan axis). The head's own geometry, as the baseline ``b`` is for the vergence distance: what the
+    thesis' ego-centric coordinates ``x = d cos psi, y = d sin psi`` (section 3.1.1) need."""
+    cp, sp, ct, st = math.cos(pan), math.sin(pan), math.cos(tilt), math.sin(tilt)
+    x, y, z = (float(c) for c in p_head)
+    # Rz(tilt) then Tx(a1): in frame 1' (before Rx(-90)): (a1 + ct x - st y, st x + ct y, z)
+    x1, y1, z1 = tilt_offset_m + ct * x - st * y, st * x + ct * y, z
+    # Rx(-90 deg): (x, y, z) -> (x, z, -y)
+    x0, y0, z0 = x1, z1, -y1
+    return np.array([cp * x0 - sp * y0, sp * x0 + cp * y0, z0])

@@ -263,3 +263,32 @@ def test_killed_mid_tick_after_an_event_it_reruns_the_tick_with_its_inputs(tmp_p
     b.tick(5, [(POSES_KEY, poses(5, (0.3, 0.1, 0.95)))], replay=True)
     assert b.host.last_tick == 5
     assert got(b)["metrics/evaluator/reach_distance_median"].value == pytest.approx(0.05)
+
+
+def test_a_complete_near_space_map_is_compared_with_the_true_centres_in_the_head_base() -> None:
+    from schemas.truth import Poses
+    from schemas.world import NEAR_SPACE_EVAL_KEY, NearSpaceMap, NearSpaceObject
+    from skills.rotations import quat_about
+
+    ev = ReachEvaluator()
+    q_base = quat_about([0.0, 1.0, 0.0], 0.3)  # a turned head base: the comparison is in its frame
+    names = ["head_base", "small_sphere", "box"]
+    pos = np.array([[0.0, 0.0, 1.32], [0.4, -0.2, 0.77], [0.45, -0.1, 0.79]])
+    quat = np.array([q_base, [1.0, 0, 0, 0], [1.0, 0, 0, 0]])
+    from actors.evaluator import EvaluatorFrame
+    from schemas.base import NDArray
+
+    ev.on_clock(5, EvaluatorFrame(tick=5, poses=Poses(tick=5, names=names, position=NDArray.from_numpy(pos),
+                                                      quaternion=NDArray.from_numpy(quat))))
+    from skills.rotations import quat_to_matrix
+
+    R = quat_to_matrix(q_base)
+    true_red = R.T @ (pos[1] - pos[0])
+    obj = NearSpaceObject(id="red", colour="red", pan=0.0, tilt=0.0, vergence=0.1, distance_m=0.5,
+                          head_xyz=tuple(true_red + [0.01, 0.0, 0.0]), last_seen_tick=5, within_reach=True)
+    assert ev.on_near_space(NearSpaceMap(tick=6, objects=[obj], complete=False)) is None  # not complete: wait
+    out = ev.on_near_space(NearSpaceMap(tick=6, objects=[obj], complete=True))
+    (evaluation,) = [m for k, m in out if k == NEAR_SPACE_EVAL_KEY]
+    assert evaluation.objects[0].object == "small_sphere"
+    assert evaluation.objects[0].error_m == pytest.approx(0.01)
+    assert evaluation.missing == ["box"]

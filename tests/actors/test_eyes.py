@@ -283,6 +283,23 @@ def test_a_held_gaze_goal_overrides_the_reflexes_until_released():
     assert rig.out(GAZE_KEY)[-1].mode == "saccade"
 
 
+def test_attending_to_another_colour_fixates_it_and_none_goes_back_to_the_target():
+    from schemas.world import ATTEND_KEY, AttendGoal
+
+    rig = Rig()
+    rig.send(ATTEND_KEY, AttendGoal(colour="red"))
+    rig.frame(0, (250, 120), (240, 120))  # only the green disc is drawn: red is not in view
+    (f,) = rig.out(FEATURES_KEY)
+    assert f.target == "red" and f.lost
+    rig.send(ATTEND_KEY, AttendGoal(colour="purple"))  # unknown: ignored, still red
+    rig.frame(1, (250, 120), (240, 120))
+    assert rig.out(FEATURES_KEY)[-1].target == "red"
+    rig.send(ATTEND_KEY, AttendGoal(colour=None))
+    rig.frame(2, (250, 120), (240, 120))
+    f = rig.out(FEATURES_KEY)[-1]
+    assert f.target == "green" and not f.lost and rig.out(GAZE_KEY)[-1].mode == "saccade"
+
+
 def test_lost_and_fixating_fractions_are_published_as_metrics():
     rig = Rig(EyesConfig(metric_every=4))
     for k in range(4):

@@ -9,16 +9,19 @@ from tests.experiments.conftest import stored
 
 STAGE1 = ["fig-2.7", "fig-2.8", "hand-map", "learning-curve", "reach", "table-2.1"]
 SERVO = ["fig-2.11", "fig-2.13", "fig-2.14"]
+STAGE2 = ["near-space"]
 
 
-def test_every_chapter_2_experiment_is_registered_with_its_reporter_and_config():
-    assert sorted(names()) == sorted(STAGE1 + SERVO)
+def test_every_experiment_is_registered_with_its_reporter_and_config():
+    assert sorted(names()) == sorted(STAGE1 + SERVO + STAGE2)
     reporters = {n: lookup(n).reporter for n in names()}
     assert reporters == {"fig-2.7": "learner", "fig-2.8": "reacher", "hand-map": "learner",
                          "learning-curve": "learner", "reach": "evaluator", "table-2.1": "learner",
-                         "fig-2.11": "servo", "fig-2.13": "servo", "fig-2.14": "servo"}
-    assert {n: lookup(n).config for n in names()} == {**{n: "stage1" for n in STAGE1}, **{n: "servo" for n in SERVO}}
-    assert all(lookup(n).variants(0) for n in SERVO) and not any(lookup(n).variants(0) for n in STAGE1)
+                         "fig-2.11": "servo", "fig-2.13": "servo", "fig-2.14": "servo", "near-space": "evaluator"}
+    assert {n: lookup(n).config for n in names()} == {**{n: "stage1" for n in STAGE1}, **{n: "servo" for n in SERVO},
+                                                      "near-space": "near_space"}
+    assert all(lookup(n).variants(0) for n in SERVO + STAGE2) and not any(lookup(n).variants(0) for n in STAGE1)
+    assert [label for label, _ in lookup("near-space").variants(3, seed=7)] == ["7", "8", "9"]
     for n in names():
         exp = lookup(n)
         assert exp.name == n and exp.description and "\n" not in exp.description

@@ -43,6 +43,7 @@ from schemas.supervisor import (
 from schemas.truth import BodyGeometry, Poses, SceneGeometry, Shape
 from schemas.vision import BlobFeatures, BlobObservation, FixationPoint, GazeState, StereoFeatures
 from schemas.wire import MAGIC, WireError, decode, encode, peek_schema
+from schemas.world import AttendGoal, NearSpaceEvaluation, NearSpaceMap, NearSpaceObject, ObjectError
 
 HEADER = Header(sim_time=1.25, seq=7, source="test")
 
@@ -80,6 +81,13 @@ def count_meta(**body: Any) -> dict[str, Any]:
 _rgb = NDArray.from_numpy(np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3))
 
 EXAMPLES: list[Message] = [
+    AttendGoal(colour="red"),
+    AttendGoal(),
+    NearSpaceMap(tick=40, objects=[NearSpaceObject(id="red", colour="red", pan=0.3, tilt=-0.9, vergence=0.08,
+                                                   distance_m=0.45, head_xyz=(0.4, 0.1, 0.3), last_seen_tick=38,
+                                                   within_reach=True)], reach_m=0.5, passes=1, complete=True),
+    NearSpaceEvaluation(tick=40, objects=[ObjectError(id="red", object="small_sphere", error_m=0.012,
+                                                      true_head_xyz=(0.41, 0.1, 0.3))], missing=["box"]),
     ServoStatus(tick=12, impl="broyden", law=ServoLaw.SEQUENCING, phase=ServoPhase.SERVO, iteration=3,
                 active=["centering"], errors=[12.5, 0.2], condition=41.0,
                 jacobian=NDArray.from_numpy(np.arange(18, dtype=np.float64).reshape(3, 6))),

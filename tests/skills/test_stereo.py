@@ -94,3 +94,16 @@ def test_hand_direction_is_the_gaze_plus_the_image_offset() -> None:
     assert hand_direction(0.4, -0.8, 160.0, 120.0, 200.0, 200.0, 160.0, 120.0) == (0.4, -0.8)  # foveated
     az, el = hand_direction(0.4, -0.8, 360.0, 320.0, 200.0, 200.0, 160.0, 120.0)  # right of and below centre
     assert az == pytest.approx(0.4 + math.pi / 4) and el == pytest.approx(-0.8 - math.pi / 4)
+
+
+def test_head_base_point_follows_the_head_rows_of_table_a1() -> None:
+    from sim import kinematics as kin
+    from skills.stereo import head_base_point
+
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        pan, tilt = rng.uniform(-0.8, 0.8), rng.uniform(-1.2, 0.6)
+        poses = kin.head_fk([pan, tilt, 0.1, 0.1])
+        p = rng.normal(size=3)
+        want = (np.linalg.inv(poses["head_base"]) @ poses["head"] @ np.r_[p, 1.0])[:3]
+        np.testing.assert_allclose(head_base_point(pan, tilt, p), want, atol=1e-12)

@@ -26,7 +26,10 @@ def servo_config(path: Path, port: int, out_dir: Path) -> Path:
                                                                  f'out_dir = "{out_dir}"\nrecord = false')
     text = text.replace('config = { tasks = ["centering", "orientation"], law = "sequencing" }',
                         'config = { tasks = ["centering", "orientation"], law = "sequencing", '
-                        'explore_motions = 60, settle_ticks = 25 }')
+                        'explore_motions = 60, settle_ticks = 25, reach_iterations = 3000, '
+                        'gain = { centering = 0.4, zoom = 0.4, orientation = 0.4, perspective = 0.4 } }')
+    # Slow gains: the servo takes several hundred iterations, so that the swap (a process start, seconds on a
+    # loaded machine) lands mid-servo.
     assert "explore_motions = 60" in text and f"port = {port}" in text
     path.write_text(text)
     return path
@@ -48,7 +51,7 @@ def test_swap_mid_servo_keeps_every_tick_and_the_learned_matrices(tmp_path: Path
     try:
         session.declare_subscriber(STATUS_KEY, on)
         session.declare_subscriber(EPISODE_KEY, on)
-        deadline = time.monotonic() + 180
+        deadline = time.monotonic() + 300
         while time.monotonic() < deadline:
             with lock:
                 ready = any(s.phase == ServoPhase.SERVO and s.iteration >= 15 for s in statuses)

@@ -1,0 +1,175 @@
+"""The near-space map (thesis section 3.1.1): find the objects in view, foveate each in turn, memorise where.
+
+"By having an exploratory behavior, we create a map of the localization of objects around - the peripersonal
+map: 1. find an object in the visual space, 2. foveate on this object, 3. memorize the object position in body
+centered (proprioceptive) coordinates."
+
+Per tick it sees what the eyes see (``eyes/blobs``, ``eyes/features``, ``eyes/gaze``, ``eyes/fixation``):
+
+* **Find** (:class:`Step` ``FIND``): the salient objects are the colour blobs that are not the robot's own markers
+  (``hand_colours``: the hand's green, the elbow's cyan). The next one not visited in this pass (the nearest to
+  the image centre, so the saccades are short) is asked of the eyes (:class:`~schemas.world.AttendGoal` on
+  ``eyes/attend``).
+* **Foveate** (``FOVEATE``): the eyes' reflexes saccade to it and verge symmetrically; once they have been
+  ``fixating`` it for ``settle_ticks`` ticks, the gaze ``(pan, tilt, vergence)`` and the vergence distance
+  ``d = (b/2) tan psi`` are memorised, with the fixation point in the head base (:func:`skills.stereo.
+  head_base_point`). An object not fixated within ``timeout_ticks`` is skipped for this pass.
+* When every object in view was visited the pass ends; after ``passes`` passes the eyes go back to their own
+  target (the hand) and the map is ``complete``.
+
+**Within reach**: nearer than the farthest the robot has fixated its own hand (the eyes report the hand's
+fixation distance whenever they follow it); ``default_reach_m`` until it has seen it.
+
+Every memorisation publishes the whole :class:`~schemas.world.NearSpaceMap` on ``world/near_space``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from enum import StrEnum
+
+from pydantic import Field
+
+from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import TickFrame, port
+from runtime.registry import register
+from runtime.state import ActorState
+from schemas.base import Message
+from schemas.metrics import METRIC_KEY, Metric, metric_key
+from schemas.vision import (
+    BLOBS_KEY,
+    FEATURES_KEY,
+    FIXATION_KEY,
+    GAZE_KEY,
+    BlobFeatures,
+    FixationPoint,
+    GazeState,
+    StereoFeatures,
+)
+from schemas.world import ATTEND_KEY, NEAR_SPACE_KEY, AttendGoal, NearSpaceMap, NearSpaceObject
+from skills.stereo import head_base_point
+
+log = logging.getLogger(__name__)
+
+
+class NearSpaceConfig(ActorConfig):
+    hand_colours: list[str] = Field(default_factory=lambda: ["green", "cyan"],
+                                    description="the robot's own markers: never objects")
+    settle_ticks: int = Field(8, ge=1, description="ticks of steady fixation before an object is memorised")
+    timeout_ticks: int = Field(90, ge=1, description="an object not fixated within this is skipped")
+    passes: int = Field(1, ge=1, description="passes over every object in view")
+    default_reach_m: float = Field(0.6, gt=0, description="the reach before the hand has been fixated [m]")
+    tilt_offset_m: float = Field(0.15, ge=0, description="a_1 of Table A.1: the head's geometry")
+    image_centre: tuple[float, float] = Field((160.0, 120.0), description="to pick the nearest blob first [px]")
+
+
+class Step(StrEnum):
+    FIND = "find"
+    FOVEATE = "foveate"
+    DONE = "done"
+
+
+class NearSpaceState(ActorState):
+    step: Step = Step.FIND
+    attending: str | None = None
+    waited: int = 0
+    fixating_for: int = 0
+    visited: list[str] = []
+    passes: int = 0
+    objects: dict[str, NearSpaceObject] = {}
+    reach_m: float | None = None
+
+
+class NearSpaceFrame(TickFrame):
+    blobs: BlobFeatures | None = port(BLOBS_KEY)
+    features: StereoFeatures | None = port(FEATURES_KEY)
+    gaze: GazeState | None = port(GAZE_KEY)
+    fixation: FixationPoint | None = port(FIXATION_KEY)
+
+
+@register
+class NearSpace(Actor):
+    """Builds the near-space map from the eyes' fixations."""
+
+    name = "near_space"
+    Frame = NearSpaceFrame
+    State = NearSpaceState
+    state: NearSpaceState
+    outputs = (ATTEND_KEY, NEAR_SPACE_KEY, METRIC_KEY)
+    Config = NearSpaceConfig
+
+    def __init__(self, config: NearSpaceConfig | None = None) -> None:
+        super().__init__(config)
+        self.config: NearSpaceConfig
+
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        assert isinstance(frame, NearSpaceFrame)
+        st, c = self.state, self.config
+        fixating = (frame.gaze is not None and frame.gaze.mode == "fixating" and frame.fixation is not None
+                    and frame.fixation.valid and frame.features is not None and not frame.features.lost)
+        if fixating and frame.features.target in c.hand_colours and frame.fixation.distance is not None:
+            st.reach_m = max(st.reach_m or 0.0, frame.fixation.distance)  # how far its own hand has been
+        if st.step == Step.DONE:
+            return None
+        if st.step == Step.FIND:
+            return self._find(tick, frame)
+        st.waited += 1
+        on_it = fixating and frame.features.target == st.attending
+        st.fixating_for = st.fixating_for + 1 if on_it else 0
+        if st.fixating_for >= c.settle_ticks:
+            return self._memorise(tick, frame)
+        if st.waited > c.timeout_ticks:
+            log.warning("near_space: %s not fixated within %d ticks; skipped in this pass", st.attending,
+                        c.timeout_ticks)
+            st.visited.append(st.attending or "")
+            st.step = Step.FIND
+        return None
+
+    def _candidates(self, blobs: BlobFeatures | None) -> list[str]:
+        if blobs is None:
+            return []
+        cx, cy = self.config.image_centre
+        seen: dict[str, float] = {}
+        for b in [*blobs.left, *blobs.right]:
+            if b.name in self.config.hand_colours or b.name in self.state.visited:
+                continue
+            seen[b.name] = min(seen.get(b.name, math.inf), math.hypot(b.u - cx, b.v - cy))
+        return sorted(seen, key=lambda n: (seen[n], n))
+
+    def _find(self, tick: int, frame: NearSpaceFrame) -> Outputs:
+        st = self.state
+        candidates = self._candidates(frame.blobs)
+        if candidates:
+            st.step, st.attending, st.waited, st.fixating_for = Step.FOVEATE, candidates[0], 0, 0
+            return [(ATTEND_KEY, AttendGoal(colour=candidates[0]))]
+        if not st.visited:
+            return None  # nothing in view yet
+        st.passes += 1
+        st.visited = []
+        out: list[tuple[str, Message]] = []
+        if st.passes >= self.config.passes:
+            st.step, st.attending = Step.DONE, None
+            out.append((ATTEND_KEY, AttendGoal(colour=None)))  # the eyes go back to the hand
+            out.append((metric_key(self.name, "objects"), Metric(name="objects", value=len(st.objects))))
+        return out + [(NEAR_SPACE_KEY, self._map(tick))]
+
+    def _memorise(self, tick: int, frame: NearSpaceFrame) -> Outputs:
+        st, c = self.state, self.config
+        g, f = frame.gaze, frame.fixation
+        assert g is not None and f is not None and f.x is not None and f.distance is not None
+        colour = st.attending or ""
+        head = head_base_point(g.pan, g.tilt, (f.x, f.y or 0.0, f.z or 0.0), c.tilt_offset_m)
+        reach = st.reach_m if st.reach_m is not None else c.default_reach_m
+        st.objects[colour] = NearSpaceObject(
+            id=colour, colour=colour, pan=g.pan, tilt=g.tilt, vergence=g.vergence, distance_m=f.distance,
+            head_xyz=(float(head[0]), float(head[1]), float(head[2])), last_seen_tick=tick,
+            within_reach=f.distance <= reach)
+        st.visited.append(colour)
+        st.step = Step.FIND
+        return [(NEAR_SPACE_KEY, self._map(tick))]
+
+    def _map(self, tick: int) -> NearSpaceMap:
+        st = self.state
+        return NearSpaceMap(tick=tick, objects=[st.objects[k] for k in sorted(st.objects)], reach_m=st.reach_m,
+                            passes=st.passes, complete=st.step == Step.DONE)

@@ -1,0 +1,81 @@
+"""The near-space map actor on synthetic eye outputs: it attends to each object in view in turn (nearest to the
+centre first), memorises the gaze once the eyes have fixated it, skips what it cannot fixate, learns its reach from
+the hand's fixations, and hands the eyes back to the hand when the map is complete."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from actors.near_space import NearSpace, NearSpaceConfig, NearSpaceFrame, Step
+from schemas.vision import BlobFeatures, BlobObservation, FixationPoint, GazeState, StereoFeatures
+from schemas.world import ATTEND_KEY, NEAR_SPACE_KEY, NearSpaceMap
+from skills.stereo import head_base_point
+
+
+def blob(name: str, u: float, v: float) -> BlobObservation:
+    return BlobObservation(name=name, u=u, v=v, area=80.0, theta=0.0, at_border=False)
+
+
+def frame(tick: int, target: str, mode: str = "fixating", seen: tuple[str, ...] = ("red", "blue", "green"),
+          distance: float = 0.45) -> NearSpaceFrame:
+    where = {"red": (170.0, 125.0), "blue": (60.0, 40.0), "green": (160.0, 120.0), "yellow": (300.0, 200.0)}
+    blobs = [blob(n, *where[n]) for n in seen]
+    return NearSpaceFrame(
+        tick=tick,
+        blobs=BlobFeatures(tick=tick, left=blobs, right=blobs, lost=[], camera=(207.8, 207.8, 160.0, 120.0)),
+        features=StereoFeatures(tick=tick, target=target, y=(160.0, 120.0, 0.0), lost=False),
+        gaze=GazeState(tick=tick, pan=0.3, tilt=-0.9, vergence=0.08, mode=mode),
+        fixation=FixationPoint(tick=tick, x=distance, y=0.0, z=0.0, distance=distance, valid=True))
+
+
+def messages(out, key):
+    return [m for k, m in out or [] if k == key]
+
+
+def run(actor: NearSpace, ticks: int, target_of, start: int = 0, **kw) -> list:
+    outs = []
+    for t in range(start, start + ticks):
+        outs.append(actor.on_clock(t, frame(t, target_of(actor), **kw)) or [])
+    return outs
+
+
+def test_attends_to_each_object_in_turn_and_memorises_its_gaze() -> None:
+    actor = NearSpace(NearSpaceConfig(settle_ticks=3))
+    outs = run(actor, 20, lambda a: a.state.attending or "green")
+    attends = [m.colour for o in outs for m in messages(o, ATTEND_KEY)]
+    assert attends == ["red", "blue", None]  # nearest to the centre first; the hand's green never; then back
+    maps: list[NearSpaceMap] = [m for o in outs for m in messages(o, NEAR_SPACE_KEY)]
+    final = maps[-1]
+    assert final.complete and [o.id for o in final.objects] == ["blue", "red"]
+    red = final.objects[1]
+    assert (red.pan, red.tilt, red.vergence, red.distance_m) == (0.3, -0.9, 0.08, 0.45)
+    np.testing.assert_allclose(red.head_xyz, head_base_point(0.3, -0.9, (0.45, 0.0, 0.0)))
+    assert actor.state.step == Step.DONE
+    assert run(actor, 3, lambda a: "green", start=20) == [[], [], []]  # done: nothing more
+
+
+def test_the_reach_is_the_farthest_hand_fixation_seen() -> None:
+    actor = NearSpace(NearSpaceConfig(settle_ticks=2))
+    actor.on_clock(0, frame(0, "green", seen=(), distance=0.52))  # the eyes fixate the hand at 52 cm
+    actor.on_clock(1, frame(1, "green", seen=(), distance=0.40))
+    assert actor.state.reach_m == pytest.approx(0.52)
+    outs = run(actor, 12, lambda a: "red", start=2, seen=("red",), distance=0.6)
+    final = [m for o in outs for m in messages(o, NEAR_SPACE_KEY)][-1]
+    assert final.reach_m == pytest.approx(0.52)  # fixating an object does not change the reach
+    assert final.objects[0].within_reach is False  # 60 cm: beyond the hand's 52 cm
+
+
+def test_an_object_never_fixated_is_skipped() -> None:
+    actor = NearSpace(NearSpaceConfig(settle_ticks=3, timeout_ticks=5))
+    outs = run(actor, 30, lambda a: a.state.attending or "green", mode="saccade", seen=("red",))
+    assert actor.state.objects == {}
+    assert actor.state.step == Step.DONE
+    final = [m for o in outs for m in messages(o, NEAR_SPACE_KEY)][-1]
+    assert final.complete and final.objects == []
+
+
+def test_nothing_in_view_waits() -> None:
+    actor = NearSpace()
+    assert actor.on_clock(0, frame(0, "green", seen=("green",))) is None
+    assert actor.state.step == Step.FIND
