@@ -175,6 +175,8 @@ class Servo(Actor):
     checkpoint_on = "clock"
     learns_online: ClassVar[bool] = True
     """Whether the estimator keeps learning while it servoes (``offline`` does not)."""
+    learns_from_exploring: ClassVar[bool] = True
+    """Whether it explores first (``analytic`` has nothing to learn)."""
 
     def __init__(self, config: ServoConfig | None = None) -> None:
         super().__init__(config)
@@ -183,7 +185,6 @@ class Servo(Actor):
         self.state = ServoState(rng=new_rng_state(c.seed))
         self.dims = [moments.FEATURES[t][1] for t in c.tasks]
         self.n = len(c.joints)
-        self.dt = 1.0 / 30.0
 
     # ------------------------------------------------------------------------------------- estimators
 
@@ -238,7 +239,7 @@ class Servo(Actor):
         elif st.phase == ServoPhase.EXPLORE:
             out += self._explore(q, s)
         else:
-            out += self._servo(tick, q, s, target, image, rgb, frame.motors)
+            out += self._servo(frame.joints.header.sim_time, q, s, target, image, rgb, frame.motors)
         out.append((STATUS_KEY, self._status(tick, s, rgb if s is None else None)))
         return out
 
@@ -285,8 +286,6 @@ class Servo(Actor):
         st.stack_changed = True
         return []
 
-    learns_from_exploring: ClassVar[bool] = True
-
     def _explore(self, q: np.ndarray, s: list[np.ndarray] | None) -> list[tuple[str, Message]]:
         st, c = self.state, self.config
         if st.explored >= c.explore_motions:
@@ -303,8 +302,9 @@ class Servo(Actor):
         return [Task(name, moments.feature_error(s[i], st.s_star[i], name), self._jacobian(i, q, points, image),
                      Gain(c.gain[name]), c.tol[name]) for i, name in enumerate(c.tasks)]
 
-    def _servo(self, tick: int, q: np.ndarray, s: list[np.ndarray] | None, target: Any, image: EyeImage,
+    def _servo(self, t: float, q: np.ndarray, s: list[np.ndarray] | None, target: Any, image: EyeImage,
                rgb: np.ndarray, motors: MotorState | None = None) -> list[tuple[str, Message]]:
+        """One iteration at sim time ``t`` [s] (the continuity term's clock)."""
         st, c = self.state, self.config
         if s is None:
             if st.phase != ServoPhase.LOST:
@@ -339,7 +339,6 @@ class Servo(Actor):
             mask = np.zeros(self.n, dtype=bool)
             mask[list(st.blocked)] = True
             qdot_n = stack_law(without_joints(stack, mask), self.n).theta_dot
-        t = st.iteration * self.dt
         if st.stack_changed:
             previous = st.last_qdot if st.last_qdot is not None else np.zeros(self.n)
             cont = Continuity.at_change(t, previous, qdot_n, c.mu)
