@@ -51,6 +51,9 @@ def run(
     actor_zenoh_config: Annotated[Path | None, typer.Option(help="Zenoh JSON5 file for the actors' sessions.")] = None,
     serve: Annotated[bool, typer.Option(help="Also serve the recording over gRPC for a live viewer.")] = False,
     run_id: Annotated[str | None, typer.Option(help="Name of this run (default: date-time-random).")] = None,
+    resume: Annotated[str | None, typer.Option(
+        help="A finished run's id: start in the stage it ended in, from its actors' checkpoints (what they "
+             "learned), e.g. stage 2 from a stage-1 run.")] = None,
 ) -> None:
     """Start the router, the recorder and the stage's actors; advance stages as metrics allow."""
     from supervisor.config import load_config
@@ -65,7 +68,8 @@ def run(
         if f is not None and not f.exists():
             raise UserError(f"Zenoh config file {f} does not exist")
     options = Options(listen=listen, zenoh_file=zenoh_config, actor_zenoh_file=actor_zenoh_config or zenoh_config,
-                      serve=serve, run_id=run_id, duration_s=duration, progress_every_s=_progress_every())
+                      serve=serve, run_id=run_id, duration_s=duration, progress_every_s=_progress_every(),
+                      resume=resume)
     styles = {"stage": "bold cyan", "warn": "yellow", "error": "bold red", "info": "dim", "progress": "default"}
 
     def on_event(level: str, text: str) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import queue
 import secrets
+import shutil
 import signal
 import threading
 import time
@@ -17,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import zenoh
+from pydantic import BaseModel, ConfigDict
 
 import schemas.all  # noqa: F401 - declares every key
 from runtime.transport import Payload, Reply
@@ -58,6 +60,18 @@ def new_run_id() -> str:
     return time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(2)
 
 
+RUN_RECORD = "run.json"
+
+
+class RunRecord(BaseModel):
+    """``<run dir>/run.json``, rewritten on every stage entry."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    run_id: str
+    stage: str
+    resumed_from: str | None = None
+
+
 @dataclass
 class Options:
     listen: str | None = None  # default tcp/127.0.0.1:<config port>
@@ -67,6 +81,7 @@ class Options:
     run_id: str | None = None
     duration_s: float | None = None
     progress_every_s: float | None = None  # say a "progress" line this often (for output that is no terminal)
+    resume: str | None = None  # a finished run's id (in the config's out_dir): start at its last stage, its state
 
 
 class Supervisor:
@@ -179,13 +194,44 @@ class Supervisor:
         return False
 
     def start(self) -> None:
+        resumed = self._resume(self.options.resume) if self.options.resume else None
         self.open_router()
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if self.config.run.record:
             rec = self._launch(RECORDER)
             if not self.wait_alive(RECORDER, rec.instance):
                 raise SupervisorError(f"the recorder did not start; see {self.run_dir / 'logs'}")
-        self._enter_stage(None, "run started")
+        self._enter_stage(None, f"resumed from run {resumed}" if resumed else "run started")
+
+    def _resume(self, previous: str) -> str:
+        """Start where run ``previous`` ended: its last stage (``run.json``) and every actor's checkpoint (what it
+        learned; the body's world), copied into this run. Raises :class:`SupervisorError` in one line."""
+        old = self.out_dir / previous
+        record = old / RUN_RECORD
+        if not record.is_file():
+            raise SupervisorError(f"cannot resume {previous!r}: no {record}" + (
+                "" if old.is_dir() else f" (no run {previous!r} in {self.out_dir})"))
+        try:
+            stage = RunRecord.model_validate_json(record.read_text()).stage
+        except ValueError as e:
+            raise SupervisorError(f"cannot resume {previous!r}: unreadable {record}: {e}") from None
+        names = [s.name for s in self.config.stages]
+        if stage not in names:
+            raise SupervisorError(f"cannot resume {previous!r}: it ended in stage {stage!r}, which this config does "
+                                  f"not have ({', '.join(names)})")
+        self.stage = StageState(names.index(stage))
+        target = self.run_dir / "checkpoints"
+        target.mkdir(parents=True, exist_ok=True)
+        for f in sorted((old / "checkpoints").glob("*.ckpt*")):
+            if not f.name.startswith(RECORDER + "."):  # a new run, a new recording
+                shutil.copy2(f, target / f.name)
+        return previous
+
+    def _record(self) -> None:
+        """``run.json``: where the run is, so that ``--resume`` can go on from it."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / RUN_RECORD).write_text(RunRecord(run_id=self.run_id, stage=self.stage_name,
+                                                         resumed_from=self.options.resume).model_dump_json())
 
     def _enter_stage(self, transition: Transition | None, reason: str) -> None:
         stage = self.config.stages[self.stage.index]
@@ -200,6 +246,7 @@ class Supervisor:
             previous=previous, stage=stage.name, reason=reason, metrics=dict(transition.metrics) if transition else {},
         ))
         self.say("stage", f"stage {previous + ' -> ' if previous else ''}{stage.name}: {reason}")
+        self._record()
         self._announce_stage()
         if stage.name == self.config.run.stop_at_stage and self.stop_at is None:
             self.stop_at = time.monotonic() + self.config.run.linger_s
