@@ -18,6 +18,7 @@ import schemas.all  # noqa: F401 - declares every key
 from schemas.base import Header, Message, NDArray
 from schemas.body import CommandRejected, EyeImage, JointState, MotorCommand, MotorState, Touch
 from schemas.demo import Count, Image, Ping, Processed
+from schemas.grasp import Affordances, GraspCount, GraspTrial, ObjectAffordance
 from schemas.learning import (
     BabblingState,
     ExperimentReport,
@@ -81,6 +82,12 @@ def count_meta(**body: Any) -> dict[str, Any]:
 _rgb = NDArray.from_numpy(np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3))
 
 EXAMPLES: list[Message] = [
+    GraspTrial(trial=3, object="red", grasp="precision", success=False, touch_fraction=0.4, rise_px=(2.0, None),
+               reason="touch not held"),
+    Affordances(trials=2, objects=[ObjectAffordance(object="red", p_grasp={"precision": 1.0, "power": 0.0},
+                                                    counts={"precision": GraspCount(tries=1, successes=1),
+                                                            "power": GraspCount(tries=1, successes=0)},
+                                                    afforded=[])]),
     AttendGoal(colour="red"),
     AttendGoal(),
     NearSpaceMap(tick=40, objects=[NearSpaceObject(id="red", colour="red", pan=0.3, tilt=-0.9, vergence=0.08,

@@ -1,0 +1,56 @@
+"""Grasp domain: the robot's grasp trials and the affordances it learns from them (thesis sections 3.1.3-3.2.1).
+
+* ``grasp/trial`` (:class:`GraspTrial`): one attempt on one object with one grasp type, judged from the robot's
+  own senses (touch held, the object rising with the hand in both eyes: :mod:`skills.grasp_outcome`).
+* ``grasp/affordances`` (:class:`Affordances`): ``p(G | O)``, the relative frequency of the robot's successful
+  grasps of each type per object (canonical neurons), with the tries behind it; the recogniser's prior.
+
+Objects are named by what the robot can tell them apart by (here the near-space map's id, a colour), grasps are
+``precision`` or ``power``.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from schemas.base import Frozen, Message
+from schemas.registry import KEYS
+
+GraspType = Literal["precision", "power"]
+
+
+class GraspTrial(Message):
+    """One grasp attempt and its outcome as the robot sensed it."""
+
+    trial: int = Field(ge=0)
+    object: str
+    grasp: GraspType
+    success: bool
+    touch_fraction: float = Field(ge=0, le=1, description="ticks of the lift window with the grip's touch rule")
+    rise_px: tuple[float | None, float | None] = Field(description="the object's rise in the left, right eye [px]")
+    reason: str = Field("", description="why it failed (empty when it succeeded)")
+
+
+class GraspCount(Frozen):
+    tries: int = Field(ge=0)
+    successes: int = Field(ge=0)
+
+
+class ObjectAffordance(Frozen):
+    object: str
+    p_grasp: dict[GraspType, float] = Field(description="p(G | O) over the grasp types (sums to 1)")
+    counts: dict[GraspType, GraspCount]
+    afforded: list[GraspType] = Field(description="the types whose success rate is above the threshold")
+
+
+class Affordances(Message):
+    """The robot's affordance table, after ``trials`` grasp trials."""
+
+    trials: int = Field(ge=0)
+    objects: list[ObjectAffordance]
+
+
+TRIAL_KEY = KEYS.declare("grasp/trial", GraspTrial)
+AFFORDANCES_KEY = KEYS.declare("grasp/affordances", Affordances)
