@@ -33,6 +33,22 @@ class GraspTrial(Message):
     reason: str = Field("", description="why it failed (empty when it succeeded)")
 
 
+class ReachToObject(Message):
+    """One reach for an object (sections 3.1.2-3.1.3): open loop with the arm-head map to the object's gaze, then
+    the closed-loop servo of Table 3.1 on the hand marker's stereo features ``y`` to ``y*`` (the object's, with the
+    approach offset). ``tick_open_loop``/``tick_servoed``: when the hand had settled after each phase."""
+
+    trial: int = Field(ge=0)
+    object: str
+    tick_open_loop: int = Field(ge=0)
+    tick_servoed: int = Field(ge=0)
+    open_loop_error_px: float | None = Field(None, ge=0, description="|y* - y| after the open-loop reach")
+    servo_iterations: int = Field(ge=0)
+    outcome: Literal["converged", "unreachable", "lost", "singular"]
+    error_px: list[float] = Field(description="|y* - y| per servo iteration (the thesis' linear convergence)")
+    regions: int = Field(ge=0, description="local Jacobian regions so far")
+
+
 class GraspCount(Frozen):
     tries: int = Field(ge=0)
     successes: int = Field(ge=0)
@@ -53,4 +69,5 @@ class Affordances(Message):
 
 
 TRIAL_KEY = KEYS.declare("grasp/trial", GraspTrial)
+REACH_KEY = KEYS.declare("grasp/reach", ReachToObject)
 AFFORDANCES_KEY = KEYS.declare("grasp/affordances", Affordances)

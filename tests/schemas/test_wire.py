@@ -18,7 +18,7 @@ import schemas.all  # noqa: F401 - declares every key
 from schemas.base import Header, Message, NDArray
 from schemas.body import CommandRejected, EyeImage, JointState, MotorCommand, MotorState, Touch
 from schemas.demo import Count, Image, Ping, Processed
-from schemas.grasp import Affordances, GraspCount, GraspTrial, ObjectAffordance
+from schemas.grasp import Affordances, GraspCount, GraspTrial, ObjectAffordance, ReachToObject
 from schemas.learning import (
     BabblingState,
     ExperimentReport,
@@ -82,6 +82,8 @@ def count_meta(**body: Any) -> dict[str, Any]:
 _rgb = NDArray.from_numpy(np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3))
 
 EXAMPLES: list[Message] = [
+    ReachToObject(trial=0, object="red", tick_open_loop=120, tick_servoed=150, open_loop_error_px=8.0,
+                  servo_iterations=10, outcome="converged", error_px=[8.0, 5.0, 2.5], regions=1),
     GraspTrial(trial=3, object="red", grasp="precision", success=False, touch_fraction=0.4, rise_px=(2.0, None),
                reason="touch not held"),
     Affordances(trials=2, objects=[ObjectAffordance(object="red", p_grasp={"precision": 1.0, "power": 0.0},

@@ -1,0 +1,270 @@
+"""Reaching for objects (thesis sections 3.1.2-3.1.3): open loop with the arm-head map, then Table 3.1's servo.
+
+Stage 2 starts from what stage 1 learned: the learner's ``arm_head`` map (the arm posture that brings the hand to
+a fixated gaze, the free upper-arm rotation kept) and ``head_arm`` map (its forward counterpart, from which the
+first local Jacobian is derived), and the near-space map (:mod:`actors.near_space`) of the objects in view.
+
+Per trial (:class:`Step`), for the next object of the map within reach:
+
+* ``REACH`` (open loop, 3.1.2): the eyes hold the object's memorised gaze (:class:`~schemas.learning.GazeGoal`);
+  the arm moves, in one position command, to ``arm_head(g*, r)`` for the gaze ``g*`` of the point
+  ``approach_px`` above the object in the image; after ``settle_ticks`` the hand is near the object, in view.
+* ``SERVO`` (closed loop, Table 3.1, :func:`skills.local_jacobians.step`): the hand marker's stereo features
+  ``y = [(u_l+u_r)/2, (v_l+v_r)/2, u_l-u_r]`` are driven to the object's plus the approach offset, one step every
+  ``servo_ticks`` ticks, with local Jacobians per region (Mahalanobis in joint space), the model-quality switched
+  Broyden rate and the 10 % truncated pseudo-inverse; until ``|y* - y| < E``, unreachable, lost or singular.
+* The trial is published (:class:`~schemas.grasp.ReachToObject` on ``grasp/reach``; the evaluator measures the
+  open-loop error in cm against ground truth) and the arm goes back to ``rest`` for the next one.
+
+The first local Jacobian: ``d(gaze)/dq`` of the learned ``head_arm`` map (:func:`skills.lwr.jacobian`) in pixels
+(``u ~ fx pan``, ``v ~ -fy tilt``, disparity ``~ 2 fx vergence``): the learned map, never the kinematics.
+
+Not yet: the approach until touch, the grasp reflex, the lift and the judged outcome (issue 10), which follow
+the servo in the same trial.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import TickFrame, port
+from runtime.registry import register
+from runtime.state import ActorState
+from schemas.base import Message
+from schemas.body import JOINTS_KEY, JointState, MotorCommand, command_key
+from schemas.grasp import REACH_KEY, ReachToObject
+from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, GazeGoal, ModelMessage
+from schemas.metrics import METRIC_KEY, Metric, metric_key
+from schemas.vision import BLOBS_KEY, BlobFeatures
+from schemas.world import NEAR_SPACE_KEY, NearSpaceMap
+from skills import local_jacobians as lj
+from skills import lwr
+
+log = logging.getLogger(__name__)
+
+COMMAND_KEY = command_key("grasper")
+
+
+class GrasperConfig(ActorConfig):
+    joints: list[str] = Field(default_factory=lambda: ["arm_1", "arm_2", "arm_3", "arm_4"])
+    rest: dict[str, float] = Field(default_factory=lambda: {"arm_1": -0.617, "arm_2": -0.488, "arm_3": -0.84,
+                                                             "arm_4": -1.523},
+                                   description="where each trial starts (stage 1's start posture)")
+    hand_colour: str = "green"
+    approach_px: float = Field(30.0, description="the hand marker's target this far above the object's [px]")
+    settle_ticks: int = Field(20, ge=1)
+    servo_ticks: int = Field(3, ge=1, description="ticks per servo iteration (the arm moves, then is measured)")
+    trials: int = Field(0, ge=0, description="reaches to make (0: none)")
+    step_rad: float = Field(0.03, gt=0, description="K of Table 3.1 [rad]")
+    tolerance_px: float = Field(3.0, gt=0, description="E of Table 3.1 [px]")
+    region_spacing_rad: float = Field(0.1745, gt=0, description="between region centres (thesis: 10 deg)")
+    max_iterations: int = Field(80, ge=1)
+    weights: list[float] | None = Field([1.0, 1.0, 3.0], description="feature weights for the inversion (the "
+                                        "disparity row is weak: without, the truncation drops depth)")
+    fx: float = Field(207.8, gt=0, description="the eyes' focal length [px], for the first Jacobian")
+
+
+class Step(StrEnum):
+    WAIT = "wait"
+    REST = "rest"
+    REACH = "reach"
+    SERVO = "servo"
+    DONE = "done"
+
+
+class GrasperState(ActorState):
+    step: Step = Step.WAIT
+    wait: int = 0
+    trial: int = 0
+    object: str | None = None
+    models: dict[str, ModelMessage] = {}
+    near_space: NearSpaceMap | None = None
+    servo: dict[str, Any] | None = None
+    """The local-Jacobian state (:meth:`skills.local_jacobians.LocalJacobiansState.to_dict`), kept across trials."""
+    tick_open_loop: int = 0
+    open_loop_error: float | None = None
+    errors: list[float] = []
+    target: list[float] | None = None
+
+
+class GrasperFrame(TickFrame):
+    joints: JointState | None = port(JOINTS_KEY)
+    blobs: BlobFeatures | None = port(BLOBS_KEY)
+
+
+def _features(blobs: BlobFeatures | None, colour: str) -> np.ndarray | None:
+    if blobs is None:
+        return None
+    left = next((b for b in blobs.left if b.name == colour and not b.at_border), None)
+    right = next((b for b in blobs.right if b.name == colour and not b.at_border), None)
+    if left is None or right is None:
+        return None
+    return np.array([(left.u + right.u) / 2.0, (left.v + right.v) / 2.0, left.u - right.u])
+
+
+@register
+class Grasper(Actor):
+    name = "grasper"
+    inputs = {MODEL_KEY: "on_model", NEAR_SPACE_KEY: "on_near_space"}
+    Frame = GrasperFrame
+    State = GrasperState
+    state: GrasperState
+    outputs = (COMMAND_KEY, GAZE_GOAL_KEY, REACH_KEY, METRIC_KEY)
+    Config = GrasperConfig
+    checkpoint_on = "clock"
+
+    def __init__(self, config: GrasperConfig | None = None) -> None:
+        super().__init__(config)
+        self.config: GrasperConfig
+        self._lwr: dict[str, lwr.LwrState] = {}
+
+    # ------------------------------------------------------------------------------------------ events
+
+    def on_model(self, msg: ModelMessage) -> Outputs:
+        old = self.state.models.get(msg.map)
+        if msg.kind == "lwr" and msg.map in ("arm_head", "head_arm") and (old is None or msg.version >= old.version):
+            self.state.models[msg.map] = msg
+            self._lwr.pop(msg.map, None)
+        return None
+
+    def on_near_space(self, msg: NearSpaceMap) -> Outputs:
+        if msg.complete:
+            self.state.near_space = msg
+        return None
+
+    def _map(self, name: str) -> lwr.LwrState:
+        if name not in self._lwr:
+            self._lwr[name] = lwr.from_dict(json.loads(self.state.models[name].params_json))
+        return self._lwr[name]
+
+    # ------------------------------------------------------------------------------------------ the tick
+
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        assert isinstance(frame, GrasperFrame)
+        st, c = self.state, self.config
+        if st.step == Step.DONE or frame.joints is None:
+            return None
+        q_all = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=False))
+        q = np.array([q_all[j] for j in c.joints])
+        if st.step == Step.WAIT:
+            ready = {"arm_head", "head_arm"} <= set(st.models) and st.near_space is not None
+            if not ready:
+                return None
+            if st.trial >= c.trials or not self._objects():
+                st.step = Step.DONE
+                return [(metric_key(self.name, "done"), Metric(name="done", value=1.0))]
+            return self._rest()
+        st.wait -= 1
+        if st.wait > 0:
+            return None
+        if st.step == Step.REST:
+            return self._reach(tick, q)
+        if st.step == Step.REACH:
+            return self._start_servo(tick, q, frame.blobs)
+        return self._servo_step(tick, q, frame.blobs)
+
+    def _objects(self) -> list[str]:
+        m = self.state.near_space
+        return [] if m is None else [o.id for o in m.objects if o.within_reach]
+
+    def _move(self, q: np.ndarray) -> tuple[str, Message]:
+        return (COMMAND_KEY, MotorCommand(mode="position", names=list(self.config.joints),
+                                          values=[float(x) for x in q]))
+
+    def _rest(self) -> Outputs:
+        st, c = self.state, self.config
+        objects = self._objects()
+        st.object = objects[st.trial % len(objects)]
+        st.step, st.wait = Step.REST, c.settle_ticks
+        return [(COMMAND_KEY, MotorCommand(mode="position", names=list(c.rest), values=list(c.rest.values())))]
+
+    def _reach(self, tick: int, q: np.ndarray) -> Outputs:
+        """Open loop: the arm-head map at the gaze of the point ``approach_px`` above the object."""
+        st, c = self.state, self.config
+        assert st.near_space is not None
+        obj = next(o for o in st.near_space.objects if o.id == st.object)
+        tilt = obj.tilt + math.atan(c.approach_px / c.fx)  # above in the image: up
+        m = st.models["arm_head"]
+        free = [j for j in m.inputs if j in c.joints]
+        x = np.array([obj.pan, tilt, obj.vergence, *[q[c.joints.index(j)] for j in free]])
+        y = lwr.predict(self._map("arm_head"), x)
+        by_name = {**dict(zip(m.outputs, y.tolist(), strict=True)),
+                   **{j: float(q[c.joints.index(j)]) for j in free}}
+        st.step, st.wait = Step.REACH, c.settle_ticks
+        return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=obj.pan, tilt=obj.tilt, vergence=obj.vergence)),
+                self._move(np.array([by_name[j] for j in c.joints]))]
+
+    def _first_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """``dy/dq`` (3 x n) from the learned head_arm map: gaze per joint, in pixels."""
+        c = self.config
+        m = self.state.models["head_arm"]
+        idx = [c.joints.index(j) for j in m.inputs]
+        scale = np.array([c.fx, -c.fx, 2.0 * c.fx])  # pan -> u, tilt -> -v, vergence -> disparity
+        J = np.zeros((3, len(c.joints)))
+        J[:, idx] = scale[:, None] * lwr.jacobian(self._map("head_arm"), q[idx])[:3]
+        return J
+
+    def _params(self) -> lj.GraspServoParams:
+        c = self.config
+        D, C = lj.metric_for_spacing(c.region_spacing_rad, len(c.joints))
+        return lj.GraspServoParams(D=D, C=C, K=c.step_rad, E=c.tolerance_px, max_iterations=c.max_iterations,
+                                   weights=None if c.weights is None else np.asarray(c.weights))
+
+    def _target(self, blobs: BlobFeatures | None) -> np.ndarray | None:
+        y = _features(blobs, self.state.object or "")
+        return None if y is None else y - np.array([0.0, self.config.approach_px, 0.0])
+
+    def _start_servo(self, tick: int, q: np.ndarray, blobs: BlobFeatures | None) -> Outputs:
+        st, c = self.state, self.config
+        y, y_star = _features(blobs, c.hand_colour), self._target(blobs)
+        st.tick_open_loop = tick
+        st.open_loop_error = None if y is None or y_star is None else float(np.linalg.norm(y_star - y))
+        st.target = None if y_star is None else y_star.tolist()
+        st.errors = []
+        servo = lj.init_state(self._params(), self._first_jacobian(q)) if st.servo is None else \
+            lj.start(lj.LocalJacobiansState.from_dict(st.servo))
+        st.servo = servo.to_dict()
+        st.step = Step.SERVO
+        return self._servo_step(tick, q, blobs)
+
+    def _servo_step(self, tick: int, q: np.ndarray, blobs: BlobFeatures | None) -> Outputs:
+        st, c = self.state, self.config
+        assert st.servo is not None
+        servo = lj.LocalJacobiansState.from_dict(st.servo)
+        y = _features(blobs, c.hand_colour)
+        y_star = np.asarray(st.target) if st.target is not None else None
+        if y_star is None:  # the object was not seen at the start: nothing to servo to
+            y = None
+        servo = lj.step(servo, q, y, y_star if y_star is not None else np.zeros(3))
+        if y is not None and y_star is not None and servo.outcome != "running":
+            log.info("grasper: at the end y* - y = %s px", np.round(y_star - y, 1).tolist())
+        st.servo = servo.to_dict()
+        if math.isfinite(servo.error):
+            st.errors.append(servo.error)
+        if servo.outcome == "running":
+            st.wait = c.servo_ticks
+            return [self._move(q + servo.command)]
+        return self._finish(tick, servo)
+
+    def _finish(self, tick: int, servo: lj.LocalJacobiansState) -> Outputs:
+        st = self.state
+
+        trial = ReachToObject(trial=st.trial, object=st.object or "", tick_open_loop=st.tick_open_loop,
+                              tick_servoed=tick, open_loop_error_px=st.open_loop_error,
+                              servo_iterations=servo.iteration, outcome=servo.outcome,  # type: ignore[arg-type]
+                              error_px=list(st.errors), regions=len(servo.regions))
+        log.info("grasper: trial %d (%s): %s after %d iterations; open-loop error %s px, then %s", st.trial,
+                 st.object, servo.outcome, servo.iteration, st.open_loop_error,
+                 [round(e, 1) for e in st.errors[::10]])
+        st.trial += 1
+        st.step = Step.WAIT
+        return [(REACH_KEY, trial), (GAZE_GOAL_KEY, GazeGoal(hold=False)),
+                (metric_key(self.name, "trials"), Metric(name="trials", value=st.trial))]

@@ -1,0 +1,108 @@
+"""The grasper's reach for an object on a synthetic world: the open-loop posture comes from the learned arm-head
+map at the object's gaze, the first Jacobian from the learned head-arm map, and Table 3.1's servo then drives the
+hand marker's stereo features to the object's plus the approach offset."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from actors.grasper import COMMAND_KEY, Grasper, GrasperConfig, GrasperFrame, Step
+from schemas.base import NDArray
+from schemas.body import JointState
+from schemas.grasp import REACH_KEY
+from schemas.learning import GAZE_GOAL_KEY, ModelMessage
+from schemas.vision import BlobFeatures, BlobObservation
+from schemas.world import NearSpaceMap, NearSpaceObject
+from skills import lwr
+
+JOINTS = ["arm_1", "arm_2", "arm_3", "arm_4"]
+F = 207.8
+# A linear world: the gaze (pan, tilt, vergence) that fixates the hand is G @ q + g0; the image features of the
+# hand, with the eyes holding the object's gaze, are the gaze offset in pixels.
+G = np.array([[0.8, 0.2, 0.1, -0.3], [0.3, -0.7, 0.05, 0.4], [0.02, 0.05, 0.0, -0.06]])
+G0 = np.array([0.1, -0.9, 0.1])
+
+
+def gaze_of(q: np.ndarray) -> np.ndarray:
+    return G @ q + G0
+
+
+def features(gaze: np.ndarray, held: np.ndarray) -> np.ndarray:
+    d = gaze - held
+    return np.array([160.0 + F * d[0], 120.0 - F * d[1], 2.0 * F * d[2]])
+
+
+def model(name: str, inputs: list[str], outputs: list[str], fn, xs: np.ndarray) -> ModelMessage:
+    s = lwr.init(len(inputs), len(outputs), width=1.0, threshold=10.0)
+    for x in xs:
+        s = lwr.update(s, x, fn(x))
+    return ModelMessage(map=name, version=1, kind="lwr", samples=len(xs), inputs=inputs, outputs=outputs,
+                        params_json=json.dumps(lwr.to_dict(s)))
+
+
+def learned_maps() -> tuple[ModelMessage, ModelMessage]:
+    rng = np.random.default_rng(0)
+    qs = rng.uniform(-1.2, 0.2, size=(300, 4))
+    head_arm = model("head_arm", JOINTS, ["pan", "tilt", "vergence"], gaze_of, qs)
+    # arm_head: (gaze, arm_3) -> (arm_1, arm_2, arm_4), the inverse with arm_3 free
+    def inverse(x: np.ndarray) -> np.ndarray:
+        g, q3 = x[:3], x[3]
+        A = G[:, [0, 1, 3]]
+        return np.linalg.solve(A, g - G0 - G[:, 2] * q3)
+    xs = np.column_stack([np.array([gaze_of(q) for q in qs]), qs[:, 2]])
+    arm_head = model("arm_head", ["pan", "tilt", "vergence", "arm_3"], ["arm_1", "arm_2", "arm_4"], inverse, xs)
+    return arm_head, head_arm
+
+
+def blobs(tick: int, hand: np.ndarray | None, obj: np.ndarray) -> BlobFeatures:
+    def pair(y: np.ndarray, name: str) -> tuple[BlobObservation, BlobObservation]:
+        u, v, disp = y
+        return (BlobObservation(name=name, u=u + disp / 2, v=v, area=50.0, theta=0.0, at_border=False),
+                BlobObservation(name=name, u=u - disp / 2, v=v, area=50.0, theta=0.0, at_border=False))
+    lo, ro = pair(obj, "red")
+    left, right = [lo], [ro]
+    if hand is not None:
+        lh, rh = pair(hand, "green")
+        left.append(lh)
+        right.append(rh)
+    return BlobFeatures(tick=tick, left=left, right=right, lost=[])
+
+
+def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
+    actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60))
+    for m in learned_maps():
+        actor.on_model(m)
+    target_q = np.array([-0.5, -0.4, -0.6, -1.0])
+    obj_gaze = gaze_of(target_q)
+    obj = NearSpaceObject(id="red", colour="red", pan=float(obj_gaze[0]), tilt=float(obj_gaze[1]),
+                          vergence=float(obj_gaze[2]), distance_m=0.45, head_xyz=(0.4, 0.1, 0.3),
+                          last_seen_tick=0, within_reach=True)
+    actor.on_near_space(NearSpaceMap(tick=0, objects=[obj], complete=True))
+    q = np.array([-0.617, -0.488, -0.84, -1.523])
+    commands, reaches, gaze_goals = [], [], []
+    for tick in range(200):
+        js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+        hand = features(gaze_of(q), obj_gaze)
+        frame = GrasperFrame(tick=tick, joints=js, blobs=blobs(tick, hand, features(obj_gaze, obj_gaze)))
+        for key, msg in actor.on_clock(tick, frame) or []:
+            if key == COMMAND_KEY:
+                commands.append(msg)
+                q = np.array([dict(zip(msg.names, msg.values, strict=True)).get(j, q[i])
+                              for i, j in enumerate(JOINTS)])  # a perfect arm
+            elif key == REACH_KEY:
+                reaches.append(msg)
+            elif key == GAZE_GOAL_KEY:
+                gaze_goals.append(msg)
+        if actor.state.step == Step.DONE:
+            break
+    assert gaze_goals[0].hold and gaze_goals[0].pan == obj.pan  # the eyes hold the object while the arm reaches
+    (reach,) = reaches
+    assert reach.object == "red" and reach.outcome == "converged"
+    assert reach.open_loop_error_px is not None and reach.open_loop_error_px < 15  # the learned map is good
+    assert reach.error_px[-1] < 3.0 and reach.servo_iterations <= 30
+    # the hand ends approach_px above the object in the image
+    final = features(gaze_of(q), obj_gaze)
+    np.testing.assert_allclose(final[1], features(obj_gaze, obj_gaze)[1] - 30.0, atol=3.0)
+    assert actor.state.step == Step.DONE and not gaze_goals[-1].hold
