@@ -22,6 +22,7 @@ from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState, Array
 from schemas.base import Message
+from schemas.grasp import REACH_KEY, ReachToObject
 from schemas.learning import REPORT_KEY, TRIAL_KEY, ExperimentReport, ReachTrial, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.truth import POSES_KEY, Poses
@@ -48,6 +49,10 @@ class EvaluatorState(ActorState):
     trials: list[dict[str, Any]] = []
     waiting: list[ReachTrial] = []
     """Trials whose ticks' poses have not arrived yet."""
+    object_reaches: list[ReachToObject] = []
+    """Reaches for objects whose ticks' poses have not all arrived yet."""
+    open_loop_cm: list[float] = []
+    """Per converged reach for an object: how far the servo moved the hand after the open loop [cm]."""
     world: dict[str, list[float]] = {}
     """The latest world pose (x, y, z, qw, qx, qy, qz) of the head base and of each scene object."""
 
@@ -59,7 +64,7 @@ class EvaluatorFrame(TickFrame):
 @register
 class ReachEvaluator(Actor):
     name = "evaluator"
-    inputs = {TRIAL_KEY: "on_trial", NEAR_SPACE_KEY: "on_near_space"}
+    inputs = {TRIAL_KEY: "on_trial", NEAR_SPACE_KEY: "on_near_space", REACH_KEY: "on_object_reach"}
     Frame = EvaluatorFrame
     State = EvaluatorState
     state: EvaluatorState
@@ -98,6 +103,9 @@ class ReachEvaluator(Actor):
         waiting, st.waiting = st.waiting, []
         for trial in waiting:
             out += self.on_trial(trial) or []
+        reaches, st.object_reaches = st.object_reaches, []
+        for reach in reaches:
+            out += self.on_object_reach(reach) or []
         return self._last_per_key(out)
 
     @staticmethod
@@ -134,6 +142,22 @@ class ReachEvaluator(Actor):
             (report_key("reach"), ExperimentReport(name="reach", data_json=json.dumps(report))),
         ]
         return out
+
+    # ------------------------------------------------------------------------------------ reaching for objects
+
+    def on_object_reach(self, msg: ReachToObject) -> Outputs:
+        """The open-loop error of a reach for an object (section 3.1.2, "about 8 cm"): how far the hand marker
+        moved between the end of the open-loop reach and the converged servo [cm]."""
+        if msg.outcome != "converged":
+            return None
+        before, after = self._hand_at(msg.tick_open_loop), self._hand_at(msg.tick_servoed)
+        if before is None or after is None:
+            if not self.state.ticks.size or msg.tick_servoed >= self.state.ticks[0]:
+                self.state.object_reaches.append(msg)  # its poses are still to come
+            return None
+        d = 100.0 * float(np.linalg.norm(np.subtract(after, before)))
+        self.state.open_loop_cm.append(d)
+        return [(metric_key(self.name, "open_loop_error_cm"), Metric(name="open_loop_error_cm", value=d, unit="cm"))]
 
     # ------------------------------------------------------------------------------------ the near-space map
 

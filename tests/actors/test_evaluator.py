@@ -292,3 +292,21 @@ def test_a_complete_near_space_map_is_compared_with_the_true_centres_in_the_head
     assert evaluation.objects[0].object == "small_sphere"
     assert evaluation.objects[0].error_m == pytest.approx(0.01)
     assert evaluation.missing == ["box"]
+
+
+def test_the_open_loop_error_of_an_object_reach_is_how_far_the_servo_moved_the_hand() -> None:
+    from schemas.grasp import ReachToObject
+
+    ev = ReachEvaluator()
+    for tick, x in ((10, 0.40), (20, 0.43)):
+        pos, quat = np.array([[x, -0.2, 0.85]]), np.array([[1.0, 0, 0, 0]])
+        poses = Poses(tick=tick, names=["hand_marker"], position=NDArray.from_numpy(pos),
+                      quaternion=NDArray.from_numpy(quat))
+        ev.on_clock(tick, EvaluatorFrame(tick=tick, poses=poses))
+    reach = ReachToObject(trial=0, object="red", tick_open_loop=10, tick_servoed=20, open_loop_error_px=9.0,
+                          servo_iterations=5, outcome="converged", error_px=[9.0, 2.0], regions=1)
+    (out,) = ev.on_object_reach(reach)
+    assert out[0] == "metrics/evaluator/open_loop_error_cm" and out[1].value == pytest.approx(3.0)
+    late = reach.model_copy(update={"tick_servoed": 30})
+    assert ev.on_object_reach(late) is None and ev.state.object_reaches == [late]  # waits for tick 30's poses
+    assert ev.on_object_reach(reach.model_copy(update={"outcome": "unreachable"})) is None
