@@ -55,9 +55,9 @@ COMMAND_KEY = command_key("grasper")
 
 class GrasperConfig(ActorConfig):
     joints: list[str] = Field(default_factory=lambda: ["arm_1", "arm_2", "arm_3", "arm_4"])
-    rest: dict[str, float] = Field(default_factory=lambda: {"arm_1": -0.617, "arm_2": -0.488, "arm_3": -0.84,
-                                                             "arm_4": -1.523},
-                                   description="where each trial starts (stage 1's start posture)")
+    rest: dict[str, float] = Field(default_factory=lambda: {"arm_1": 0.0, "arm_2": 0.0, "arm_3": 0.0, "arm_4": 0.0},
+                                   description="where the arm waits and each trial starts: hanging at the side, "
+                                               "where it hides no object from the eyes")
     hand_colour: str = "green"
     approach_px: float = Field(30.0, description="the hand marker's target this far above the object's [px]")
     settle_ticks: int = Field(20, ge=1)
@@ -82,6 +82,7 @@ class Step(StrEnum):
 
 class GrasperState(ActorState):
     step: Step = Step.WAIT
+    rested: bool = False
     wait: int = 0
     trial: int = 0
     object: str | None = None
@@ -157,6 +158,10 @@ class Grasper(Actor):
         if st.step == Step.WAIT:
             ready = {"arm_head", "head_arm"} <= set(st.models) and st.near_space is not None
             if not ready:
+                if not st.rested:  # out of the way while the eyes map the objects
+                    st.rested = True
+                    return [(COMMAND_KEY, MotorCommand(mode="position", names=list(c.rest),
+                                                       values=list(c.rest.values())))]
                 return None
             if st.trial >= c.trials or not self._objects():
                 st.step = Step.DONE
