@@ -14,7 +14,7 @@ Per trial (:class:`Step`), for the next object of the map within reach:
   ``servo_ticks`` ticks, with local Jacobians per region (Mahalanobis in joint space), the model-quality switched
   Broyden rate and the 10 % truncated pseudo-inverse; until ``|y* - y| < E``, unreachable, lost or singular.
 * The trial is published (:class:`~schemas.grasp.ReachToObject` on ``grasp/reach``; the evaluator measures the
-  open-loop error in cm against ground truth) and the arm goes back to ``rest`` for the next one.
+  open-loop error in cm) and the arm goes back to ``rest`` for the next one.
 
 The first local Jacobian: ``d(gaze)/dq`` of the learned ``head_arm`` map (:func:`skills.lwr.jacobian`) in pixels
 (``u ~ fx pan``, ``v ~ -fy tilt``, disparity ``~ 2 fx vergence``): the learned map, never the kinematics.

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import logging
 import math
+from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -163,7 +164,7 @@ class ServoFrame(TickFrame):
     right: EyeImage | None = port(EYE_KEYS["right"])
 
 
-class Servo(Actor):
+class Servo(Actor, ABC):
     """The shared servo; subclasses are the estimators (:meth:`_learn`, :meth:`_jacobian`)."""
 
     name = "servo"
@@ -199,8 +200,9 @@ class Servo(Actor):
     def _adopt(self, previous: str) -> None:
         """Take over the matrices another implementation learned (a swap): J_i always; the others as written."""
 
+    @abstractmethod
     def _learn(self, i: int, dq: np.ndarray, de: np.ndarray) -> None:
-        raise NotImplementedError
+        """Update task ``i``'s matrices from a motion ``dq`` [rad] and its feature change ``de``."""
 
     def _jacobian(self, i: int, q: np.ndarray, points: np.ndarray, image: EyeImage) -> np.ndarray:
         return self.state.J[i]

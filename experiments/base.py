@@ -69,7 +69,7 @@ class Experiment(ABC, Generic[R]):
 
     def combine(self, results: dict[str, Any]) -> R:
         """Variant experiments: the report from each variant's result message, by label."""
-        raise NotImplementedError(f"{self.name} has no variants")
+        raise TypeError(f"{self.name} has no variants: it is one run, reported by {self.reporter}")
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
         """Actor config values, by actor, set on top of the runner's (seeds, sample budget, no trials)."""
