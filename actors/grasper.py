@@ -19,8 +19,13 @@ Per trial (:class:`Step`), for the next object of the map within reach:
 The first local Jacobian: ``d(gaze)/dq`` of the learned ``head_arm`` map (:func:`skills.lwr.jacobian`) in pixels
 (``u ~ fx pan``, ``v ~ -fy tilt``, disparity ``~ 2 fx vergence``): the learned map, never the kinematics.
 
-Not yet: the approach until touch, the grasp reflex, the lift and the judged outcome (issue 10), which follow
-the servo in the same trial.
+With ``grasp`` (the stage2 config): then ``APPROACH``, the target lowered ``descend_px`` per iteration until any
+touch sensor feels contact (section 3.1.3: "the hand closing after touch"); ``CLOSE``, the hand motors to the
+trial's grasp type (``hands``: power or precision); ``LIFT``, the hand raised ``lift_px`` in the image by the same
+servo, recording touch and both eyes' blobs; and the outcome judged from those senses
+(:func:`skills.grasp_outcome.judge_grasp`), published as :class:`~schemas.grasp.GraspTrial` (the affordance
+learner's input). In the simulator the grasps do not succeed yet (the touch is lost on lifting): the hand's
+approach and closing are still to be tuned (issue 10).
 """
 
 from __future__ import annotations
@@ -39,12 +44,13 @@ from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState
 from schemas.base import Message
-from schemas.body import JOINTS_KEY, JointState, MotorCommand, command_key
-from schemas.grasp import REACH_KEY, ReachToObject
+from schemas.body import JOINTS_KEY, TOUCH_KEY, JointState, MotorCommand, Touch, command_key
+from schemas.grasp import REACH_KEY, TRIAL_KEY, GraspTrial, GraspType, ReachToObject
 from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, GazeGoal, ModelMessage
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.vision import BLOBS_KEY, BlobFeatures
 from schemas.world import NEAR_SPACE_KEY, NearSpaceMap
+from skills import grasp_outcome as go
 from skills import local_jacobians as lj
 from skills import lwr
 
@@ -70,6 +76,22 @@ class GrasperConfig(ActorConfig):
     weights: list[float] | None = Field([1.0, 1.0, 3.0], description="feature weights for the inversion (the "
                                         "disparity row is weak: without, the truncation drops depth)")
     fx: float = Field(207.8, gt=0, description="the eyes' focal length [px], for the first Jacobian")
+    grasp: bool = Field(False, description="after the servo: approach until touch, close, lift, judge")
+    grasp_types: list[GraspType] = Field(default_factory=lambda: ["power", "precision"],
+                                         description="the grasp of trial i: grasp_types[i % len]")
+    descend_px: float = Field(3.0, gt=0, description="the approach lowers the target this much per iteration")
+    approach_iterations: int = Field(40, ge=1, description="no touch within this: the trial fails")
+    close_ticks: int = Field(20, ge=1, description="ticks for the hand to close")
+    lift_px: float = Field(40.0, gt=0, description="the lift raises the hand this far in the image [px]")
+    lift_iterations: int = Field(20, ge=1)
+    hands: dict[str, dict[str, float]] = Field(
+        default_factory=lambda: {"power": {"m_thumb_rot": 1.2, "m_index": 1.3, "m_thumb_close": 0.9,
+                                           "m_fingers": 1.4},
+                                 "precision": {"m_thumb_rot": 1.57, "m_index": 1.05, "m_thumb_close": 0.75,
+                                               "m_fingers": 0.0}},
+        description="the closing hand motor targets per grasp type [rad] (sim/README.md: the precision grip)")
+    open_hand: dict[str, float] = Field(default_factory=lambda: {"m_thumb_rot": 0.0, "m_index": 0.0,
+                                                                  "m_thumb_close": 0.0, "m_fingers": 0.0})
 
 
 class Step(StrEnum):
@@ -77,6 +99,9 @@ class Step(StrEnum):
     REST = "rest"
     REACH = "reach"
     SERVO = "servo"
+    APPROACH = "approach"
+    CLOSE = "close"
+    LIFT = "lift"
     DONE = "done"
 
 
@@ -94,11 +119,16 @@ class GrasperState(ActorState):
     open_loop_error: float | None = None
     errors: list[float] = []
     target: list[float] | None = None
+    approach_left: float = 0.0
+    iterations: int = 0
+    lift: list[dict[str, Any]] = []
+    """The lift's senses per tick: touch, the object's and the hand's blob per eye (for skills.grasp_outcome)."""
 
 
 class GrasperFrame(TickFrame):
     joints: JointState | None = port(JOINTS_KEY)
     blobs: BlobFeatures | None = port(BLOBS_KEY)
+    touch: Touch | None = port(TOUCH_KEY)
 
 
 def _features(blobs: BlobFeatures | None, colour: str) -> np.ndarray | None:
@@ -118,7 +148,7 @@ class Grasper(Actor):
     Frame = GrasperFrame
     State = GrasperState
     state: GrasperState
-    outputs = (COMMAND_KEY, GAZE_GOAL_KEY, REACH_KEY, METRIC_KEY)
+    outputs = (COMMAND_KEY, GAZE_GOAL_KEY, REACH_KEY, TRIAL_KEY, METRIC_KEY)
     Config = GrasperConfig
     checkpoint_on = "clock"
 
@@ -174,7 +204,9 @@ class Grasper(Actor):
             return self._reach(tick, q)
         if st.step == Step.REACH:
             return self._start_servo(tick, q, frame.blobs)
-        return self._servo_step(tick, q, frame.blobs)
+        if st.step == Step.SERVO:
+            return self._servo_step(tick, q, frame.blobs)
+        return self._grasp_step(tick, q, frame)
 
     def _objects(self) -> list[str]:
         m = self.state.near_space
@@ -269,7 +301,95 @@ class Grasper(Actor):
         log.info("grasper: trial %d (%s): %s after %d iterations; open-loop error %s px, then %s", st.trial,
                  st.object, servo.outcome, servo.iteration, st.open_loop_error,
                  [round(e, 1) for e in st.errors[::10]])
+        out: list[tuple[str, Message]] = [(REACH_KEY, trial)]
+        if self.config.grasp and servo.outcome == "converged":
+            st.step, st.approach_left, st.iterations, st.lift = Step.APPROACH, self.config.approach_px, 0, []
+            return out
+        return out + self._end_trial()
+
+    def _end_trial(self) -> list[tuple[str, Message]]:
+        st = self.state
         st.trial += 1
         st.step = Step.WAIT
-        return [(REACH_KEY, trial), (GAZE_GOAL_KEY, GazeGoal(hold=False)),
-                (metric_key(self.name, "trials"), Metric(name="trials", value=st.trial))]
+        out: list[tuple[str, Message]] = [(GAZE_GOAL_KEY, GazeGoal(hold=False)),
+                                          (metric_key(self.name, "trials"), Metric(name="trials", value=st.trial))]
+        if self.config.grasp:
+            c = self.config
+            out.append((COMMAND_KEY, MotorCommand(mode="position", names=list(c.open_hand),
+                                                  values=list(c.open_hand.values()))))
+        return out
+
+    # ------------------------------------------------------------------------------------------ the grasp
+
+    def _grasp_type(self) -> str:
+        types = self.config.grasp_types
+        return types[self.state.trial % len(types)]
+
+    def _servo_to(self, q: np.ndarray, y: np.ndarray | None, y_star: np.ndarray) -> tuple[str, Message] | None:
+        """One Table 3.1 step towards ``y_star`` with the regions learned so far (no stop test)."""
+        st = self.state
+        assert st.servo is not None
+        servo = lj.LocalJacobiansState.from_dict(st.servo)
+        servo = lj.step(lj.start(servo), q, y, y_star)  # one-step episodes: the regions and Jacobians carry on
+        st.servo = servo.to_dict()
+        return self._move(q + servo.command) if servo.outcome == "running" else None
+
+    def _grasp_step(self, tick: int, q: np.ndarray, frame: GrasperFrame) -> Outputs:
+        """Approach until touch (section 3.1.3: "the hand closing after touch"), close, lift, judge."""
+        st, c = self.state, self.config
+        touching = [] if frame.touch is None else [n for n, on in zip(frame.touch.sensors, frame.touch.contact,
+                                                                       strict=True) if on]
+        hand, obj = _features(frame.blobs, c.hand_colour), _features(frame.blobs, st.object or "")
+        st.iterations += 1
+        if st.step == Step.APPROACH:
+            if touching:
+                st.step, st.wait = Step.CLOSE, c.close_ticks
+                return [(COMMAND_KEY, MotorCommand(mode="position", names=list(c.hands[self._grasp_type()]),
+                                                   values=list(c.hands[self._grasp_type()].values())))]
+            if st.iterations > c.approach_iterations or obj is None:
+                return self._judged(tick, "no touch while approaching" if obj is not None else "object lost")
+            st.approach_left -= c.descend_px
+            move = self._servo_to(q, hand, obj - np.array([0.0, st.approach_left, 0.0]))
+            st.wait = c.servo_ticks
+            return [move] if move is not None else None
+        if st.step == Step.CLOSE:
+            st.step, st.iterations, st.target = Step.LIFT, 0, None
+        # LIFT: raise the hand in the image, recording what the eyes and the touch sense each tick.
+        st.lift.append({"touch": touching, "object": self._per_eye(frame.blobs, st.object or ""),
+                        "hand": self._per_eye(frame.blobs, c.hand_colour)})
+        if st.target is None and hand is not None:
+            st.target = (hand - np.array([0.0, c.lift_px, 0.0])).tolist()
+        if st.iterations >= c.lift_iterations:
+            return self._judged(tick, None)
+        move = self._servo_to(q, hand, np.asarray(st.target)) if st.target is not None else None
+        st.wait = 1
+        return [move] if move is not None else None
+
+    @staticmethod
+    def _per_eye(blobs: BlobFeatures | None, colour: str) -> dict[str, list[float] | None]:
+        out: dict[str, list[float] | None] = {"left": None, "right": None}
+        if blobs is not None:
+            for eye, seen in (("left", blobs.left), ("right", blobs.right)):
+                b = next((b for b in seen if b.name == colour), None)
+                out[eye] = None if b is None else [b.u, b.v]
+        return out
+
+    def _judged(self, tick: int, failed: str | None) -> Outputs:
+        st = self.state
+        grasp = self._grasp_type()
+        if failed is None:
+            ticks = [go.LiftTick(touch=frozenset(t["touch"]) & set(go.TOUCH_SENSORS),
+                                 object_px={k: tuple(v) if v else None for k, v in t["object"].items()},
+                                 hand_px={k: tuple(v) if v else None for k, v in t["hand"].items()})
+                     for t in st.lift]
+            outcome = go.judge_grasp(ticks, grasp)
+            rise = {e.eye: e.rise_px for e in outcome.eyes}
+            trial = GraspTrial(trial=st.trial, object=st.object or "", grasp=grasp, success=outcome.success,
+                               touch_fraction=outcome.touch_fraction,
+                               rise_px=(rise.get("left"), rise.get("right")), reason="; ".join(outcome.reasons))
+        else:
+            trial = GraspTrial(trial=st.trial, object=st.object or "", grasp=grasp, success=False,
+                               touch_fraction=0.0, rise_px=(None, None), reason=failed)
+        log.info("grasper: trial %d: %s grasp of %s %s%s", st.trial, grasp, st.object,
+                 "succeeded" if trial.success else "failed", f" ({trial.reason})" if trial.reason else "")
+        return [(TRIAL_KEY, trial), *self._end_trial()]

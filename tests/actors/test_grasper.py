@@ -106,3 +106,51 @@ def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
     final = features(gaze_of(q), obj_gaze)
     np.testing.assert_allclose(final[1], features(obj_gaze, obj_gaze)[1] - 30.0, atol=3.0)
     assert actor.state.step == Step.DONE and not gaze_goals[-1].hold
+
+
+def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> None:
+    from schemas.body import Touch
+    from schemas.grasp import TRIAL_KEY
+
+    sensors = ["thumb", "index", "middle", "ring", "little", "palm"]
+    actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
+                                  grasp_types=["power"], close_ticks=3, lift_iterations=12))
+    for m in learned_maps():
+        actor.on_model(m)
+    target_q = np.array([-0.5, -0.4, -0.6, -1.0])
+    obj_gaze = gaze_of(target_q)
+    obj = NearSpaceObject(id="red", colour="red", pan=float(obj_gaze[0]), tilt=float(obj_gaze[1]),
+                          vergence=float(obj_gaze[2]), distance_m=0.45, head_xyz=(0.4, 0.1, 0.3),
+                          last_seen_tick=0, within_reach=True)
+    actor.on_near_space(NearSpaceMap(tick=0, objects=[obj], complete=True))
+    q = np.array([-0.617, -0.488, -0.84, -1.523])
+    obj_y = features(obj_gaze, obj_gaze)
+    closed, grasped_offset, hand_cmds, trials = False, None, [], []
+    for tick in range(400):
+        hand = features(gaze_of(q), obj_gaze)
+        # A toy world: the hand touches the object once it is within 12 px above it; a closed hand holds it.
+        if grasped_offset is not None:
+            obj_y = hand + grasped_offset  # held: it moves with the hand
+        touching = hand[1] >= obj_y[1] - 12.0
+        if closed and touching and grasped_offset is None:
+            grasped_offset = obj_y - hand
+        contact = [touching and closed or (touching and s == "palm") for s in sensors]
+        touch = Touch(tick=tick, sensors=sensors, force=NDArray.from_numpy(np.array(contact, dtype=float)),
+                      contact=contact, threshold_n=0.05)
+        js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+        frame = GrasperFrame(tick=tick, joints=js, blobs=blobs(tick, hand, obj_y), touch=touch)
+        for key, msg in actor.on_clock(tick, frame) or []:
+            if key == COMMAND_KEY:
+                named = dict(zip(msg.names, msg.values, strict=True))
+                if "m_fingers" in named:
+                    hand_cmds.append(named)
+                    closed = named["m_fingers"] > 0.5
+                q = np.array([named.get(j, q[i]) for i, j in enumerate(JOINTS)])
+            elif key == TRIAL_KEY:
+                trials.append(msg)
+        if actor.state.step == Step.DONE:
+            break
+    (trial,) = trials
+    assert trial.grasp == "power" and trial.success, trial.reason
+    assert trial.rise_px[0] is not None and trial.rise_px[0] >= 10.0
+    assert hand_cmds[0]["m_fingers"] > 1.0 and hand_cmds[-1]["m_fingers"] == 0.0  # closed on touch, opened after
