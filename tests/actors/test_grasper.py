@@ -70,16 +70,21 @@ def blobs(tick: int, hand: np.ndarray | None, obj: np.ndarray) -> BlobFeatures:
     return BlobFeatures(tick=tick, left=left, right=right, lost=[])
 
 
-def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
-    actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60))
+def ready(actor: Grasper) -> tuple[NearSpaceObject, np.ndarray]:
+    """Give ``actor`` the learned maps and a map with one red object; returns the object and its gaze."""
     for m in learned_maps():
         actor.on_model(m)
-    target_q = np.array([-0.5, -0.4, -0.6, -1.0])
-    obj_gaze = gaze_of(target_q)
+    obj_gaze = gaze_of(np.array([-0.5, -0.4, -0.6, -1.0]))
     obj = NearSpaceObject(id="red", colour="red", pan=float(obj_gaze[0]), tilt=float(obj_gaze[1]),
                           vergence=float(obj_gaze[2]), distance_m=0.45, head_xyz=(0.4, 0.1, 0.3),
                           last_seen_tick=0, within_reach=True)
     actor.on_near_space(NearSpaceMap(tick=0, objects=[obj], complete=True))
+    return obj, obj_gaze
+
+
+def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
+    actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60))
+    obj, obj_gaze = ready(actor)
     q = np.array([-0.617, -0.488, -0.84, -1.523])
     commands, reaches, gaze_goals = [], [], []
     for tick in range(200):
@@ -115,14 +120,7 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> 
     sensors = ["thumb", "index", "middle", "ring", "little", "palm"]
     actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
                                   grasp_types=["power"], close_ticks=3, lift_iterations=12))
-    for m in learned_maps():
-        actor.on_model(m)
-    target_q = np.array([-0.5, -0.4, -0.6, -1.0])
-    obj_gaze = gaze_of(target_q)
-    obj = NearSpaceObject(id="red", colour="red", pan=float(obj_gaze[0]), tilt=float(obj_gaze[1]),
-                          vergence=float(obj_gaze[2]), distance_m=0.45, head_xyz=(0.4, 0.1, 0.3),
-                          last_seen_tick=0, within_reach=True)
-    actor.on_near_space(NearSpaceMap(tick=0, objects=[obj], complete=True))
+    obj, obj_gaze = ready(actor)
     q = np.array([-0.617, -0.488, -0.84, -1.523])
     obj_y = features(obj_gaze, obj_gaze)
     closed, grasped_offset, hand_cmds, trials = False, None, [], []
