@@ -53,6 +53,7 @@ from schemas.world import NEAR_SPACE_KEY, NearSpaceMap
 from skills import grasp_outcome as go
 from skills import local_jacobians as lj
 from skills import lwr
+from skills.stereo import stereo_features
 
 log = logging.getLogger(__name__)
 
@@ -136,9 +137,7 @@ def _features(blobs: BlobFeatures | None, colour: str) -> np.ndarray | None:
         return None
     left = next((b for b in blobs.left if b.name == colour and not b.at_border), None)
     right = next((b for b in blobs.right if b.name == colour and not b.at_border), None)
-    if left is None or right is None:
-        return None
-    return np.array([(left.u + right.u) / 2.0, (left.v + right.v) / 2.0, left.u - right.u])
+    return stereo_features(left, right)
 
 
 @register
