@@ -6,6 +6,13 @@ For each :class:`~schemas.learning.ReachTrial` the distance is ``|p(tick_reached
 ``hand_marker`` link (the target gaze was recorded while the hand was at ``p(tick_target)``). Metrics
 (``metrics/evaluator/*``): ``reach_trials``, ``reach_within_8cm`` (fraction within ``within_m``),
 ``reach_distance_median`` [m], and the ``reach`` report after every trial.
+
+Stage 2 (issue 10): the near-space map against the objects' true centres (:meth:`ReachEvaluator.on_near_space`),
+the open-loop error of each reach for an object (:meth:`ReachEvaluator.on_object_reach`), and each grasp trial
+confirmed from ground truth (:meth:`ReachEvaluator.on_grasp`): the object lifted at least ``lift_m`` (5 cm) and
+held so for ``hold_s`` (1 s), published as :class:`~schemas.grasp.GraspEvaluation`; ``grasp_success`` is the
+confirmed fraction over the trials whose grasp the object affords (``affords``, the thesis' expectation: a power
+grasp of the small sphere is expected to fail and is not a failure of grasping).
 """
 
 from __future__ import annotations
@@ -22,7 +29,8 @@ from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState, Array
 from schemas.base import Message
-from schemas.grasp import REACH_KEY, ReachToObject
+from schemas.grasp import GRASP_EVAL_KEY, REACH_KEY, GraspEvaluation, GraspTrial, ReachToObject
+from schemas.grasp import TRIAL_KEY as GRASP_TRIAL_KEY
 from schemas.learning import REPORT_KEY, TRIAL_KEY, ExperimentReport, ReachTrial, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.truth import POSES_KEY, Poses
@@ -39,6 +47,14 @@ class EvaluatorConfig(ActorConfig):
         description="the near-space map's object ids (colours) -> the scene's object names (sim/scenes/*.toml)")
     within_m: float = Field(0.08, gt=0, description="section 3.1.3: the reach lands within 8 cm")
     keep_ticks: int = Field(600, ge=10, description="hand positions kept (a trial spans < 100 ticks)")
+    lift_m: float = Field(0.05, gt=0, description="a confirmed grasp lifts the object at least this [m]")
+    hold_s: float = Field(1.0, ge=0, description="... and holds it lifted this long [s]")
+    tick_s: float = Field(1.0 / 30.0, gt=0, description="the body's control tick [s]")
+    affords: dict[str, list[str]] = Field(
+        default_factory=lambda: {"small_sphere": ["precision"], "large_sphere": ["power"],
+                                 "box": ["precision", "power"]},
+        description="per scene object, the grasps expected to succeed (thesis section 3.2.4): the trials of "
+                    "grasp_success")
 
 
 class EvaluatorState(ActorState):
@@ -54,6 +70,10 @@ class EvaluatorState(ActorState):
     open_loop_cm: list[float] = []
     """Per converged reach for an object: how far the servo moved the hand after the open loop [cm]."""
     world: dict[str, list[float]] = {}
+    object_z: dict[str, list[float]] = {}
+    """Per scene object, its height [m] at each of ``ticks`` (NaN where it was not in the poses)."""
+    grasp_waiting: list[GraspTrial] = []
+    grasps: list[GraspEvaluation] = []
     """The latest world pose (x, y, z, qw, qx, qy, qz) of the head base and of each scene object."""
 
 
@@ -64,11 +84,12 @@ class EvaluatorFrame(TickFrame):
 @register
 class ReachEvaluator(Actor):
     name = "evaluator"
-    inputs = {TRIAL_KEY: "on_trial", NEAR_SPACE_KEY: "on_near_space", REACH_KEY: "on_object_reach"}
+    inputs = {TRIAL_KEY: "on_trial", NEAR_SPACE_KEY: "on_near_space", REACH_KEY: "on_object_reach",
+              GRASP_TRIAL_KEY: "on_grasp"}
     Frame = EvaluatorFrame
     State = EvaluatorState
     state: EvaluatorState
-    outputs = (METRIC_KEY, REPORT_KEY, NEAR_SPACE_EVAL_KEY)
+    outputs = (METRIC_KEY, REPORT_KEY, NEAR_SPACE_EVAL_KEY, GRASP_EVAL_KEY)
     Config = EvaluatorConfig
 
     def __init__(self, config: EvaluatorConfig | None = None) -> None:
@@ -93,6 +114,10 @@ class ReachEvaluator(Actor):
             keep = self.config.keep_ticks - 1
             st.ticks = np.append(st.ticks[-keep:], np.int64(tick))
             st.hand = np.vstack([st.hand[-keep:], p[None].astype(float)])
+            pos = msg.position.to_numpy().reshape(-1, 3)
+            for name in self.config.object_colours.values():
+                z = float(pos[msg.names.index(name), 2]) if name in msg.names else float("nan")
+                st.object_z[name] = [*st.object_z.get(name, [])[-keep:], z]
         if msg is not None:
             wanted = {"head_base", *self.config.object_colours.values()}
             pos, quat = msg.position.to_numpy().reshape(-1, 3), msg.quaternion.to_numpy().reshape(-1, 4)
@@ -106,6 +131,9 @@ class ReachEvaluator(Actor):
         reaches, st.object_reaches = st.object_reaches, []
         for reach in reaches:
             out += self.on_object_reach(reach) or []
+        grasps, st.grasp_waiting = st.grasp_waiting, []
+        for grasp in grasps:
+            out += self.on_grasp(grasp) or []
         return self._last_per_key(out)
 
     @staticmethod
@@ -159,6 +187,35 @@ class ReachEvaluator(Actor):
         self.state.open_loop_cm.append(d)
         return [(metric_key(self.name, "open_loop_error_cm"), Metric(name="open_loop_error_cm", value=d, unit="cm"))]
 
+    # ------------------------------------------------------------------------------------ grasps
+
+    def on_grasp(self, msg: GraspTrial) -> Outputs:
+        """Confirm a grasp trial from ground truth: the object's rise over the lift and how long it stayed up."""
+        st, c = self.state, self.config
+        name = c.object_colours.get(msg.object, msg.object)
+        lift, held = 0.0, 0.0
+        if msg.tick_closed is not None and msg.tick_end is not None:
+            if not st.ticks.size or st.ticks[-1] < msg.tick_end:
+                st.grasp_waiting.append(msg)  # its poses are still to come
+                return None
+            z = np.asarray(st.object_z.get(name, []), dtype=float)[-len(st.ticks):]
+            ticks = st.ticks[-len(z):] if len(z) else st.ticks[:0]
+            lift, held = _lift_and_hold(ticks, z, msg.tick_closed, msg.tick_end, c.lift_m, c.tick_s)
+        ev = GraspEvaluation(trial=msg.trial, object=name, grasp=msg.grasp, sensed=msg.success, lift_m=lift,
+                             held_s=held, confirmed=bool(lift >= c.lift_m and held >= c.hold_s - 1e-9))
+        st.grasps = [*st.grasps, ev]
+        scored = [g for g in st.grasps if g.grasp in c.affords.get(g.object, [])]
+        out: list[tuple[str, Message]] = [
+            (GRASP_EVAL_KEY, ev),
+            (metric_key(self.name, "grasp_trials"), Metric(name="grasp_trials", value=len(st.grasps))),
+            (metric_key(self.name, "grasp_agreement"), Metric(
+                name="grasp_agreement", value=float(np.mean([g.sensed == g.confirmed for g in st.grasps])))),
+        ]
+        if scored:
+            out.append((metric_key(self.name, "grasp_success"), Metric(
+                name="grasp_success", value=float(np.mean([g.confirmed for g in scored])))))
+        return out
+
     # ------------------------------------------------------------------------------------ the near-space map
 
     def on_near_space(self, msg: NearSpaceMap) -> Outputs:
@@ -186,3 +243,21 @@ class ReachEvaluator(Actor):
             out.append((metric_key(self.name, "near_space_error_max"),
                         Metric(name="near_space_error_max", value=worst, unit="m")))
         return out
+
+
+def _lift_and_hold(ticks: np.ndarray, z: np.ndarray, tick_closed: int, tick_end: int, lift_m: float,
+                   tick_s: float) -> tuple[float, float]:
+    """The object's rise ``z(tick_end) - z(tick_closed)`` [m] and how long before ``tick_end`` it has been at least
+    ``lift_m`` above ``z(tick_closed)`` without a break [s] (``ticks`` ascending, ``z`` [m] per tick; NaN: unseen).
+    """
+    window = (ticks >= tick_closed) & (ticks <= tick_end)
+    zw = z[window]
+    if zw.size < 2 or not np.isfinite(zw[0]) or not np.isfinite(zw[-1]):
+        return 0.0, 0.0
+    up = np.nan_to_num(zw - zw[0], nan=-np.inf) >= lift_m
+    run = 0
+    for flag in up[::-1]:  # the unbroken run of lifted ticks that ends at tick_end
+        if not flag:
+            break
+        run += 1
+    return float(zw[-1] - zw[0]), max(0.0, (run - 1) * tick_s)

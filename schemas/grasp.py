@@ -31,6 +31,22 @@ class GraspTrial(Message):
     touch_fraction: float = Field(ge=0, le=1, description="ticks of the lift window with the grip's touch rule")
     rise_px: tuple[float | None, float | None] = Field(description="the object's rise in the left, right eye [px]")
     reason: str = Field("", description="why it failed (empty when it succeeded)")
+    tick_closed: int | None = Field(None, ge=0, description="when the hand had closed (the lift starts)")
+    tick_end: int | None = Field(None, ge=0, description="the end of the lift and hold window")
+
+
+class GraspEvaluation(Message):
+    """The evaluator's check of one :class:`GraspTrial` from ground truth (issue 10: the object lifted >= 5 cm and
+    held 1 s): ``lift_m`` the object's rise from ``tick_closed`` to ``tick_end``, ``held_s`` how long, up to
+    ``tick_end``, it has stayed lifted by at least the threshold."""
+
+    trial: int = Field(ge=0)
+    object: str = Field(description="the scene object (ground truth's name)")
+    grasp: GraspType
+    sensed: bool = Field(description="the robot's own verdict (GraspTrial.success)")
+    lift_m: float
+    held_s: float = Field(ge=0)
+    confirmed: bool = Field(description="lifted and held by ground truth")
 
 
 class ReachToObject(Message):
@@ -71,3 +87,4 @@ class Affordances(Message):
 TRIAL_KEY = KEYS.declare("grasp/trial", GraspTrial)
 REACH_KEY = KEYS.declare("grasp/reach", ReachToObject)
 AFFORDANCES_KEY = KEYS.declare("grasp/affordances", Affordances)
+GRASP_EVAL_KEY = KEYS.declare("evaluator/grasp", GraspEvaluation)

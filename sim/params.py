@@ -388,6 +388,10 @@ class Physics:
     finger: DriveGains = DriveGains(stiffness=3.0, damping=0.1, force_limit=0.6, armature=0.0005)
     max_velocity: float = 3.0
     """Joint velocity limit written in the URDF [rad/s] (informative)."""
+    hand_friction: float = 1.5
+    """Static and dynamic friction coefficient of the palm and finger shapes (rubber-skinned pads; PhysX
+    averages it with the other body's). With SAPIEN's default 0.3 the 11 cm sphere slides out of a power
+    grasp as the hand lifts; with 1.5 it is held (the grasp experiments of thesis section 3.1.3)."""
 
     def mass(self, link: str) -> float | None:
         for name, m in self.masses:

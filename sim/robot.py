@@ -155,6 +155,12 @@ def load_robot(
         joint.set_drive_property(g.stiffness, g.damping, g.force_limit, "force")
         joint.set_armature(np.array([g.armature], dtype=np.float32))
         joint.set_friction(g.friction)
+    skin = _material(params.physics.hand_friction)
+    hand_links = {"palm", *HAND_JOINTS}
+    for link in robot.get_links():
+        if link.name in hand_links:
+            for shape in link.get_collision_shapes():
+                shape.set_physical_material(skin)
     if not self_collision:
         for link in robot.get_links():
             for shape in link.get_collision_shapes():
@@ -165,6 +171,12 @@ def load_robot(
     robot.set_qvel(np.zeros(robot.dof, dtype=np.float32))
     set_drive_targets(robot, {n: q0.get(n, 0.0) for n in joint_names(robot)})
     return robot
+
+
+def _material(friction: float) -> sapien.physx.PhysxMaterial:
+    import sapien
+
+    return sapien.physx.PhysxMaterial(friction, friction, 0.0)
 
 
 def _pose(t: np.ndarray) -> sapien.Pose:

@@ -310,3 +310,66 @@ def test_the_open_loop_error_of_an_object_reach_is_how_far_the_servo_moved_the_h
     late = reach.model_copy(update={"tick_servoed": 30})
     assert ev.on_object_reach(late) is None and ev.state.object_reaches == [late]  # waits for tick 30's poses
     assert ev.on_object_reach(reach.model_copy(update={"outcome": "unreachable"})) is None
+
+
+def _object_poses(ev: ReachEvaluator, heights: list[float], t0: int = 100, name: str = "small_sphere") -> None:
+    for k, z in enumerate(heights):
+        tick = t0 + k
+        pos, quat = np.array([[0.4, -0.2, 0.9], [0.35, -0.1, z]]), np.tile([1.0, 0, 0, 0], (2, 1))
+        poses = Poses(tick=tick, names=["hand_marker", name], position=NDArray.from_numpy(pos),
+                      quaternion=NDArray.from_numpy(quat))
+        ev.on_clock(tick, EvaluatorFrame(tick=tick, poses=poses))
+
+
+def _grasp(success: bool, t0: int = 100, t1: int = 150, grasp: str = "precision", obj: str = "red"):
+    from schemas.grasp import GraspTrial
+
+    return GraspTrial(trial=0, object=obj, grasp=grasp, success=success, touch_fraction=1.0, rise_px=(20.0, 20.0),
+                      tick_closed=t0, tick_end=t1)
+
+
+def test_a_grasp_is_confirmed_when_the_object_rose_5_cm_and_stayed_up_1_s() -> None:
+    from schemas.grasp import GraspEvaluation
+
+    ev = ReachEvaluator()
+    rise = [0.77 + 0.004 * k for k in range(15)]  # 6 cm in 15 ticks, then held 36 ticks (1.2 s)
+    _object_poses(ev, rise + [rise[-1]] * 36)
+    out = ev.on_grasp(_grasp(True))
+    (g,) = [m for _, m in out if isinstance(m, GraspEvaluation)]
+    assert g.confirmed and g.sensed and g.object == "small_sphere"
+    assert g.lift_m == pytest.approx(0.056) and g.held_s > 1.0
+    assert metrics(out)["grasp_success"] == 1.0 and metrics(out)["grasp_agreement"] == 1.0
+
+
+def test_a_dropped_object_or_a_short_hold_is_not_confirmed_and_disagrees_with_a_sensed_success() -> None:
+    from schemas.grasp import GraspEvaluation
+
+    ev = ReachEvaluator()
+    rise = [0.77 + 0.004 * k for k in range(15)]
+    _object_poses(ev, rise + [rise[-1]] * 20 + [0.77] * 16)  # lifted 0.7 s, then dropped
+    out = ev.on_grasp(_grasp(True))
+    (g,) = [m for _, m in out if isinstance(m, GraspEvaluation)]
+    assert not g.confirmed and g.lift_m == pytest.approx(0.0)
+    assert metrics(out)["grasp_success"] == 0.0 and metrics(out)["grasp_agreement"] == 0.0
+    ev2 = ReachEvaluator()
+    _object_poses(ev2, rise + [rise[-1]] * 20)  # still up at the end, but only 0.67 s
+    (g2,) = [m for _, m in ev2.on_grasp(_grasp(True, t1=134)) if isinstance(m, GraspEvaluation)]
+    assert not g2.confirmed and 0.5 < g2.held_s < 1.0
+
+
+def test_grasp_success_counts_only_the_afforded_grasps_and_a_trial_waits_for_its_poses() -> None:
+    ev = ReachEvaluator()
+    _object_poses(ev, [0.77] * 60)
+    out = ev.on_grasp(_grasp(False, grasp="power"))  # power on the small sphere: expected to fail
+    assert "grasp_success" not in metrics(out) and metrics(out)["grasp_agreement"] == 1.0
+    late = _grasp(False, t1=200)
+    assert ev.on_grasp(late) is None and ev.state.grasp_waiting == [late]
+    out = None
+    for k in range(160, 201):
+        out = ev.on_clock(k, EvaluatorFrame(tick=k, poses=Poses(
+            tick=k, names=["hand_marker", "small_sphere"], position=NDArray.from_numpy(np.array([[0.4, -.2, .9],
+                                                                                                 [.35, -.1, .77]])),
+            quaternion=NDArray.from_numpy(np.tile([1.0, 0, 0, 0], (2, 1))))))
+        if metrics(out).get("grasp_trials") == 2:
+            break
+    assert metrics(out)["grasp_success"] == 0.0 and ev.state.grasp_waiting == []

@@ -18,7 +18,7 @@ import schemas.all  # noqa: F401 - declares every key
 from schemas.base import Header, Message, NDArray
 from schemas.body import CommandRejected, EyeImage, JointState, MotorCommand, MotorState, Touch
 from schemas.demo import Count, Image, Ping, Processed
-from schemas.grasp import Affordances, GraspCount, GraspTrial, ObjectAffordance, ReachToObject
+from schemas.grasp import Affordances, GraspCount, GraspEvaluation, GraspTrial, ObjectAffordance, ReachToObject
 from schemas.learning import (
     BabblingState,
     ExperimentReport,
@@ -85,7 +85,9 @@ EXAMPLES: list[Message] = [
     ReachToObject(trial=0, object="red", tick_open_loop=120, tick_servoed=150, open_loop_error_px=8.0,
                   servo_iterations=10, outcome="converged", error_px=[8.0, 5.0, 2.5], regions=1),
     GraspTrial(trial=3, object="red", grasp="precision", success=False, touch_fraction=0.4, rise_px=(2.0, None),
-               reason="touch not held"),
+               reason="touch not held", tick_closed=400, tick_end=460),
+    GraspEvaluation(trial=3, object="small_sphere", grasp="precision", sensed=True, lift_m=0.07, held_s=1.0,
+                    confirmed=True),
     Affordances(trials=2, objects=[ObjectAffordance(object="red", p_grasp={"precision": 1.0, "power": 0.0},
                                                     counts={"precision": GraspCount(tries=1, successes=1),
                                                             "power": GraspCount(tries=1, successes=0)},
