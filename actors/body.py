@@ -57,6 +57,7 @@ from schemas.body import (
 )
 from schemas.supervisor import CURRENT_KEY, StageInfo
 from schemas.truth import GEOMETRY_KEY, POSES_KEY, Poses, SceneGeometry
+from schemas.world import PLACE_KEY, PlaceObjects
 
 if TYPE_CHECKING:
     from sim.body_sim import BodySim
@@ -187,6 +188,7 @@ class BodyState(ActorState):
 
 class BodyFrame(TickFrame):
     commands: tuple[MotorCommand, ...] = port(COMMAND_KEY, many=True)
+    places: tuple[PlaceObjects, ...] = port(PLACE_KEY, many=True)
 
 
 @register
@@ -297,6 +299,9 @@ class Body(Actor):
                 self.state.rejected += 1
                 log.warning("body rejected a command from %s: %s", msg.header.source, reason)
                 rejected.append((msg.header.source, reason))
+        for place in frame.places:  # the caregiver's, between trials (after the commands of the same tick)
+            log.info("body: objects placed anew (seed %d) at tick %d", place.seed, tick)
+            sim.place_objects(place.seed)
         if rejected:
             out.append((COMMAND_REJECTED_KEY, CommandRejected(reason="; ".join(r for _, r in rejected),
                                                               command_source=",".join(s for s, _ in rejected))))

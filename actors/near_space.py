@@ -21,6 +21,10 @@ Per tick it sees what the eyes see (``eyes/blobs``, ``eyes/features``, ``eyes/ga
 fixation distance whenever they follow it); ``default_reach_m`` until it has seen it.
 
 Every memorisation publishes the whole :class:`~schemas.world.NearSpaceMap` on ``world/near_space``.
+
+**Made anew** (re-detection): when the caregiver places the objects anew (``world/place``) or another actor finds
+an object not where it was mapped, knocked over or moved (``world/remap``), the map is forgotten and the passes
+start again; the map's ``generation`` counts these, so a reader can tell a new map from an old one.
 """
 
 from __future__ import annotations
@@ -47,7 +51,17 @@ from schemas.vision import (
     GazeState,
     StereoFeatures,
 )
-from schemas.world import ATTEND_KEY, NEAR_SPACE_KEY, AttendGoal, NearSpaceMap, NearSpaceObject
+from schemas.world import (
+    ATTEND_KEY,
+    NEAR_SPACE_KEY,
+    PLACE_KEY,
+    REMAP_KEY,
+    AttendGoal,
+    NearSpaceMap,
+    NearSpaceObject,
+    PlaceObjects,
+    RemapRequest,
+)
 from skills.stereo import head_base_point
 
 log = logging.getLogger(__name__)
@@ -79,6 +93,7 @@ class NearSpaceState(ActorState):
     passes: int = 0
     objects: dict[str, NearSpaceObject] = {}
     reach_m: float | None = None
+    generation: int = 0
 
 
 class NearSpaceFrame(TickFrame):
@@ -98,10 +113,25 @@ class NearSpace(Actor):
     state: NearSpaceState
     outputs = (ATTEND_KEY, NEAR_SPACE_KEY, METRIC_KEY)
     Config = NearSpaceConfig
+    inputs = {PLACE_KEY: "on_place", REMAP_KEY: "on_remap"}
 
     def __init__(self, config: NearSpaceConfig | None = None) -> None:
         super().__init__(config)
         self.config: NearSpaceConfig
+
+    def on_place(self, msg: PlaceObjects) -> Outputs:
+        return self._anew(f"objects placed anew (seed {msg.seed})")
+
+    def on_remap(self, msg: RemapRequest) -> Outputs:
+        return self._anew(msg.reason or "asked to")
+
+    def _anew(self, why: str) -> Outputs:
+        st = self.state
+        log.info("near_space: the map is made anew: %s", why)
+        st.step, st.attending, st.waited, st.fixating_for = Step.FIND, None, 0, 0
+        st.visited, st.passes, st.objects = [], 0, {}
+        st.generation += 1
+        return None
 
     def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
         assert isinstance(frame, NearSpaceFrame)
@@ -172,4 +202,4 @@ class NearSpace(Actor):
     def _map(self, tick: int) -> NearSpaceMap:
         st = self.state
         return NearSpaceMap(tick=tick, objects=[st.objects[k] for k in sorted(st.objects)], reach_m=st.reach_m,
-                            passes=st.passes, complete=st.step == Step.DONE)
+                            passes=st.passes, complete=st.step == Step.DONE, generation=st.generation)

@@ -45,6 +45,7 @@ class NearSpaceMap(Message):
     reach_m: float | None = Field(None, ge=0, description="the farthest hand fixation seen (the reach), if any")
     passes: int = Field(0, ge=0, description="complete passes over every object in view so far")
     complete: bool = Field(False, description="the last pass has ended: every object in view was visited")
+    generation: int = Field(0, ge=0, description="how many times the map was made anew (world/place, world/remap)")
 
 
 class ObjectError(Frozen):
@@ -62,6 +63,22 @@ class NearSpaceEvaluation(Message):
     missing: list[str] = Field(default_factory=list, description="scene objects the map does not have")
 
 
+class PlaceObjects(Message):
+    """The caregiver puts the scene's objects back on the table at new random places (seeded), between the trials
+    of an experiment (issue 10's fig-3.2: "random placement" per trial). Not the robot's act: the body applies it
+    at the next tick (:meth:`sim.body_sim.BodySim.place_objects`) and the near-space map is made anew."""
+
+    seed: int = Field(ge=0, lt=2**31)
+
+
+class RemapRequest(Message):
+    """Forget the near-space map and make it anew (an object was knocked over or is not where it was mapped)."""
+
+    reason: str = ""
+
+
 ATTEND_KEY = KEYS.declare("eyes/attend", AttendGoal)
+PLACE_KEY = KEYS.declare("world/place", PlaceObjects)
+REMAP_KEY = KEYS.declare("world/remap", RemapRequest)
 NEAR_SPACE_KEY = KEYS.declare("world/near_space", NearSpaceMap)
 NEAR_SPACE_EVAL_KEY = KEYS.declare("evaluator/near_space", NearSpaceEvaluation)

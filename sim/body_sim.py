@@ -297,7 +297,7 @@ class BodySim:
             raise ValueError(f"{len(idx)} motors but {vals.size} values")
         if not np.all(np.isfinite(vals)):
             raise ValueError("non-finite motor values")
-        if mode not in MODES:
+        if mode not in MODES[:2]:
             raise ValueError(f"unknown mode {mode!r}")
         self._log.append(self.tick, mode, idx, vals)
         clamped: list[str] = []
@@ -314,6 +314,14 @@ class BodySim:
                 if end < lo or end > hi:
                     clamped.append(self.motor_names[i])
         return clamped
+
+    def place_objects(self, seed: int) -> None:
+        """Put the scene's objects back on the table at the random placement of ``seed`` (the caregiver's act
+        between trials of an experiment, :meth:`sim.world.World.reset`); logged, so a restore replays it."""
+        if not 0 <= seed < 2**31:
+            raise ValueError(f"placement seed must be in [0, 2**31), not {seed}")
+        self._log.append(self.tick, "place", [0], np.array([float(seed)]))
+        self.world.reset(int(seed))
 
     # ------------------------------------------------------------------ stepping
 
@@ -473,7 +481,10 @@ class BodySim:
         for k in range(ticks + 1):
             while i < len(pending) and pending[i][0] == k:
                 _, mode, idx, vals = pending[i]
-                self.apply_command(mode, [self.motor_names[j] for j in idx], vals)  # type: ignore[arg-type]
+                if mode == "place":
+                    self.place_objects(int(vals[0]))
+                else:
+                    self.apply_command(mode, [self.motor_names[j] for j in idx], vals)  # type: ignore[arg-type]
                 i += 1
             if k < ticks:
                 self.step_control()

@@ -20,8 +20,9 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-MODES: tuple[str, ...] = ("position", "velocity")
-"""Mode codes: the index into this tuple."""
+MODES: tuple[str, ...] = ("position", "velocity", "place")
+"""Mode codes: the index into this tuple. ``place`` is not a motor command: the world's objects put back on the
+table at the placement of a seed (:meth:`sim.body_sim.BodySim.place_objects`), the seed in the first value."""
 
 
 class CommandLog:
@@ -73,7 +74,7 @@ class CommandLog:
             raise ValueError(f"command log arrays disagree: ticks {ticks.shape}, modes {modes.shape}, "
                              f"values {values.shape}")
         if np.any(np.diff(ticks) < 0) or np.any((modes < 0) | (modes >= len(MODES))):
-            raise ValueError("command log: ticks must not decrease and modes must be 0 or 1")
+            raise ValueError(f"command log: ticks must not decrease and modes must be in 0..{len(MODES) - 1}")
         log = cls(values.shape[1])
         n = len(ticks)
         cap = max(64, 1 << max(0, n - 1).bit_length())

@@ -79,3 +79,20 @@ def test_nothing_in_view_waits() -> None:
     actor = NearSpace()
     assert actor.on_clock(0, frame(0, "green", seen=("green",))) is None
     assert actor.state.step == Step.FIND
+
+
+def test_objects_placed_anew_or_a_remap_request_forget_the_map_and_make_it_again() -> None:
+    from schemas.world import PlaceObjects, RemapRequest
+
+    actor = NearSpace(NearSpaceConfig(settle_ticks=3))
+    run(actor, 20, lambda a: a.state.attending or "green")
+    assert actor.state.step == Step.DONE and len(actor.state.objects) == 2
+    actor.on_place(PlaceObjects(seed=3))
+    assert actor.state.step == Step.FIND and actor.state.objects == {}
+    outs = run(actor, 20, lambda a: a.state.attending or "green", start=20, seen=("yellow", "green"))
+    maps: list[NearSpaceMap] = [m for o in outs for m in messages(o, NEAR_SPACE_KEY)]
+    assert maps[-1].complete and [o.id for o in maps[-1].objects] == ["yellow"] and maps[-1].generation == 1
+    assert all(m.generation == 1 for m in maps)
+    actor.on_remap(RemapRequest(reason="yellow not where it was mapped"))
+    outs = run(actor, 20, lambda a: a.state.attending or "green", start=40, seen=("yellow", "green"))
+    assert [m for o in outs for m in messages(o, NEAR_SPACE_KEY)][-1].generation == 2

@@ -44,7 +44,15 @@ from schemas.supervisor import (
 from schemas.truth import BodyGeometry, Poses, SceneGeometry, Shape
 from schemas.vision import BlobFeatures, BlobObservation, FixationPoint, GazeState, StereoFeatures
 from schemas.wire import MAGIC, WireError, decode, encode, peek_schema
-from schemas.world import AttendGoal, NearSpaceEvaluation, NearSpaceMap, NearSpaceObject, ObjectError
+from schemas.world import (
+    AttendGoal,
+    NearSpaceEvaluation,
+    NearSpaceMap,
+    NearSpaceObject,
+    ObjectError,
+    PlaceObjects,
+    RemapRequest,
+)
 
 HEADER = Header(sim_time=1.25, seq=7, source="test")
 
@@ -93,6 +101,8 @@ EXAMPLES: list[Message] = [
                                                             "power": GraspCount(tries=1, successes=0)},
                                                     afforded=[])]),
     AttendGoal(colour="red"),
+    PlaceObjects(seed=12),
+    RemapRequest(reason="red not where it was mapped"),
     AttendGoal(),
     NearSpaceMap(tick=40, objects=[NearSpaceObject(id="red", colour="red", pan=0.3, tilt=-0.9, vergence=0.08,
                                                    distance_m=0.45, head_xyz=(0.4, 0.1, 0.3), last_seen_tick=38,

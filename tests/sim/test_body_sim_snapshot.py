@@ -25,7 +25,10 @@ SNAP_AT, END = 60, 110
 
 
 def command(sim: BodySim, k: int) -> None:
-    """The commands before tick ``k``: position steps every 10 ticks, velocities in between, none else."""
+    """The commands before tick ``k``: position steps every 10 ticks, velocities in between, none else; at tick 40
+    the objects are placed anew (the caregiver's act, logged with the commands)."""
+    if k == 40:
+        sim.place_objects(7)
     if k % 10 == 0:
         sim.apply_command("position", ["arm_1", "arm_4", "m_index", "m_fingers"],
                           [-0.3 + 0.03 * (k % 7), -0.9, 0.2 + 0.05 * (k % 5), 0.4])
@@ -103,3 +106,24 @@ def test_command_log_round_trip() -> None:
     assert got == [(0, "position", [0, 2], [-1.0, 0.5]), (3, "velocity", [1], [0.25])]
     with pytest.raises(ValueError, match="decrease"):
         CommandLog.from_arrays(np.array([3, 0]), np.array([0, 0]), np.zeros((2, 4)))
+
+
+def test_placing_the_objects_anew_puts_them_at_that_seeds_placement_and_is_no_motor_command() -> None:
+    from sim.robot import HOME
+    from sim.world import place_objects
+
+    hanging = {**HOME, "arm_1": 0.0, "arm_2": 0.0, "arm_3": 0.0, "arm_4": 0.0}  # the hand out of the objects' way
+    sim = BodySim(BodySimConfig(scene="grasp", demonstrator=False, render=False, initial=hanging))
+    want = place_objects(sim.scene_config, 5)
+    sim.place_objects(5)
+    for _ in range(10):
+        sim.step_control()
+    names, pos, _ = sim.truth_poses()
+    for name, pose in want.items():
+        got = pos[names.index(name)]
+        assert np.linalg.norm(got[:2] - np.asarray(pose.position)[:2]) < 0.01, name  # at rest where placed
+    assert int(sim.snapshot()["cmd_mode"][-1]) == 2
+    with pytest.raises(ValueError):
+        sim.apply_command("place", ["arm_1"], [5.0])  # type: ignore[arg-type]
+    with pytest.raises(ValueError):
+        sim.place_objects(-1)
