@@ -50,6 +50,8 @@ class AffordanceLearner(Actor):
 
     def on_trial(self, msg: GraspTrial) -> Outputs:
         st, c = self.state, self.config
+        if not msg.reached:
+            return None  # the hand never got to the object: nothing learned about grasping it
         counts = aff.update(aff.AffordanceState.from_dict(st.counts), msg.object, msg.grasp, msg.success)
         st.counts, st.trials = counts.to_dict(), st.trials + 1
         objects = []

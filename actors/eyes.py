@@ -163,6 +163,8 @@ class Eyes(Actor):
 
     def on_goal(self, msg: GazeGoal) -> Outputs:
         self.state.hold = msg if msg.hold else None
+        log.debug("eyes: gaze goal from %s: %s", msg.header.source if msg.header else "?",
+                  "hold" if msg.hold else "released")
         return None
 
     def on_attend(self, msg: AttendGoal) -> Outputs:

@@ -37,22 +37,34 @@ from enum import StrEnum
 from typing import Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.lockstep import TickFrame, port
 from runtime.registry import register
-from runtime.state import ActorState
-from schemas.base import Message
-from schemas.body import JOINTS_KEY, TOUCH_KEY, JointState, MotorCommand, Touch, command_key
-from schemas.grasp import REACH_KEY, TRIAL_KEY, GraspTrial, GraspType, ReachToObject
+from runtime.state import ActorState, Array
+from schemas.base import Message, NDArray
+from schemas.body import (
+    EYE_KEYS,
+    JOINTS_KEY,
+    MOTORS_KEY,
+    TOUCH_KEY,
+    EyeImage,
+    JointState,
+    MotorCommand,
+    MotorState,
+    Touch,
+    command_key,
+)
+from schemas.grasp import HAND_VIEWS_KEY, REACH_KEY, TRIAL_KEY, GraspTrial, GraspType, HandViews, ReachToObject
 from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, GazeGoal, ModelMessage
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.vision import BLOBS_KEY, BlobFeatures
-from schemas.world import NEAR_SPACE_KEY, NearSpaceMap
+from schemas.world import NEAR_SPACE_KEY, PLACE_KEY, REMAP_KEY, NearSpaceMap, PlaceObjects, RemapRequest
 from skills import grasp_outcome as go
 from skills import local_jacobians as lj
 from skills import lwr
+from skills.hand_segment import hand_vector
 from skills.stereo import stereo_features
 
 log = logging.getLogger(__name__)
@@ -85,14 +97,45 @@ class GrasperConfig(ActorConfig):
     close_ticks: int = Field(20, ge=1, description="ticks for the hand to close")
     lift_px: float = Field(40.0, gt=0, description="the lift raises the hand this far in the image [px]")
     lift_iterations: int = Field(20, ge=1)
-    hands: dict[str, dict[str, float]] = Field(
-        default_factory=lambda: {"power": {"m_thumb_rot": 1.2, "m_index": 1.3, "m_thumb_close": 0.9,
-                                           "m_fingers": 1.4},
-                                 "precision": {"m_thumb_rot": 1.57, "m_index": 1.05, "m_thumb_close": 0.75,
-                                               "m_fingers": 0.0}},
-        description="the closing hand motor targets per grasp type [rad] (sim/README.md: the precision grip)")
+    shapes: dict[GraspType, GraspShape] = Field(default_factory=lambda: dict(SHAPES),
+                                          description="per grasp type: how the hand is shaped, placed and closed")
     open_hand: dict[str, float] = Field(default_factory=lambda: {"m_thumb_rot": 0.0, "m_index": 0.0,
                                                                   "m_thumb_close": 0.0, "m_fingers": 0.0})
+    hold_ticks: int = Field(30, ge=0, description="after the lift the hand holds still this long (1 s), sensing")
+    place_each_trial: bool = Field(False, description="after each trial the caregiver places the objects anew "
+                                                      "(world/place; fig-3.2's random placement per trial)")
+    place_seed: int = Field(1000, ge=0, description="trial i's placement: seed place_seed + i")
+    place_first: bool = Field(False, description="the caregiver places the objects anew before the first trial "
+                                                 "(stage 2 after stage 1's babbling, which may have moved them)")
+    view_every: int = Field(5, ge=1, description="while holding, keep the left eye's hand view every this many ticks")
+    view_size: tuple[int, int] = Field((32, 32), description="the hand views' crop size [px]")
+    hand_motors: list[str] = Field(default_factory=lambda: ["m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"])
+
+
+class GraspShape(BaseModel):
+    """How the hand takes an object with one grasp type (sections 3.1.3, 3.2.4).
+
+    ``preshape``: hand motor targets while reaching (e.g. the thumb turned to oppose the index for a precision
+    grip); ``close``: the targets on touch [rad]; ``wrist``: arm_5/arm_6 during the trial (the orienting task of
+    the thesis: the index-thumb line across the object), None to keep the posture; ``offset_px``: where the hand
+    marker is put relative to the object's stereo features ``[u, v, disparity]`` before the descent [px] (the
+    grasp point is under the palm for power, between thumb and index for precision, and the marker is on the back
+    of the hand)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    preshape: dict[str, float] = Field(default_factory=dict)
+    close: dict[str, float]
+    wrist: dict[str, float] | None = None
+    offset_px: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+SHAPES: dict[GraspType, GraspShape] = {
+    "power": GraspShape(close={"m_thumb_rot": 1.2, "m_index": 1.3, "m_thumb_close": 0.9, "m_fingers": 1.4}),
+    "precision": GraspShape(preshape={"m_thumb_rot": 1.57},
+                            close={"m_thumb_rot": 1.57, "m_index": 1.05, "m_thumb_close": 0.75, "m_fingers": 0.0}),
+}
+"""The default shapes (sim/README.md: "a precision grip closes at m_thumb_rot = 90 deg, m_index ~ 60 deg,
+m_thumb_close ~ 42 deg")."""
 
 
 class Step(StrEnum):
@@ -103,6 +146,7 @@ class Step(StrEnum):
     APPROACH = "approach"
     CLOSE = "close"
     LIFT = "lift"
+    PLACED = "placed"
     DONE = "done"
 
 
@@ -123,11 +167,19 @@ class GrasperState(ActorState):
     approach_left: float = 0.0
     iterations: int = 0
     lift: list[dict[str, Any]] = []
+    tick_closed: int | None = None
+    views: Array = np.zeros((0, 0), dtype=np.float16)
+    """The hand views kept in this trial's lift and hold (N x D), labelled by ``views_q`` (N x 4) [rad]."""
+    views_q: Array = np.zeros((0, 4), dtype=np.float32)
+    map_generation: int = 0
+    """The near-space map generation the next trial needs (a newer one after the objects were placed anew)."""
     """The lift's senses per tick: touch, the object's and the hand's blob per eye (for skills.grasp_outcome)."""
 
 
 class GrasperFrame(TickFrame):
     joints: JointState | None = port(JOINTS_KEY)
+    motors: MotorState | None = port(MOTORS_KEY)
+    left: EyeImage | None = port(EYE_KEYS["left"])
     blobs: BlobFeatures | None = port(BLOBS_KEY)
     touch: Touch | None = port(TOUCH_KEY)
 
@@ -147,7 +199,7 @@ class Grasper(Actor):
     Frame = GrasperFrame
     State = GrasperState
     state: GrasperState
-    outputs = (COMMAND_KEY, GAZE_GOAL_KEY, REACH_KEY, TRIAL_KEY, METRIC_KEY)
+    outputs = (COMMAND_KEY, GAZE_GOAL_KEY, REACH_KEY, TRIAL_KEY, METRIC_KEY, PLACE_KEY, REMAP_KEY, HAND_VIEWS_KEY)
     Config = GrasperConfig
     checkpoint_on = "clock"
 
@@ -166,7 +218,7 @@ class Grasper(Actor):
         return None
 
     def on_near_space(self, msg: NearSpaceMap) -> Outputs:
-        if msg.complete:
+        if msg.complete and msg.generation >= self.state.map_generation:
             self.state.near_space = msg
         return None
 
@@ -185,12 +237,17 @@ class Grasper(Actor):
         q_all = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=False))
         q = np.array([q_all[j] for j in c.joints])
         if st.step == Step.WAIT:
+            if not st.rested:  # out of the way while the eyes map the objects
+                st.rested, st.wait = True, c.settle_ticks
+                return [(COMMAND_KEY, MotorCommand(mode="position", names=list(c.rest),
+                                                   values=list(c.rest.values())))]
+            st.wait -= 1
+            if st.wait > 0:
+                return None
+            if c.place_first and st.map_generation == 0:
+                return self._place()  # a fresh table for the first trial, once the arm is out of the way
             ready = {"arm_head", "head_arm"} <= set(st.models) and st.near_space is not None
             if not ready:
-                if not st.rested:  # out of the way while the eyes map the objects
-                    st.rested = True
-                    return [(COMMAND_KEY, MotorCommand(mode="position", names=list(c.rest),
-                                                       values=list(c.rest.values())))]
                 return None
             if st.trial >= c.trials or not self._objects():
                 st.step = Step.DONE
@@ -199,6 +256,8 @@ class Grasper(Actor):
         st.wait -= 1
         if st.wait > 0:
             return None
+        if st.step == Step.PLACED:
+            return self._place()
         if st.step == Step.REST:
             return self._reach(tick, q)
         if st.step == Step.REACH:
@@ -235,8 +294,14 @@ class Grasper(Actor):
         by_name = {**dict(zip(m.outputs, y.tolist(), strict=True)),
                    **{j: float(q[c.joints.index(j)]) for j in free}}
         st.step, st.wait = Step.REACH, c.settle_ticks
-        return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=obj.pan, tilt=obj.tilt, vergence=obj.vergence)),
-                self._move(np.array([by_name[j] for j in c.joints]))]
+        out: list[tuple[str, Message]] = [
+            (GAZE_GOAL_KEY, GazeGoal(hold=True, pan=obj.pan, tilt=obj.tilt, vergence=obj.vergence)),
+            self._move(np.array([by_name[j] for j in c.joints]))]
+        if c.grasp:
+            shape = self._shape()
+            hand = {**c.open_hand, **shape.preshape, **(shape.wrist or {})}
+            out.append((COMMAND_KEY, MotorCommand(mode="position", names=list(hand), values=list(hand.values()))))
+        return out
 
     def _first_jacobian(self, q: np.ndarray) -> np.ndarray:
         """``dy/dq`` (3 x n) from the learned head_arm map: gaze per joint, in pixels."""
@@ -256,7 +321,8 @@ class Grasper(Actor):
 
     def _target(self, blobs: BlobFeatures | None) -> np.ndarray | None:
         y = _features(blobs, self.state.object or "")
-        return None if y is None else y - np.array([0.0, self.config.approach_px, 0.0])
+        offset = np.asarray(self._shape().offset_px) if self.config.grasp else np.zeros(3)
+        return None if y is None else y + offset - np.array([0.0, self.config.approach_px, 0.0])
 
     def _start_servo(self, tick: int, q: np.ndarray, blobs: BlobFeatures | None) -> Outputs:
         st, c = self.state, self.config
@@ -303,7 +369,15 @@ class Grasper(Actor):
         out: list[tuple[str, Message]] = [(REACH_KEY, trial)]
         if self.config.grasp and servo.outcome == "converged":
             st.step, st.approach_left, st.iterations, st.lift = Step.APPROACH, self.config.approach_px, 0, []
+            st.tick_closed = None
             return out
+        if self.config.grasp:  # no grasp without the hand at the object: a failed trial, not a failed grasp
+            trial = GraspTrial(trial=st.trial, object=st.object or "", grasp=self._grasp_type(), success=False,
+                               touch_fraction=0.0, rise_px=(None, None), reason=f"reach {servo.outcome}",
+                               reached=False)
+            out.append((TRIAL_KEY, trial))
+            if servo.outcome == "lost":
+                out += self._remap("lost while reaching")
         return out + self._end_trial()
 
     def _end_trial(self) -> list[tuple[str, Message]]:
@@ -312,17 +386,37 @@ class Grasper(Actor):
         st.step = Step.WAIT
         out: list[tuple[str, Message]] = [(GAZE_GOAL_KEY, GazeGoal(hold=False)),
                                           (metric_key(self.name, "trials"), Metric(name="trials", value=st.trial))]
-        if self.config.grasp:
-            c = self.config
+        c = self.config
+        if c.grasp:
             out.append((COMMAND_KEY, MotorCommand(mode="position", names=list(c.open_hand),
                                                   values=list(c.open_hand.values()))))
+        if c.place_each_trial and st.trial < c.trials:
+            # the hand lets go and the arm goes out of the way first; then the caregiver places the objects
+            st.step, st.wait = Step.PLACED, c.settle_ticks
+            out.append((COMMAND_KEY, MotorCommand(mode="position", names=list(c.rest), values=list(c.rest.values()))))
         return out
+
+    def _place(self) -> Outputs:
+        """The caregiver places the objects anew; the next trial waits for the map made after it."""
+        st, c = self.state, self.config
+        st.near_space, st.map_generation = None, st.map_generation + 1
+        st.step = Step.WAIT
+        return [(PLACE_KEY, PlaceObjects(seed=c.place_seed + st.trial))]
+
+    def _remap(self, why: str) -> list[tuple[str, Message]]:
+        """The object is not where the map has it (knocked over, rolled away): the map is made anew."""
+        st = self.state
+        st.near_space, st.map_generation = None, st.map_generation + 1
+        return [(REMAP_KEY, RemapRequest(reason=f"{st.object}: {why}"))]
 
     # ------------------------------------------------------------------------------------------ the grasp
 
-    def _grasp_type(self) -> str:
+    def _grasp_type(self) -> GraspType:
         types = self.config.grasp_types
         return types[self.state.trial % len(types)]
+
+    def _shape(self) -> GraspShape:
+        return self.config.shapes[self._grasp_type()]
 
     def _servo_to(self, q: np.ndarray, y: np.ndarray | None, y_star: np.ndarray) -> tuple[str, Message] | None:
         """One Table 3.1 step towards ``y_star`` with the regions learned so far (no stop test)."""
@@ -334,7 +428,7 @@ class Grasper(Actor):
         return self._move(q + servo.command) if servo.outcome == "running" else None
 
     def _grasp_step(self, tick: int, q: np.ndarray, frame: GrasperFrame) -> Outputs:
-        """Approach until touch (section 3.1.3: "the hand closing after touch"), close, lift, judge."""
+        """Approach until touch (section 3.1.3: "the hand closing after touch"), close, lift, hold, judge."""
         st, c = self.state, self.config
         touching = [] if frame.touch is None else [n for n, on in zip(frame.touch.sensors, frame.touch.contact,
                                                                        strict=True) if on]
@@ -343,26 +437,49 @@ class Grasper(Actor):
         if st.step == Step.APPROACH:
             if touching:
                 st.step, st.wait = Step.CLOSE, c.close_ticks
-                return [(COMMAND_KEY, MotorCommand(mode="position", names=list(c.hands[self._grasp_type()]),
-                                                   values=list(c.hands[self._grasp_type()].values())))]
-            if st.iterations > c.approach_iterations or obj is None:
-                return self._judged(tick, "no touch while approaching" if obj is not None else "object lost")
+                close = self._shape().close
+                return [(COMMAND_KEY, MotorCommand(mode="position", names=list(close), values=list(close.values())))]
+            if obj is None:  # knocked over or rolled out of view: the map is made anew
+                return [*self._judged(tick, "object lost while approaching"), *self._remap("lost while approaching")]
+            if st.iterations > c.approach_iterations:
+                return self._judged(tick, "no touch while approaching")
             st.approach_left -= c.descend_px
-            move = self._servo_to(q, hand, obj - np.array([0.0, st.approach_left, 0.0]))
+            offset = np.asarray(self._shape().offset_px)
+            move = self._servo_to(q, hand, obj + offset - np.array([0.0, st.approach_left, 0.0]))
             st.wait = c.servo_ticks
             return [move] if move is not None else None
         if st.step == Step.CLOSE:
-            st.step, st.iterations, st.target = Step.LIFT, 0, None
-        # LIFT: raise the hand in the image, recording what the eyes and the touch sense each tick.
+            st.step, st.iterations, st.target, st.tick_closed = Step.LIFT, 0, None, tick
+        # LIFT, then hold: raise the hand in the image, recording what the eyes and the touch sense each tick.
         st.lift.append({"touch": touching, "object": self._per_eye(frame.blobs, st.object or ""),
                         "hand": self._per_eye(frame.blobs, c.hand_colour)})
         if st.target is None and hand is not None:
             st.target = (hand - np.array([0.0, c.lift_px, 0.0])).tolist()
-        if st.iterations >= c.lift_iterations:
-            return self._judged(tick, None)
-        move = self._servo_to(q, hand, np.asarray(st.target)) if st.target is not None else None
+        if st.iterations % c.view_every == 0:
+            self._keep_view(frame)
         st.wait = 1
+        if st.iterations >= c.lift_iterations + c.hold_ticks:
+            return self._judged(tick, None)
+        if st.iterations >= c.lift_iterations:
+            return None  # holding still
+        move = self._servo_to(q, hand, np.asarray(st.target)) if st.target is not None else None
         return [move] if move is not None else None
+
+    def _keep_view(self, frame: GrasperFrame) -> None:
+        """The left eye's view of the hand (segmented around its marker), with the hand motors' positions."""
+        st, c = self.state, self.config
+        if frame.left is None or frame.motors is None or frame.blobs is None:
+            return
+        marker = next((b for b in frame.blobs.left if b.name == c.hand_colour and not b.at_border), None)
+        motors = dict(zip(frame.motors.names, frame.motors.position.to_numpy().tolist(), strict=False))
+        if marker is None or not all(m in motors for m in c.hand_motors):
+            return
+        v = hand_vector(frame.left.rgb.to_numpy(), (marker.u, marker.v), marker.area, size=c.view_size)
+        if v is None:
+            return
+        views = st.views if st.views.size else np.zeros((0, v.size), dtype=np.float16)
+        st.views = np.vstack([views, v.astype(np.float16)[None]])
+        st.views_q = np.vstack([st.views_q, np.array([[motors[m] for m in c.hand_motors]], dtype=np.float32)])
 
     @staticmethod
     def _per_eye(blobs: BlobFeatures | None, colour: str) -> dict[str, list[float] | None]:
@@ -385,10 +502,18 @@ class Grasper(Actor):
             rise = {e.eye: e.rise_px for e in outcome.eyes}
             trial = GraspTrial(trial=st.trial, object=st.object or "", grasp=grasp, success=outcome.success,
                                touch_fraction=outcome.touch_fraction,
-                               rise_px=(rise.get("left"), rise.get("right")), reason="; ".join(outcome.reasons))
+                               rise_px=(rise.get("left"), rise.get("right")), reason="; ".join(outcome.reasons),
+                               tick_closed=st.tick_closed, tick_end=tick)
         else:
             trial = GraspTrial(trial=st.trial, object=st.object or "", grasp=grasp, success=False,
                                touch_fraction=0.0, rise_px=(None, None), reason=failed)
         log.info("grasper: trial %d: %s grasp of %s %s%s", st.trial, grasp, st.object,
                  "succeeded" if trial.success else "failed", f" ({trial.reason})" if trial.reason else "")
-        return [(TRIAL_KEY, trial), *self._end_trial()]
+        out: list[tuple[str, Message]] = [(TRIAL_KEY, trial)]
+        if st.views.size:
+            out.append((HAND_VIEWS_KEY, HandViews(
+                trial=st.trial, object=st.object or "", grasp=grasp, success=trial.success,
+                size=self.config.view_size, motors=list(self.config.hand_motors),
+                views=NDArray.from_numpy(st.views), q=NDArray.from_numpy(st.views_q))))
+        st.views, st.views_q = np.zeros((0, 0), dtype=np.float16), np.zeros((0, 4), dtype=np.float32)
+        return out + self._end_trial()

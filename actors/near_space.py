@@ -6,6 +6,8 @@ centered (proprioceptive) coordinates."
 
 Per tick it sees what the eyes see (``eyes/blobs``, ``eyes/features``, ``eyes/gaze``, ``eyes/fixation``):
 
+* **Search** (``SEARCH``): the eyes hold ``search_gaze`` (where the table is) for ``search_ticks``: after the
+  babbling they may be looking anywhere, following the hand.
 * **Find** (:class:`Step` ``FIND``): the salient objects are the colour blobs that are not the robot's own markers
   (``hand_colours``: the hand's green, the elbow's cyan). The next one not visited in this pass (the nearest to
   the image centre, so the saccades are short) is asked of the eyes (:class:`~schemas.world.AttendGoal` on
@@ -14,7 +16,8 @@ Per tick it sees what the eyes see (``eyes/blobs``, ``eyes/features``, ``eyes/ga
   ``fixating`` it for ``settle_ticks`` ticks, the gaze ``(pan, tilt, vergence)`` and the vergence distance
   ``d = (b/2) tan psi`` are memorised, with the fixation point in the head base (:func:`skills.stereo.
   head_base_point`). An object not fixated within ``timeout_ticks`` is skipped for this pass.
-* When every object in view was visited the pass ends; after ``passes`` passes the eyes go back to their own
+* When no object is left in view: objects seen in this pass but not visited (out of view since a saccade) and
+  those not fixated in time are looked for once more from the search gaze; then the pass ends; after ``passes`` passes the eyes go back to their own
   target (the hand) and the map is ``complete``.
 
 **Within reach**: nearer than the farthest the robot has fixated its own hand (the eyes report the hand's
@@ -40,6 +43,7 @@ from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState
 from schemas.base import Message
+from schemas.learning import GAZE_GOAL_KEY, GazeGoal
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.vision import (
     BLOBS_KEY,
@@ -76,16 +80,21 @@ class NearSpaceConfig(ActorConfig):
     default_reach_m: float = Field(0.6, gt=0, description="the reach before the hand has been fixated [m]")
     tilt_offset_m: float = Field(0.15, ge=0, description="a_1 of Table A.1: the head's geometry")
     image_centre: tuple[float, float] = Field((160.0, 120.0), description="to pick the nearest blob first [px]")
+    search_gaze: tuple[float, float, float] | None = Field(
+        (0.502, -0.953, 0.063), description="(pan, tilt, vergence) [rad] the eyes hold at the start of each pass, "
+                                            "where the robot's workspace (the table) is: its HOME gaze; None: none")
+    search_ticks: int = Field(15, ge=1, description="ticks the search gaze is held before looking for objects")
 
 
 class Step(StrEnum):
+    SEARCH = "search"
     FIND = "find"
     FOVEATE = "foveate"
     DONE = "done"
 
 
 class NearSpaceState(ActorState):
-    step: Step = Step.FIND
+    step: Step = Step.SEARCH
     attending: str | None = None
     waited: int = 0
     fixating_for: int = 0
@@ -94,6 +103,13 @@ class NearSpaceState(ActorState):
     objects: dict[str, NearSpaceObject] = {}
     reach_m: float | None = None
     generation: int = 0
+    seen: list[str] = []
+    """Objects seen in this pass (visited or not)."""
+    searched_for: list[str] = []
+    """The unvisited objects when the search gaze was last held in this pass (a second search for the same ones
+    ends the pass: they are not to be found)."""
+    skipped: list[str] = []
+    """Objects not fixated in time in this pass (tried once more from the search gaze)."""
 
 
 class NearSpaceFrame(TickFrame):
@@ -111,7 +127,7 @@ class NearSpace(Actor):
     Frame = NearSpaceFrame
     State = NearSpaceState
     state: NearSpaceState
-    outputs = (ATTEND_KEY, NEAR_SPACE_KEY, METRIC_KEY)
+    outputs = (ATTEND_KEY, NEAR_SPACE_KEY, METRIC_KEY, GAZE_GOAL_KEY)
     Config = NearSpaceConfig
     inputs = {PLACE_KEY: "on_place", REMAP_KEY: "on_remap"}
 
@@ -128,8 +144,10 @@ class NearSpace(Actor):
     def _anew(self, why: str) -> Outputs:
         st = self.state
         log.info("near_space: the map is made anew: %s", why)
-        st.step, st.attending, st.waited, st.fixating_for = Step.FIND, None, 0, 0
+        st.step = Step.SEARCH if self.config.search_gaze is not None else Step.FIND
+        st.attending, st.waited, st.fixating_for = None, 0, 0
         st.visited, st.passes, st.objects = [], 0, {}
+        st.seen, st.searched_for, st.skipped = [], [], []
         st.generation += 1
         return None
 
@@ -142,6 +160,8 @@ class NearSpace(Actor):
             st.reach_m = max(st.reach_m or 0.0, frame.fixation.distance)  # how far its own hand has been
         if st.step == Step.DONE:
             return None
+        if st.step == Step.SEARCH:
+            return self._search()
         if st.step == Step.FIND:
             return self._find(tick, frame)
         st.waited += 1
@@ -153,7 +173,24 @@ class NearSpace(Actor):
             log.warning("near_space: %s not fixated within %d ticks; skipped in this pass", st.attending,
                         c.timeout_ticks)
             st.visited.append(st.attending or "")
+            if st.attending not in st.searched_for:
+                st.skipped.append(st.attending or "")
             st.step = Step.FIND
+        return None
+
+    def _search(self) -> Outputs:
+        """Look where the objects may be (the eyes hold the search gaze for ``search_ticks``), then find them."""
+        st, c = self.state, self.config
+        if c.search_gaze is None:
+            st.step = Step.FIND
+            return None
+        st.waited += 1
+        if st.waited == 1:
+            pan, tilt, vergence = c.search_gaze
+            return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=vergence))]
+        if st.waited > c.search_ticks:
+            st.step, st.waited = Step.FIND, 0
+            return [(GAZE_GOAL_KEY, GazeGoal(hold=False))]
         return None
 
     def _candidates(self, blobs: BlobFeatures | None) -> list[str]:
@@ -170,13 +207,26 @@ class NearSpace(Actor):
     def _find(self, tick: int, frame: NearSpaceFrame) -> Outputs:
         st = self.state
         candidates = self._candidates(frame.blobs)
+        st.seen = sorted({*st.seen, *candidates})
+        if not candidates:
+            # objects seen in this pass but not visited (out of view since the last saccade), or skipped once:
+            # back to the search gaze to look for them again, once per such set
+            left = sorted({*(n for n in st.seen if n not in st.visited), *st.skipped})
+            if left and left != st.searched_for and self.config.search_gaze is not None:
+                st.searched_for, st.step, st.waited = left, Step.SEARCH, 0
+                st.visited = [n for n in st.visited if n not in st.skipped]
+                st.skipped = []
+                return None
         if candidates:
+            log.info("near_space: in view %s; attending to %s (gaze %s)", candidates, candidates[0],
+                     None if frame.gaze is None else (round(frame.gaze.pan, 3), round(frame.gaze.tilt, 3),
+                                                      frame.gaze.mode))
             st.step, st.attending, st.waited, st.fixating_for = Step.FOVEATE, candidates[0], 0, 0
             return [(ATTEND_KEY, AttendGoal(colour=candidates[0]))]
         if not st.visited:
             return None  # nothing in view yet
         st.passes += 1
-        st.visited = []
+        st.visited, st.seen, st.searched_for, st.skipped = [], [], [], []
         out: list[tuple[str, Message]] = []
         if st.passes >= self.config.passes:
             st.step, st.attending = Step.DONE, None

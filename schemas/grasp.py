@@ -15,7 +15,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from schemas.base import Frozen, Message
+from schemas.base import Frozen, Message, NDArray
 from schemas.registry import KEYS
 
 GraspType = Literal["precision", "power"]
@@ -31,6 +31,8 @@ class GraspTrial(Message):
     touch_fraction: float = Field(ge=0, le=1, description="ticks of the lift window with the grip's touch rule")
     rise_px: tuple[float | None, float | None] = Field(description="the object's rise in the left, right eye [px]")
     reason: str = Field("", description="why it failed (empty when it succeeded)")
+    reached: bool = Field(True, description="the servo brought the hand to the object (False: the trial ended "
+                                            "before any grasp; the affordance learner does not count it)")
     tick_closed: int | None = Field(None, ge=0, description="when the hand had closed (the lift starts)")
     tick_end: int | None = Field(None, ge=0, description="the end of the lift and hold window")
 
@@ -47,6 +49,22 @@ class GraspEvaluation(Message):
     lift_m: float
     held_s: float = Field(ge=0)
     confirmed: bool = Field(description="lifted and held by ground truth")
+
+
+class HandViews(Message):
+    """The robot's own hand, seen by its left eye while it held an object (self-observation, thesis section 2.2):
+    ``views`` (N x D, float16), each the scale-normalised grey crop of the segmented hand
+    (:func:`skills.hand_segment.hand_vector`, ``size`` px), labelled ``q`` (N x 4) with the hand motor positions
+    [rad] (``motors`` order) at that tick. The recogniser's visuo-motor map learns from these (issue 11)."""
+
+    trial: int = Field(ge=0)
+    object: str
+    grasp: GraspType
+    success: bool
+    size: tuple[int, int]
+    motors: list[str]
+    views: NDArray
+    q: NDArray
 
 
 class ReachToObject(Message):
@@ -88,3 +106,4 @@ TRIAL_KEY = KEYS.declare("grasp/trial", GraspTrial)
 REACH_KEY = KEYS.declare("grasp/reach", ReachToObject)
 AFFORDANCES_KEY = KEYS.declare("grasp/affordances", Affordances)
 GRASP_EVAL_KEY = KEYS.declare("evaluator/grasp", GraspEvaluation)
+HAND_VIEWS_KEY = KEYS.declare("grasp/hand_views", HandViews)

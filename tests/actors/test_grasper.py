@@ -151,4 +151,7 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> 
     (trial,) = trials
     assert trial.grasp == "power" and trial.success, trial.reason
     assert trial.rise_px[0] is not None and trial.rise_px[0] >= 10.0
-    assert hand_cmds[0]["m_fingers"] > 1.0 and hand_cmds[-1]["m_fingers"] == 0.0  # closed on touch, opened after
+    # open (pre-shaped) while reaching, closed on touch, opened after
+    assert [c["m_fingers"] > 1.0 for c in hand_cmds] == [False, True, False]
+    assert trial.tick_closed is not None and trial.tick_end is not None
+    assert trial.tick_end - trial.tick_closed >= 12 + 30  # the lift, then 1 s held

@@ -41,7 +41,7 @@ def run(actor: NearSpace, ticks: int, target_of, start: int = 0, **kw) -> list:
 
 
 def test_attends_to_each_object_in_turn_and_memorises_its_gaze() -> None:
-    actor = NearSpace(NearSpaceConfig(settle_ticks=3))
+    actor = NearSpace(NearSpaceConfig(search_gaze=None, settle_ticks=3))
     outs = run(actor, 20, lambda a: a.state.attending or "green")
     attends = [m.colour for o in outs for m in messages(o, ATTEND_KEY)]
     assert attends == ["red", "blue", None]  # nearest to the centre first; the hand's green never; then back
@@ -56,7 +56,7 @@ def test_attends_to_each_object_in_turn_and_memorises_its_gaze() -> None:
 
 
 def test_the_reach_is_the_farthest_hand_fixation_seen() -> None:
-    actor = NearSpace(NearSpaceConfig(settle_ticks=2))
+    actor = NearSpace(NearSpaceConfig(search_gaze=None, settle_ticks=2))
     actor.on_clock(0, frame(0, "green", seen=(), distance=0.52))  # the eyes fixate the hand at 52 cm
     actor.on_clock(1, frame(1, "green", seen=(), distance=0.40))
     assert actor.state.reach_m == pytest.approx(0.52)
@@ -67,7 +67,7 @@ def test_the_reach_is_the_farthest_hand_fixation_seen() -> None:
 
 
 def test_an_object_never_fixated_is_skipped() -> None:
-    actor = NearSpace(NearSpaceConfig(settle_ticks=3, timeout_ticks=5))
+    actor = NearSpace(NearSpaceConfig(search_gaze=None, settle_ticks=3, timeout_ticks=5))
     outs = run(actor, 30, lambda a: a.state.attending or "green", mode="saccade", seen=("red",))
     assert actor.state.objects == {}
     assert actor.state.step == Step.DONE
@@ -76,7 +76,7 @@ def test_an_object_never_fixated_is_skipped() -> None:
 
 
 def test_nothing_in_view_waits() -> None:
-    actor = NearSpace()
+    actor = NearSpace(NearSpaceConfig(search_gaze=None))
     assert actor.on_clock(0, frame(0, "green", seen=("green",))) is None
     assert actor.state.step == Step.FIND
 
@@ -84,7 +84,7 @@ def test_nothing_in_view_waits() -> None:
 def test_objects_placed_anew_or_a_remap_request_forget_the_map_and_make_it_again() -> None:
     from schemas.world import PlaceObjects, RemapRequest
 
-    actor = NearSpace(NearSpaceConfig(settle_ticks=3))
+    actor = NearSpace(NearSpaceConfig(search_gaze=None, settle_ticks=3))
     run(actor, 20, lambda a: a.state.attending or "green")
     assert actor.state.step == Step.DONE and len(actor.state.objects) == 2
     actor.on_place(PlaceObjects(seed=3))
@@ -96,3 +96,47 @@ def test_objects_placed_anew_or_a_remap_request_forget_the_map_and_make_it_again
     actor.on_remap(RemapRequest(reason="yellow not where it was mapped"))
     outs = run(actor, 20, lambda a: a.state.attending or "green", start=40, seen=("yellow", "green"))
     assert [m for o in outs for m in messages(o, NEAR_SPACE_KEY)][-1].generation == 2
+
+
+def test_each_pass_starts_by_holding_the_search_gaze_then_releases_it() -> None:
+    from schemas.learning import GAZE_GOAL_KEY
+
+    actor = NearSpace(NearSpaceConfig(settle_ticks=3, search_gaze=(0.5, -0.95, 0.06), search_ticks=4))
+    outs = run(actor, 30, lambda a: a.state.attending or "green")
+    goals = [(t, m) for t, o in enumerate(outs) for m in messages(o, GAZE_GOAL_KEY)]
+    assert [m.hold for _, m in goals] == [True, False] and goals[0][0] == 0 and goals[1][0] == 4
+    assert (goals[0][1].pan, goals[0][1].tilt) == (0.5, -0.95)
+    attends = [(t, m.colour) for t, o in enumerate(outs) for m in messages(o, ATTEND_KEY)]
+    assert attends[0][0] > goals[1][0]  # objects are looked for only after the search gaze
+    assert actor.state.step == Step.DONE
+
+
+def test_an_object_seen_but_out_of_view_after_a_saccade_is_looked_for_again_from_the_search_gaze() -> None:
+    from schemas.learning import GAZE_GOAL_KEY
+
+    actor = NearSpace(NearSpaceConfig(settle_ticks=3, search_gaze=(0.5, -0.95, 0.06), search_ticks=2))
+    outs, t = [], 0
+    while not actor.state.objects and t < 30:  # red and blue in view until red is memorised
+        outs.append(actor.on_clock(t, frame(t, actor.state.attending or "green")) or [])
+        t += 1
+    assert list(actor.state.objects) == ["red"]
+    for _ in range(4):  # now blue is out of view: back to the search gaze (held 2 ticks, then released)
+        outs.append(actor.on_clock(t, frame(t, "green", seen=("green",))) or [])
+        t += 1
+    holds = [m.hold for o in outs for m in messages(o, GAZE_GOAL_KEY)]
+    assert holds == [True, False, True, False] and actor.state.step == Step.FIND
+    for _ in range(10):  # from there blue is in view again
+        outs.append(actor.on_clock(t, frame(t, actor.state.attending or "green", seen=("blue", "green"))) or [])
+        t += 1
+    assert sorted(actor.state.objects) == ["blue", "red"] and actor.state.step == Step.DONE
+
+
+def test_an_object_not_found_again_after_one_search_ends_the_pass_without_it() -> None:
+    actor = NearSpace(NearSpaceConfig(settle_ticks=3, search_gaze=(0.5, -0.95, 0.06), search_ticks=2))
+    t = 0
+    while not actor.state.objects and t < 30:
+        actor.on_clock(t, frame(t, actor.state.attending or "green"))
+        t += 1
+    for k in range(12):
+        actor.on_clock(t + k, frame(t + k, "green", seen=("green",)))
+    assert actor.state.step == Step.DONE and list(actor.state.objects) == ["red"]

@@ -18,7 +18,15 @@ import schemas.all  # noqa: F401 - declares every key
 from schemas.base import Header, Message, NDArray
 from schemas.body import CommandRejected, EyeImage, JointState, MotorCommand, MotorState, Touch
 from schemas.demo import Count, Image, Ping, Processed
-from schemas.grasp import Affordances, GraspCount, GraspEvaluation, GraspTrial, ObjectAffordance, ReachToObject
+from schemas.grasp import (
+    Affordances,
+    GraspCount,
+    GraspEvaluation,
+    GraspTrial,
+    HandViews,
+    ObjectAffordance,
+    ReachToObject,
+)
 from schemas.learning import (
     BabblingState,
     ExperimentReport,
@@ -94,6 +102,10 @@ EXAMPLES: list[Message] = [
                   servo_iterations=10, outcome="converged", error_px=[8.0, 5.0, 2.5], regions=1),
     GraspTrial(trial=3, object="red", grasp="precision", success=False, touch_fraction=0.4, rise_px=(2.0, None),
                reason="touch not held", tick_closed=400, tick_end=460),
+    HandViews(trial=2, object="blue", grasp="power", success=True, size=(32, 32),
+              motors=["m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"],
+              views=NDArray.from_numpy(np.zeros((2, 1024), dtype=np.float16)),
+              q=NDArray.from_numpy(np.ones((2, 4), dtype=np.float32))),
     GraspEvaluation(trial=3, object="small_sphere", grasp="precision", sensed=True, lift_m=0.07, held_s=1.0,
                     confirmed=True),
     Affordances(trials=2, objects=[ObjectAffordance(object="red", p_grasp={"precision": 1.0, "power": 0.0},
