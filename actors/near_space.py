@@ -15,10 +15,10 @@ Per tick it sees what the eyes see (``eyes/blobs``, ``eyes/features``, ``eyes/ga
 * **Foveate** (``FOVEATE``): the eyes' reflexes saccade to it and verge symmetrically; once they have been
   ``fixating`` it for ``settle_ticks`` ticks, the gaze ``(pan, tilt, vergence)`` and the vergence distance
   ``d = (b/2) tan psi`` are memorised, with the fixation point in the head base (:func:`skills.stereo.
-  head_base_point`). An object not fixated within ``timeout_ticks`` is skipped for this pass.
-* When no object is left in view: objects seen in this pass but not visited (out of view since a saccade) and
-  those not fixated in time are looked for once more from the search gaze; then the pass ends; after ``passes`` passes the eyes go back to their own
-  target (the hand) and the map is ``complete``.
+  head_base_point`). An object not fixated within ``timeout_ticks`` is skipped.
+* When no object is left in view, those seen in this pass but not visited (out of view since a saccade) and
+  those not fixated in time are looked for once more from the search gaze; then the pass ends. After
+  ``passes`` passes the eyes go back to their own target (the hand) and the map is ``complete``.
 
 **Within reach**: nearer than the farthest the robot has fixated its own hand (the eyes report the hand's
 fixation distance whenever they follow it); ``default_reach_m`` until it has seen it.
