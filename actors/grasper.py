@@ -74,9 +74,10 @@ COMMAND_KEY = command_key("grasper")
 
 class GrasperConfig(ActorConfig):
     joints: list[str] = Field(default_factory=lambda: ["arm_1", "arm_2", "arm_3", "arm_4"])
-    rest: dict[str, float] = Field(default_factory=lambda: {"arm_1": 0.0, "arm_2": 0.0, "arm_3": 0.0, "arm_4": 0.0},
-                                   description="where the arm waits and each trial starts: hanging at the side, "
-                                               "where it hides no object from the eyes")
+    rest: dict[str, float] = Field(default_factory=lambda: {"arm_1": 0.0, "arm_2": -1.2, "arm_3": 0.0, "arm_4": -1.5},
+                                   description="where the arm waits and each trial starts: raised out to the side, "
+                                               "beyond the table's edge and above its top (from over the table a "
+                                               "hanging arm would be pushed into it), where it hides no object")
     hand_colour: str = "green"
     approach_px: float = Field(30.0, description="the hand marker's target this far above the object's [px]")
     settle_ticks: int = Field(20, ge=1)

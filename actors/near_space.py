@@ -20,8 +20,10 @@ Per tick it sees what the eyes see (``eyes/blobs``, ``eyes/features``, ``eyes/ga
   those not fixated in time are looked for once more from the search gaze; then the pass ends. After
   ``passes`` passes the eyes go back to their own target (the hand) and the map is ``complete``.
 
-**Within reach**: nearer than the farthest the robot has fixated its own hand (the eyes report the hand's
-fixation distance whenever they follow it); ``default_reach_m`` until it has seen it.
+**Within reach**: nearer than the farthest the robot has fixated its own hand: the eyes report the hand's fixation
+distance whenever they follow it, and the learned arm-head map (``learner/model``, map ``arm_head``) covers the hand
+fixations of the babbling: its smallest kernel-centre vergence is the farthest of those (``d = (b/2) tan psi``).
+``default_reach_m`` until either is known.
 
 Every memorisation publishes the whole :class:`~schemas.world.NearSpaceMap` on ``world/near_space``.
 
@@ -36,6 +38,7 @@ import logging
 import math
 from enum import StrEnum
 
+import numpy as np
 from pydantic import Field
 
 from runtime.actor import Actor, ActorConfig, Outputs
@@ -43,7 +46,7 @@ from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState
 from schemas.base import Message
-from schemas.learning import GAZE_GOAL_KEY, GazeGoal
+from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, GazeGoal, ModelMessage
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.vision import (
     BLOBS_KEY,
@@ -66,7 +69,7 @@ from schemas.world import (
     PlaceObjects,
     RemapRequest,
 )
-from skills.stereo import head_base_point
+from skills.stereo import head_base_point, psi_from_vergence, vergence_distance
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +82,7 @@ class NearSpaceConfig(ActorConfig):
     passes: int = Field(1, ge=1, description="passes over every object in view")
     default_reach_m: float = Field(0.6, gt=0, description="the reach before the hand has been fixated [m]")
     tilt_offset_m: float = Field(0.15, ge=0, description="a_1 of Table A.1: the head's geometry")
+    baseline_m: float = Field(0.07, gt=0, description="interocular distance b [m] (the eyes' innate geometry)")
     image_centre: tuple[float, float] = Field((160.0, 120.0), description="to pick the nearest blob first [px]")
     search_gaze: tuple[float, float, float] | None = Field(
         (0.502, -0.953, 0.063), description="(pan, tilt, vergence) [rad] the eyes hold at the start of each pass, "
@@ -129,11 +133,28 @@ class NearSpace(Actor):
     state: NearSpaceState
     outputs = (ATTEND_KEY, NEAR_SPACE_KEY, METRIC_KEY, GAZE_GOAL_KEY)
     Config = NearSpaceConfig
-    inputs = {PLACE_KEY: "on_place", REMAP_KEY: "on_remap"}
+    inputs = {PLACE_KEY: "on_place", REMAP_KEY: "on_remap", MODEL_KEY: "on_model"}
 
     def __init__(self, config: NearSpaceConfig | None = None) -> None:
         super().__init__(config)
         self.config: NearSpaceConfig
+
+    def on_model(self, msg: ModelMessage) -> Outputs:
+        """The arm-head map's domain: the farthest hand fixation it was learned from is within reach."""
+        if msg.map != "arm_head" or msg.kind != "lwr" or "vergence*" not in msg.inputs:
+            return None
+        import json
+
+        from skills import lwr
+
+        centres = lwr.from_dict(json.loads(msg.params_json)).centres
+        if not len(centres):
+            return None
+        v = float(np.min(centres[:, msg.inputs.index("vergence*")]))
+        if v > 0:
+            far = vergence_distance(self.config.baseline_m, psi_from_vergence(v))
+            self.state.reach_m = max(self.state.reach_m or 0.0, far)
+        return None
 
     def on_place(self, msg: PlaceObjects) -> Outputs:
         return self._anew(f"objects placed anew (seed {msg.seed})")

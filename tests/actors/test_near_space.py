@@ -140,3 +140,27 @@ def test_an_object_not_found_again_after_one_search_ends_the_pass_without_it() -
     for k in range(12):
         actor.on_clock(t + k, frame(t + k, "green", seen=("green",)))
     assert actor.state.step == Step.DONE and list(actor.state.objects) == ["red"]
+
+
+def test_the_reach_covers_the_hand_fixations_the_arm_head_map_was_learned_from() -> None:
+    import json
+
+    from schemas.learning import ModelMessage
+    from skills import lwr
+    from skills.stereo import psi_from_vergence, vergence_distance
+
+    rng = np.random.default_rng(0)
+    x = np.column_stack([rng.uniform(0.3, 0.7, 200), rng.uniform(-1.1, -0.8, 200), rng.uniform(0.06, 0.12, 200),
+                         rng.uniform(-1.0, 0.0, 200)])
+    state = lwr.init(4, 3, width=np.array([0.1, 0.1, 0.01, 0.3]), threshold=1.0)
+    for xi in x:
+        state = lwr.update(state, xi, np.zeros(3))
+    msg = ModelMessage(map="arm_head", version=1, kind="lwr", samples=200,
+                       inputs=["pan*", "tilt*", "vergence*", "arm_3"], outputs=["arm_1", "arm_2", "arm_4"],
+                       params_json=json.dumps(lwr.to_dict(state)))
+    actor = NearSpace(NearSpaceConfig(search_gaze=None))
+    actor.on_model(msg)
+    far = vergence_distance(0.07, psi_from_vergence(float(state.centres[:, 2].min())))
+    assert actor.state.reach_m == far and 0.07 / 2 / np.tan(0.12) < far <= 0.07 / 2 / np.tan(0.06)
+    actor.on_model(msg.model_copy(update={"map": "head_arm"}))  # another map: no change
+    assert actor.state.reach_m == far
