@@ -80,6 +80,7 @@ class GrasperConfig(ActorConfig):
                                                "hanging arm would be pushed into it), where it hides no object")
     hand_colour: str = "green"
     approach_px: float = Field(30.0, description="the hand marker's target this far above the object's [px]")
+    via_px: float = Field(90.0, description="the arm comes to and leaves an object over this point above it [px]")
     settle_ticks: int = Field(20, ge=1)
     servo_ticks: int = Field(3, ge=1, description="ticks per servo iteration (the arm moves, then is measured)")
     trials: int = Field(0, ge=0, description="reaches to make (0: none)")
@@ -142,11 +143,13 @@ m_thumb_close ~ 42 deg")."""
 class Step(StrEnum):
     WAIT = "wait"
     REST = "rest"
+    VIA = "via"
     REACH = "reach"
     SERVO = "servo"
     APPROACH = "approach"
     CLOSE = "close"
     LIFT = "lift"
+    RETREAT = "retreat"
     PLACED = "placed"
     DONE = "done"
 
@@ -169,6 +172,8 @@ class GrasperState(ActorState):
     iterations: int = 0
     lift: list[dict[str, Any]] = []
     tick_closed: int | None = None
+    q_last: list[float] | None = None
+    """The arm joints at the last tick [rad] (where the retreat starts from)."""
     views: Array = np.zeros((0, 0), dtype=np.float16)
     """The hand views kept in this trial's lift and hold (N x D), labelled by ``views_q`` (N x 4) [rad]."""
     views_q: Array = np.zeros((0, 4), dtype=np.float32)
@@ -237,6 +242,7 @@ class Grasper(Actor):
             return None
         q_all = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=False))
         q = np.array([q_all[j] for j in c.joints])
+        st.q_last = q.tolist()
         if st.step == Step.WAIT:
             if not st.rested:  # out of the way while the eyes map the objects
                 st.rested, st.wait = True, c.settle_ticks
@@ -259,7 +265,11 @@ class Grasper(Actor):
             return None
         if st.step == Step.PLACED:
             return self._place()
+        if st.step == Step.RETREAT:
+            return self._to_rest()
         if st.step == Step.REST:
+            return self._via(q)
+        if st.step == Step.VIA:
             return self._reach(tick, q)
         if st.step == Step.REACH:
             return self._start_servo(tick, q, frame.blobs)
@@ -271,38 +281,54 @@ class Grasper(Actor):
         m = self.state.near_space
         return [] if m is None else [o.id for o in m.objects if o.within_reach]
 
-    def _move(self, q: np.ndarray) -> tuple[str, Message]:
-        return (COMMAND_KEY, MotorCommand(mode="position", names=list(self.config.joints),
-                                          values=[float(x) for x in q]))
+    def _move(self, q: np.ndarray | None, also: dict[str, float] | None = None) -> tuple[str, Message]:
+        """One position command (one per tick: the host keeps one message per key and tick): the arm joints to
+        ``q`` (None: not the arm) and the motors of ``also``."""
+        names = list(self.config.joints) if q is not None else []
+        values = [float(x) for x in q] if q is not None else []
+        for k, v in (also or {}).items():
+            if k not in names:
+                names.append(k)
+                values.append(float(v))
+        return (COMMAND_KEY, MotorCommand(mode="position", names=names, values=values))
 
     def _rest(self) -> Outputs:
         st, c = self.state, self.config
         objects = self._objects()
         st.object = objects[st.trial % len(objects)]
         st.step, st.wait = Step.REST, c.settle_ticks
-        return [(COMMAND_KEY, MotorCommand(mode="position", names=list(c.rest), values=list(c.rest.values())))]
+        return [self._move(None, c.rest)]
 
-    def _reach(self, tick: int, q: np.ndarray) -> Outputs:
-        """Open loop: the arm-head map at the gaze of the point ``approach_px`` above the object."""
+    def _posture_above(self, q: np.ndarray, px: float) -> np.ndarray:
+        """The arm-head map's posture for the gaze of the point ``px`` above the object in the image."""
         st, c = self.state, self.config
         assert st.near_space is not None
         obj = next(o for o in st.near_space.objects if o.id == st.object)
-        tilt = obj.tilt + math.atan(c.approach_px / c.fx)  # above in the image: up
+        tilt = obj.tilt + math.atan(px / c.fx)  # above in the image: up
         m = st.models["arm_head"]
         free = [j for j in m.inputs if j in c.joints]
         x = np.array([obj.pan, tilt, obj.vergence, *[q[c.joints.index(j)] for j in free]])
         y = lwr.predict(self._map("arm_head"), x)
         by_name = {**dict(zip(m.outputs, y.tolist(), strict=True)),
                    **{j: float(q[c.joints.index(j)]) for j in free}}
+        return np.array([by_name[j] for j in c.joints])
+
+    def _via(self, q: np.ndarray) -> Outputs:
+        """From the side, first over the object (``via_px`` above it): the arm comes down on it, never sweeping
+        across the table; the hand takes the trial's pre-shape on the way."""
+        st, c = self.state, self.config
+        assert st.near_space is not None
+        obj = next(o for o in st.near_space.objects if o.id == st.object)
+        st.step, st.wait = Step.VIA, c.settle_ticks
+        hand = {**c.open_hand, **self._shape().preshape, **(self._shape().wrist or {})} if c.grasp else {}
+        return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=obj.pan, tilt=obj.tilt, vergence=obj.vergence)),
+                self._move(self._posture_above(q, c.via_px), hand)]
+
+    def _reach(self, tick: int, q: np.ndarray) -> Outputs:
+        """Open loop: the arm-head map at the gaze of the point ``approach_px`` above the object."""
+        st, c = self.state, self.config
         st.step, st.wait = Step.REACH, c.settle_ticks
-        out: list[tuple[str, Message]] = [
-            (GAZE_GOAL_KEY, GazeGoal(hold=True, pan=obj.pan, tilt=obj.tilt, vergence=obj.vergence)),
-            self._move(np.array([by_name[j] for j in c.joints]))]
-        if c.grasp:
-            shape = self._shape()
-            hand = {**c.open_hand, **shape.preshape, **(shape.wrist or {})}
-            out.append((COMMAND_KEY, MotorCommand(mode="position", names=list(hand), values=list(hand.values()))))
-        return out
+        return [self._move(self._posture_above(q, c.approach_px))]
 
     def _first_jacobian(self, q: np.ndarray) -> np.ndarray:
         """``dy/dq`` (3 x n) from the learned head_arm map: gaze per joint, in pixels."""
@@ -382,20 +408,21 @@ class Grasper(Actor):
         return out + self._end_trial()
 
     def _end_trial(self) -> list[tuple[str, Message]]:
-        st = self.state
+        """The hand opens and the arm retreats over the object (``via_px`` above it), then goes to rest."""
+        st, c = self.state, self.config
         st.trial += 1
-        st.step = Step.WAIT
         out: list[tuple[str, Message]] = [(GAZE_GOAL_KEY, GazeGoal(hold=False)),
                                           (metric_key(self.name, "trials"), Metric(name="trials", value=st.trial))]
-        c = self.config
-        if c.grasp:
-            out.append((COMMAND_KEY, MotorCommand(mode="position", names=list(c.open_hand),
-                                                  values=list(c.open_hand.values()))))
-        if c.place_each_trial and st.trial < c.trials:
-            # the hand lets go and the arm goes out of the way first; then the caregiver places the objects
-            st.step, st.wait = Step.PLACED, c.settle_ticks
-            out.append((COMMAND_KEY, MotorCommand(mode="position", names=list(c.rest), values=list(c.rest.values()))))
+        q = np.asarray(st.q_last) if st.q_last is not None else None
+        above = self._posture_above(q, c.via_px) if q is not None and st.near_space is not None else None
+        st.step, st.wait = Step.RETREAT, c.settle_ticks
+        out.append(self._move(above, c.open_hand if c.grasp else None))
         return out
+
+    def _to_rest(self) -> Outputs:
+        st, c = self.state, self.config
+        st.step, st.wait = (Step.PLACED if c.place_each_trial and st.trial < c.trials else Step.WAIT), c.settle_ticks
+        return [self._move(None, c.rest)]
 
     def _place(self) -> Outputs:
         """The caregiver places the objects anew; the next trial waits for the map made after it."""

@@ -98,6 +98,7 @@ def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
                               for i, j in enumerate(JOINTS)])  # a perfect arm
             elif key == REACH_KEY:
                 reaches.append(msg)
+                q_servoed = q.copy()
             elif key == GAZE_GOAL_KEY:
                 gaze_goals.append(msg)
         if actor.state.step == Step.DONE:
@@ -108,9 +109,14 @@ def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
     assert reach.open_loop_error_px is not None and reach.open_loop_error_px < 15  # the learned map is good
     assert reach.error_px[-1] < 3.0 and reach.servo_iterations <= 30
     # the hand ends approach_px above the object in the image
-    final = features(gaze_of(q), obj_gaze)
+    final = features(gaze_of(q_servoed), obj_gaze)
     np.testing.assert_allclose(final[1], features(obj_gaze, obj_gaze)[1] - 30.0, atol=3.0)
     assert actor.state.step == Step.DONE and not gaze_goals[-1].hold
+    # then it retreated over the object (via_px above) and went back to rest
+    arm = [c for c in commands if "arm_1" in c.names]
+    np.testing.assert_allclose(arm[-1].values, list(GrasperConfig().rest.values()))
+    retreat = features(gaze_of(np.array(arm[-2].values)), obj_gaze)
+    np.testing.assert_allclose(retreat[1], features(obj_gaze, obj_gaze)[1] - 90.0, atol=8.0)
 
 
 def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> None:
