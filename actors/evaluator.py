@@ -24,12 +24,21 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
+from actors import grasp_reports
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState, Array
 from schemas.base import Message
-from schemas.grasp import GRASP_EVAL_KEY, REACH_KEY, GraspEvaluation, GraspTrial, ReachToObject
+from schemas.grasp import (
+    AFFORDANCES_KEY,
+    GRASP_EVAL_KEY,
+    REACH_KEY,
+    Affordances,
+    GraspEvaluation,
+    GraspTrial,
+    ReachToObject,
+)
 from schemas.grasp import TRIAL_KEY as GRASP_TRIAL_KEY
 from schemas.learning import REPORT_KEY, TRIAL_KEY, ExperimentReport, ReachTrial, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
@@ -74,6 +83,8 @@ class EvaluatorState(ActorState):
     """Per scene object, its height [m] at each of ``ticks`` (NaN where it was not in the poses)."""
     grasp_waiting: list[GraspTrial] = []
     grasps: list[GraspEvaluation] = []
+    reaches: dict[int, dict[str, Any]] = {}
+    """Per trial, the reach for an object (:func:`actors.grasp_reports.reach_fields`), for the fig-3.2 report."""
     """The latest world pose (x, y, z, qw, qx, qy, qz) of the head base and of each scene object."""
 
 
@@ -85,7 +96,7 @@ class EvaluatorFrame(TickFrame):
 class ReachEvaluator(Actor):
     name = "evaluator"
     inputs = {TRIAL_KEY: "on_trial", NEAR_SPACE_KEY: "on_near_space", REACH_KEY: "on_object_reach",
-              GRASP_TRIAL_KEY: "on_grasp"}
+              GRASP_TRIAL_KEY: "on_grasp", AFFORDANCES_KEY: "on_affordances"}
     Frame = EvaluatorFrame
     State = EvaluatorState
     state: EvaluatorState
@@ -177,7 +188,8 @@ class ReachEvaluator(Actor):
         """The open-loop error of a reach for an object (section 3.1.2, "about 8 cm"): how far the hand marker
         moved between the end of the open-loop reach and the converged servo [cm]."""
         if msg.outcome != "converged":
-            return None
+            self.state.reaches = {**self.state.reaches, msg.trial: grasp_reports.reach_fields(msg, None)}
+            return [self._fig_3_2()]
         before, after = self._hand_at(msg.tick_open_loop), self._hand_at(msg.tick_servoed)
         if before is None or after is None:
             if not self.state.ticks.size or msg.tick_servoed >= self.state.ticks[0]:
@@ -185,7 +197,20 @@ class ReachEvaluator(Actor):
             return None
         d = 100.0 * float(np.linalg.norm(np.subtract(after, before)))
         self.state.open_loop_cm.append(d)
-        return [(metric_key(self.name, "open_loop_error_cm"), Metric(name="open_loop_error_cm", value=d, unit="cm"))]
+        self.state.reaches = {**self.state.reaches, msg.trial: grasp_reports.reach_fields(msg, d)}
+        return [(metric_key(self.name, "open_loop_error_cm"), Metric(name="open_loop_error_cm", value=d, unit="cm")),
+                self._fig_3_2()]
+
+    def _fig_3_2(self) -> tuple[str, Message]:
+        st, c = self.state, self.config
+        data = grasp_reports.fig_3_2(st.reaches, {g.trial: g for g in st.grasps}, c.affords, c.object_colours)
+        return (report_key("fig-3.2"), ExperimentReport(name="fig-3.2", data_json=json.dumps(data)))
+
+    def on_affordances(self, msg: Affordances) -> Outputs:
+        """The robot's affordance table, by scene object, with the confirmed successes (the affordances report)."""
+        c = self.config
+        data = grasp_reports.affordances(msg, self.state.grasps, c.affords, c.object_colours)
+        return [(report_key("affordances"), ExperimentReport(name="affordances", data_json=json.dumps(data)))]
 
     # ------------------------------------------------------------------------------------ grasps
 
@@ -214,7 +239,7 @@ class ReachEvaluator(Actor):
         if scored:
             out.append((metric_key(self.name, "grasp_success"), Metric(
                 name="grasp_success", value=float(np.mean([g.confirmed for g in scored])))))
-        return out
+        return [*out, self._fig_3_2()]
 
     # ------------------------------------------------------------------------------------ the near-space map
 

@@ -305,11 +305,17 @@ def test_the_open_loop_error_of_an_object_reach_is_how_far_the_servo_moved_the_h
         ev.on_clock(tick, EvaluatorFrame(tick=tick, poses=poses))
     reach = ReachToObject(trial=0, object="red", tick_open_loop=10, tick_servoed=20, open_loop_error_px=9.0,
                           servo_iterations=5, outcome="converged", error_px=[9.0, 2.0], regions=1)
-    (out,) = ev.on_object_reach(reach)
+    out, (key, rep) = ev.on_object_reach(reach)
     assert out[0] == "metrics/evaluator/open_loop_error_cm" and out[1].value == pytest.approx(3.0)
-    late = reach.model_copy(update={"tick_servoed": 30})
+    assert key == "experiment/report/fig-3.2"
+    data = json.loads(rep.data_json)
+    assert data["open_loop_error_cm"] == [pytest.approx(3.0)] and data["servo_iterations"] == [5]
+    assert data["per_trial"][0]["object"] == "small_sphere" and data["grasp_success"] is None
+    late = reach.model_copy(update={"tick_servoed": 30, "trial": 1})
     assert ev.on_object_reach(late) is None and ev.state.object_reaches == [late]  # waits for tick 30's poses
-    assert ev.on_object_reach(reach.model_copy(update={"outcome": "unreachable"})) is None
+    ((_, rep),) = ev.on_object_reach(reach.model_copy(update={"outcome": "unreachable", "trial": 2}))
+    data = json.loads(rep.data_json)
+    assert data["trials"] == 2 and data["converged"] == 1 and data["per_trial"][1]["open_loop_error_cm"] is None
 
 
 def _object_poses(ev: ReachEvaluator, heights: list[float], t0: int = 100, name: str = "small_sphere") -> None:
@@ -373,3 +379,28 @@ def test_grasp_success_counts_only_the_afforded_grasps_and_a_trial_waits_for_its
         if metrics(out).get("grasp_trials") == 2:
             break
     assert metrics(out)["grasp_success"] == 0.0 and ev.state.grasp_waiting == []
+
+
+def test_the_affordances_report_names_the_scene_objects_and_compares_with_the_thesis() -> None:
+    from schemas.grasp import Affordances, GraspCount, GraspEvaluation, ObjectAffordance
+
+    ev = ReachEvaluator()
+    ev.state.grasps = [GraspEvaluation(trial=0, object="small_sphere", grasp="precision", sensed=True, lift_m=0.07,
+                                       held_s=1.0, confirmed=True)]
+
+    def aff(obj: str, ok: tuple[int, int], afforded: list[str]) -> ObjectAffordance:
+        n = 10
+        total = max(1, sum(ok))
+        return ObjectAffordance(object=obj, p_grasp={"precision": ok[0] / total, "power": ok[1] / total},
+                                counts={"precision": GraspCount(tries=n, successes=ok[0]),
+                                        "power": GraspCount(tries=n, successes=ok[1])}, afforded=afforded)
+    table = Affordances(trials=60, objects=[aff("red", (9, 0), ["precision"]), aff("yellow", (0, 10), ["power"]),
+                                            aff("blue", (10, 9), ["precision", "power"])])
+    ((key, rep),) = ev.on_affordances(table)
+    data = json.loads(rep.data_json)
+    assert key == "experiment/report/affordances" and data["matches_thesis"]
+    assert data["p_grasp_given_object"]["small_sphere"] == {"precision": 1.0, "power": 0.0}
+    assert data["tries"]["box"] == {"precision": 10, "power": 10}
+    assert data["confirmed"]["small_sphere"]["precision"] == 1
+    wrong = table.model_copy(update={"objects": [aff("red", (9, 9), ["precision", "power"])]})
+    assert not json.loads(ev.on_affordances(wrong)[0][1].data_json)["matches_thesis"]
