@@ -93,7 +93,11 @@ class GrasperConfig(ActorConfig):
     fx: float = Field(207.8, gt=0, description="the eyes' focal length [px], for the first Jacobian")
     grasp: bool = Field(False, description="after the servo: approach until touch, close, lift, judge")
     grasp_types: list[GraspType] = Field(default_factory=lambda: ["power", "precision"],
-                                         description="the grasp of trial i: grasp_types[i % len]")
+                                         description="the grasps tried in turn: trial i (of n objects in reach) "
+                                                     "takes grasp_types[(i // n) % len]")
+    grasp_for: dict[str, GraspType] = Field(default_factory=dict,
+                                            description="the experimenter's grasp per object id (fig-3.2); the "
+                                                        "others take grasp_types in turn")
     descend_px: float = Field(3.0, gt=0, description="the approach lowers the target this much per iteration")
     approach_iterations: int = Field(40, ge=1, description="no touch within this: the trial fails")
     close_ticks: int = Field(20, ge=1, description="ticks for the hand to close")
@@ -440,8 +444,12 @@ class Grasper(Actor):
     # ------------------------------------------------------------------------------------------ the grasp
 
     def _grasp_type(self) -> GraspType:
-        types = self.config.grasp_types
-        return types[self.state.trial % len(types)]
+        c, st = self.config, self.state
+        if st.object in c.grasp_for:
+            return c.grasp_for[st.object]
+        # cycle the types per object, so that every object gets every type in turn
+        n = len(self._objects()) or 1
+        return c.grasp_types[(st.trial // n) % len(c.grasp_types)]
 
     def _shape(self) -> GraspShape:
         return self.config.shapes[self._grasp_type()]

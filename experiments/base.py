@@ -61,6 +61,8 @@ class Experiment(ABC, Generic[R]):
     config: ClassVar[str] = "stage1"  #: the run config (supervisor/configs/NAME.toml) it starts from
     result_key: ClassVar[str] = ""  #: variant experiments: the key whose first message ends a variant's run
     variant_timeout_s: ClassVar[float] = 600.0  #: variant experiments: the ceiling of one run
+    seconds_per_trial: ClassVar[float] = 8.0  #: one-run experiments: the run's ceiling grows by this per trial
+    all_stages: ClassVar[bool] = False  #: run every stage of the config with its gates (else the first, no gate)
 
     def variants(self, trials: int, seed: int = 0) -> list[tuple[str, dict[str, dict[str, Any]]]]:
         """Several runs instead of one: ``(label, actor overrides)`` per run (an override may set ``impl``);

@@ -77,16 +77,20 @@ def experiment_config(base: SupervisorConfig, exp: Experiment, *, seed: int, sam
     for actor, impl in impls.items():
         if actor not in values:
             actors[actor] = actors[actor].model_copy(update={"impl": impl})
-    first = base.stages[0].model_copy(update={"advance": []})
-    if exp.reporter not in first.actors:
-        raise ExperimentError(f"experiment {exp.name} is reported by {exp.reporter!r}, which the config's first stage "
-                              f"does not run ({', '.join(first.actors)})")
+    if exp.all_stages:  # e.g. learn, then grasp: the stages and their gates as the config has them
+        stages = list(base.stages)
+    else:
+        stages = [base.stages[0].model_copy(update={"advance": []})]
+    if exp.reporter not in stages[-1].actors:
+        raise ExperimentError(f"experiment {exp.name} is reported by {exp.reporter!r}, which the config's "
+                              f"{'last' if exp.all_stages else 'first'} stage does not run "
+                              f"({', '.join(stages[-1].actors)})")
     run = base.run.model_copy(update={
         "duration_s": 0.0, "stop_at_stage": None, "stop_on": [], "out_dir": out,
         "recorder": {**base.run.recorder, "eye_every": 6, "eye_jpeg_quality": 80},
         **({"port": port} if port is not None else {}),
     })
-    return base.model_copy(update={"actors": actors, "stages": [first], "run": run})
+    return base.model_copy(update={"actors": actors, "stages": stages, "run": run})
 
 
 def run_experiment(name: str, *, seed: int = 0, samples: int = 2000, trials: int | None = None,
@@ -108,7 +112,7 @@ def run_experiment(name: str, *, seed: int = 0, samples: int = 2000, trials: int
     cfg = experiment_config(load_config(config), exp, seed=seed, samples=samples, trials=trials, out=out,
                             port=port)
     # A generous ceiling (the 2-core VM runs ~10-15 lockstep ticks/s): a stuck run ends with an error.
-    limit = timeout_s if timeout_s is not None else 300.0 + 0.5 * samples + 8.0 * n_trials
+    limit = timeout_s if timeout_s is not None else 300.0 + 0.5 * samples + exp.seconds_per_trial * n_trials
     sup = Supervisor(cfg, Options(duration_s=limit, progress_every_s=progress_every_s), on_event)
     got: dict[str, Any] = {}
     lock = threading.Lock()

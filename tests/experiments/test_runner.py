@@ -41,6 +41,16 @@ def test_each_experiment_sets_only_what_it_needs(base, tmp_path, name, trials, b
     assert cfg.actors["reacher"].config["optimise_trials"] == optimisations
 
 
+@pytest.mark.parametrize(("name", "trials", "grasps"), [("fig-3.2", 50, 50), ("affordances", 10, 60)])
+def test_the_grasping_experiments_keep_both_stages_and_the_learning_gate(tmp_path, name, trials, grasps):
+    grasping = load_config(Path("grasping"))
+    cfg = experiment_config(grasping, lookup(name), seed=3, samples=100, trials=trials, out=tmp_path)
+    assert [s.name for s in cfg.stages] == ["learn", "grasp"] and cfg.stages[0].advance == grasping.stages[0].advance
+    assert cfg.actors["grasper"].config["trials"] == grasps and cfg.actors["grasper"].config["place_each_trial"]
+    assert cfg.actors["learner"].config["stop"] == "learned" and cfg.actors["body"].config["seed"] == 3
+    assert bool(cfg.actors["grasper"].config.get("grasp_for")) is (name == "fig-3.2")
+
+
 def test_an_override_of_an_actor_the_config_lacks_is_an_error(base, tmp_path):
     exp = lookup("reach")
     no_reacher = base.model_copy(update={"actors": {k: v for k, v in base.actors.items() if k != "reacher"}})

@@ -1,0 +1,104 @@
+"""``fig-3.2``: reaching for and grasping objects (thesis Fig. 3.2, sections 3.1.2-3.1.3, Table 3.1).
+
+One run of the ``grasping`` config: the robot learns its arm maps (stage "learn"), then makes ``--trials`` (default
+50) grasps in the ``grasp`` scene, the caregiver placing the objects anew (at random, seeded) before each. Per trial:
+the open-loop reach with the arm-head map to the object's memorised gaze, then the closed-loop servo of Table 3.1
+(local Jacobians, model-quality-switched Broyden rates) to a point above the object, the approach until touch, the
+grasp (the one the object affords: precision for the small sphere, power for the large sphere and the box), the
+lift and a 1 s hold. The evaluator reports the open-loop error [cm] (how far the servo then moved the hand; thesis
+"about 8 cm"), the servo iterations, the image-error curves (the thesis shows linear convergence) and the grasps
+confirmed from ground truth (lifted >= 5 cm and held 1 s).
+
+Targets (issue 10): 99 % of open-loop errors within 8 cm, median servo iterations <= 30, grasp success >= 90 %.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from experiments.base import Experiment, Report, Series, fmt, pct, register
+
+TARGETS = {"within_8cm": 0.99, "median_iterations": 30, "grasp_success": 0.9}
+
+
+class GraspTrialResult(Report):
+    trial: int
+    object: str  #: scene object
+    grasp: str | None  #: precision / power; None when the reach did not get to the object
+    outcome: str  #: the servo's: converged, unreachable, lost, singular
+    open_loop_error_cm: float | None  #: None unless converged
+    open_loop_error_px: float | None
+    servo_iterations: int
+    error_px: list[float]  #: |y* - y| per servo iteration [px]
+    sensed: bool | None  #: the robot's own verdict
+    confirmed: bool | None  #: ground truth: lifted >= 5 cm and held 1 s
+    lift_m: float | None
+
+
+class Fig32Report(Report):
+    trials: int
+    open_loop_error_cm: list[float]  #: per converged reach [cm]
+    servo_iterations: list[int]  #: per converged reach
+    grasp_success: float | None  #: confirmed fraction over the trials whose grasp the object affords
+    sensed_success: float | None  #: the robot's own verdicts over the same trials
+    agreement: float | None  #: sensed == confirmed over every grasp judged
+    grasp_trials: int  #: trials scored for grasp_success
+    converged: int
+    within_8cm: float | None
+    median_iterations: float | None
+    per_trial: list[GraspTrialResult]
+
+
+@register
+class Fig32(Experiment[Fig32Report]):
+    name = "fig-3.2"
+    description = "reach open loop, servo (Table 3.1), grasp and lift objects at random places (Fig. 3.2)"
+    reporter = "evaluator"
+    report = Fig32Report
+    config = "grasping"
+    all_stages = True
+    default_trials = 50
+    seconds_per_trial = 40.0
+
+    def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
+        return {"learner": {"stop": "learned"},
+                "grasper": {"trials": trials, "place_each_trial": True,
+                            "grasp_for": {"red": "precision", "yellow": "power", "blue": "power"}}}
+
+    def finished(self, report: Fig32Report, trials: int) -> bool:
+        return report.trials >= trials and all(t.grasp is None or t.confirmed is not None for t in report.per_trial)
+
+    def plot(self, fig: Any, report: Fig32Report) -> None:
+        ax1, ax2, ax3 = fig.subplots(1, 3)
+        for t in report.per_trial:
+            if t.error_px:
+                ax1.semilogy(t.error_px, lw=0.8, alpha=0.6, color="tab:green" if t.confirmed else "tab:red")
+        ax1.set(xlabel="servo iteration", ylabel="|y* - y| [px]", title="image error (log)")
+        errors = np.asarray(report.open_loop_error_cm, dtype=float)
+        ax2.hist(errors, bins=max(5, min(20, errors.size // 2 or 1)), color="tab:blue")
+        ax2.axvline(8.0, color="k", ls="--", lw=0.8, label="8 cm (thesis)")
+        ax2.set(xlabel="open-loop error [cm]", ylabel="trials", title=f"within 8 cm: {pct(report.within_8cm)}")
+        ax2.legend(fontsize="small")
+        ax3.hist(report.servo_iterations, bins=15, color="tab:orange")
+        ax3.set(xlabel="servo iterations", title=f"median {fmt(report.median_iterations)}; "
+                                                 f"grasps {pct(report.grasp_success)}")
+        fig.suptitle(f"Fig. 3.2: {report.trials} trials, {report.converged} servoed, "
+                     f"{report.grasp_trials} grasps scored")
+        fig.tight_layout()
+
+    def summary(self, report: Fig32Report) -> list[str]:
+        errors = report.open_loop_error_cm
+        median = float(np.median(errors)) if errors else None
+        return [f"Fig. 3.2: {report.trials} trials at random placements, {report.converged} reaches servoed",
+                f"  open-loop error median {fmt(median)} cm, within 8 cm {pct(report.within_8cm)} "
+                "(thesis ~8 cm; target 99 %)",
+                f"  servo iterations median {fmt(report.median_iterations)} (target <= 30)",
+                f"  grasp success {pct(report.grasp_success)} of {report.grasp_trials} (target >= 90 %; the robot's "
+                f"own verdict {pct(report.sensed_success)}, agreeing with ground truth on {pct(report.agreement)})"]
+
+    def series(self, report: Fig32Report) -> Series:
+        return Series("trial", list(range(len(report.open_loop_error_cm))),
+                      {"open_loop_error_cm": report.open_loop_error_cm,
+                       "servo_iterations": [float(x) for x in report.servo_iterations]})
