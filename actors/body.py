@@ -300,8 +300,12 @@ class Body(Actor):
                 log.warning("body rejected a command from %s: %s", msg.header.source, reason)
                 rejected.append((msg.header.source, reason))
         for place in frame.places:  # the caregiver's, between trials (after the commands of the same tick)
-            log.info("body: objects placed anew (seed %d) at tick %d", place.seed, tick)
-            sim.place_objects(place.seed)
+            log.info("body: objects placed anew (seed %d%s) at tick %d", place.seed,
+                     "" if place.only is None else f", only {', '.join(place.only)}", tick)
+            try:
+                sim.place_objects(place.seed, place.only)
+            except KeyError as e:
+                log.warning("body rejected a placement from %s: %s", place.header.source if place.header else "?", e)
         if rejected:
             out.append((COMMAND_REJECTED_KEY, CommandRejected(reason="; ".join(r for _, r in rejected),
                                                               command_source=",".join(s for s, _ in rejected))))

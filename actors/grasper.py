@@ -74,10 +74,11 @@ COMMAND_KEY = command_key("grasper")
 
 class GrasperConfig(ActorConfig):
     joints: list[str] = Field(default_factory=lambda: ["arm_1", "arm_2", "arm_3", "arm_4"])
-    rest: dict[str, float] = Field(default_factory=lambda: {"arm_1": 0.0, "arm_2": -1.2, "arm_3": 0.0, "arm_4": -1.5},
-                                   description="where the arm waits and each trial starts: raised out to the side, "
-                                               "beyond the table's edge and above its top (from over the table a "
-                                               "hanging arm would be pushed into it), where it hides no object")
+    rest: dict[str, float] = Field(
+        default_factory=lambda: {"arm_1": -0.785, "arm_2": -1.3, "arm_3": -0.84, "arm_4": -1.2},
+        description="where the arm waits and each trial starts: raised out to the side, beyond the table's edge and "
+                    "above the objects (from over the table a hanging arm would be pushed into it; from below it the "
+                    "hand would sweep them off), hiding none; arm_3, the arm-head map's free joint, as in the babbling")
     hand_colour: str = "green"
     approach_px: float = Field(30.0, description="the hand marker's target this far above the object's [px]")
     via_px: float = Field(90.0, description="the arm comes to and leaves an object over this point above it [px]")
@@ -111,6 +112,9 @@ class GrasperConfig(ActorConfig):
     place_each_trial: bool = Field(False, description="after each trial the caregiver places the objects anew "
                                                       "(world/place; fig-3.2's random placement per trial)")
     place_seed: int = Field(1000, ge=0, description="trial i's placement: seed place_seed + i")
+    present: list[str] = Field(default_factory=list,
+                               description="the caregiver presents one scene object per trial, these in turn "
+                                           "(the others put away: no neighbour in the arm's way); empty: all")
     place_first: bool = Field(False, description="the caregiver places the objects anew before the first trial "
                                                  "(stage 2 after stage 1's babbling, which may have moved them)")
     view_every: int = Field(5, ge=1, description="while holding, keep the left eye's hand view every this many ticks")
@@ -433,7 +437,8 @@ class Grasper(Actor):
         st, c = self.state, self.config
         st.near_space, st.map_generation = None, st.map_generation + 1
         st.step = Step.WAIT
-        return [(PLACE_KEY, PlaceObjects(seed=c.place_seed + st.trial))]
+        only = [c.present[st.trial % len(c.present)]] if c.present else None
+        return [(PLACE_KEY, PlaceObjects(seed=c.place_seed + st.trial, only=only))]
 
     def _remap(self, why: str) -> list[tuple[str, Message]]:
         """The object is not where the map has it (knocked over, rolled away): the map is made anew."""
@@ -448,7 +453,7 @@ class Grasper(Actor):
         if st.object in c.grasp_for:
             return c.grasp_for[st.object]
         # cycle the types per object, so that every object gets every type in turn
-        n = len(self._objects()) or 1
+        n = len(c.present) or len(self._objects()) or 1
         return c.grasp_types[(st.trial // n) % len(c.grasp_types)]
 
     def _shape(self) -> GraspShape:

@@ -69,6 +69,8 @@ class PlaceObjects(Message):
     at the next tick (:meth:`sim.body_sim.BodySim.place_objects`) and the near-space map is made anew."""
 
     seed: int = Field(ge=0, lt=2**31)
+    only: list[str] | None = Field(None, description="just these scene objects on the table, the others put away "
+                                                     "(one object presented at a time); None: all")
 
 
 class RemapRequest(Message):

@@ -315,13 +315,18 @@ class BodySim:
                     clamped.append(self.motor_names[i])
         return clamped
 
-    def place_objects(self, seed: int) -> None:
+    def place_objects(self, seed: int, only: Sequence[str] | None = None) -> None:
         """Put the scene's objects back on the table at the random placement of ``seed`` (the caregiver's act
-        between trials of an experiment, :meth:`sim.world.World.reset`); logged, so a restore replays it."""
+        between trials of an experiment, :meth:`sim.world.World.reset`), ``only`` those if given (the others put
+        away); logged (the seed and a bit mask of ``only`` over the world's objects), so a restore replays it."""
         if not 0 <= seed < 2**31:
             raise ValueError(f"placement seed must be in [0, 2**31), not {seed}")
-        self._log.append(self.tick, "place", [0], np.array([float(seed)]))
-        self.world.reset(int(seed))
+        names = list(self.world.objects)
+        if only is not None and (unknown := set(only) - set(names)):
+            raise KeyError(f"no object(s) {sorted(unknown)} in the scene (objects: {', '.join(names)})")
+        mask = -1.0 if only is None else float(sum(1 << names.index(n) for n in only))
+        self._log.append(self.tick, "place", [0, 1], np.array([float(seed), mask]))
+        self.world.reset(int(seed), None if only is None else [n for n in names if n in only])
 
     # ------------------------------------------------------------------ stepping
 
@@ -482,7 +487,10 @@ class BodySim:
             while i < len(pending) and pending[i][0] == k:
                 _, mode, idx, vals = pending[i]
                 if mode == "place":
-                    self.place_objects(int(vals[0]))
+                    names = list(self.world.objects)
+                    mask = int(vals[1]) if len(vals) > 1 else -1
+                    self.place_objects(int(vals[0]), None if mask < 0 else
+                                       [n for i, n in enumerate(names) if mask >> i & 1])
                 else:
                     self.apply_command(mode, [self.motor_names[j] for j in idx], vals)  # type: ignore[arg-type]
                 i += 1

@@ -42,7 +42,7 @@ from __future__ import annotations
 import logging
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -392,12 +392,19 @@ class World:
         return bool(self.bodies[name].kinematic)
 
     # ---- episodes ----
-    def reset(self, seed: int | None = None) -> dict[str, ObjectPose]:
+    def reset(self, seed: int | None = None, only: Sequence[str] | None = None) -> dict[str, ObjectPose]:
         """Put every object back on the table at the placement of ``seed`` (default: this world's seed),
-        dynamic and at rest."""
+        dynamic and at rest. ``only``: just those on the table (at their places in that placement), the others
+        put away on the floor behind the robot, out of its sight and reach."""
         if seed is not None:
             self.seed = seed
+        if only is not None and (unknown := set(only) - set(self.objects)):
+            raise KeyError(f"no object(s) {sorted(unknown)} in the scene (objects: {', '.join(self.objects)})")
         self.placement = place_objects(self.config, self.seed)
+        for i, name in enumerate(self.objects):
+            if only is not None and name not in only:
+                self.placement[name] = ObjectPose(position=np.array([-1.5 - 0.3 * i, 1.5, 0.1]),
+                                                  quaternion=np.array([1.0, 0.0, 0.0, 0.0]))
         for name, pose in self.placement.items():
             body = self.bodies[name]
             if body.kinematic:

@@ -29,6 +29,8 @@ def command(sim: BodySim, k: int) -> None:
     the objects are placed anew (the caregiver's act, logged with the commands)."""
     if k == 40:
         sim.place_objects(7)
+    if k == 50:
+        sim.place_objects(7, only=["small_sphere"])  # the same place for the one the demonstrator takes
     if k % 10 == 0:
         sim.apply_command("position", ["arm_1", "arm_4", "m_index", "m_fingers"],
                           [-0.3 + 0.03 * (k % 7), -0.9, 0.2 + 0.05 * (k % 5), 0.4])
@@ -127,3 +129,11 @@ def test_placing_the_objects_anew_puts_them_at_that_seeds_placement_and_is_no_mo
         sim.apply_command("place", ["arm_1"], [5.0])  # type: ignore[arg-type]
     with pytest.raises(ValueError):
         sim.place_objects(-1)
+    sim.place_objects(6, only=["box"])
+    for _ in range(5):
+        sim.step_control()
+    names, pos, _ = sim.truth_poses()
+    assert np.linalg.norm(pos[names.index("box")][:2] - place_objects(sim.scene_config, 6)["box"].position[:2]) < 0.01
+    assert pos[names.index("small_sphere")][0] < -1.0 and pos[names.index("large_sphere")][0] < -1.0  # put away
+    with pytest.raises(KeyError):
+        sim.place_objects(6, only=["teapot"])
