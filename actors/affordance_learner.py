@@ -50,9 +50,9 @@ class AffordanceLearner(Actor):
 
     def on_trial(self, msg: GraspTrial) -> Outputs:
         st, c = self.state, self.config
-        if not msg.reached:
-            return None  # the hand never got to the object: nothing learned about grasping it
-        counts = aff.update(aff.AffordanceState.from_dict(st.counts), msg.object, msg.grasp, msg.success)
+        counts = aff.AffordanceState.from_dict(st.counts)
+        if msg.reached:  # else the hand never got to the object: nothing learned about grasping it
+            counts = aff.update(counts, msg.object, msg.grasp, msg.success)
         st.counts, st.trials = counts.to_dict(), st.trials + 1
         objects = []
         for obj in counts.objects:
@@ -63,6 +63,8 @@ class AffordanceLearner(Actor):
                                                for g, n in per.items()},
                 afforded=list(aff.afforded_grasps(counts, obj, c.threshold, c.min_tries))))
         out: list[tuple[str, Message]] = [(AFFORDANCES_KEY, Affordances(trials=st.trials, objects=objects))]
+        if not counts.objects:
+            return out
         n = aff.counts(counts, msg.object, msg.grasp).tries
         name = f"tries_{msg.object}_{msg.grasp}"
         out.append((metric_key(self.name, name), Metric(name=name, value=n)))

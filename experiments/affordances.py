@@ -46,7 +46,8 @@ class AffordancesExperiment(Experiment[AffordancesReport]):
                 "grasper": {"trials": 6 * trials, "place_each_trial": True}}
 
     def finished(self, report: AffordancesReport, trials: int) -> bool:
-        return all(report.tries.get(o, {}).get(g, 0) >= trials for o in OBJECTS for g in GRASPS)
+        """Every try made (the grasper's ``6 * trials``; a reach that never got to its object is no try)."""
+        return report.trials >= 6 * trials
 
     def plot(self, fig: Any, report: AffordancesReport) -> None:
         ax = fig.subplots()

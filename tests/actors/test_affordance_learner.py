@@ -60,3 +60,13 @@ def test_tries_are_metrics_for_the_gate_and_the_counts_survive_a_checkpoint() ->
 def test_a_trial_of_an_unknown_grasp_type_is_refused_by_its_schema() -> None:
     with pytest.raises(ValueError):
         GraspTrial(trial=0, object="box", grasp="pinch", success=True, touch_fraction=1.0, rise_px=(1.0, 1.0))
+
+
+def test_a_trial_whose_reach_never_got_to_the_object_counts_as_a_trial_but_teaches_nothing() -> None:
+    actor = AffordanceLearner()
+    missed = trial(0, "red", "power", False).model_copy(update={"reached": False, "reason": "reach unreachable"})
+    ((key, table),) = actor.on_trial(missed)
+    assert key == AFFORDANCES_KEY and table.trials == 1 and table.objects == []
+    out = actor.on_trial(trial(1, "red", "power", True))
+    table = next(m for k, m in out if k == AFFORDANCES_KEY)
+    assert table.trials == 2 and table.objects[0].counts["power"].tries == 1
