@@ -99,6 +99,12 @@ class Fig32(Experiment[Fig32Report]):
                 f"own verdict {pct(report.sensed_success)}, agreeing with ground truth on {pct(report.agreement)})"]
 
     def series(self, report: Fig32Report) -> Series:
-        return Series("trial", list(range(len(report.open_loop_error_cm))),
-                      {"open_loop_error_cm": report.open_loop_error_cm,
-                       "servo_iterations": [float(x) for x in report.servo_iterations]})
+        """Per trial: the servo iterations, the image error at the end [px] and the open-loop error [cm] (NaN
+        where there is none)."""
+        nan = float("nan")
+        trials = report.per_trial
+        return Series("trial", [t.trial for t in trials],
+                      {"servo_iterations": [float(t.servo_iterations) for t in trials],
+                       "final_error_px": [t.error_px[-1] if t.error_px else nan for t in trials],
+                       "open_loop_error_cm": [nan if t.open_loop_error_cm is None else t.open_loop_error_cm
+                                              for t in trials]})
