@@ -117,6 +117,7 @@ class GrasperConfig(ActorConfig):
                                            "(the others put away: no neighbour in the arm's way); empty: all")
     place_first: bool = Field(False, description="the caregiver places the objects anew before the first trial "
                                                  "(stage 2 after stage 1's babbling, which may have moved them)")
+    block_ticks: int = Field(15, ge=1, description="a joint clamped at its limit sits out the servo this long")
     view_every: int = Field(5, ge=1, description="while holding, keep the left eye's hand view every this many ticks")
     view_size: tuple[int, int] = Field((32, 32), description="the hand views' crop size [px]")
     hand_motors: list[str] = Field(default_factory=lambda: ["m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"])
@@ -180,6 +181,8 @@ class GrasperState(ActorState):
     iterations: int = 0
     lift: list[dict[str, Any]] = []
     tick_closed: int | None = None
+    blocked: dict[str, int] = {}
+    """Arm joints whose command the body clamped at a limit, and for how many more ticks they sit out the servo."""
     q_last: list[float] | None = None
     """The arm joints at the last tick [rad] (where the retreat starts from)."""
     views: Array = np.zeros((0, 0), dtype=np.float16)
@@ -251,6 +254,11 @@ class Grasper(Actor):
         q_all = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=False))
         q = np.array([q_all[j] for j in c.joints])
         st.q_last = q.tolist()
+        clamped = set() if frame.motors is None else set(frame.motors.clamped)
+        blocked = {j: n - 1 for j, n in st.blocked.items() if n > 1}
+        for j in clamped & set(c.joints):  # at a limit: the others do the servo's steps for a while
+            blocked[j] = c.block_ticks
+        st.blocked = blocked
         if st.step == Step.WAIT:
             if not st.rested:  # out of the way while the eyes map the objects
                 st.rested, st.wait = True, c.settle_ticks
@@ -380,7 +388,7 @@ class Grasper(Actor):
         y_star = np.asarray(st.target) if st.target is not None else None
         if y_star is None:  # the object was not seen at the start: nothing to servo to
             y = None
-        servo = lj.step(servo, q, y, y_star if y_star is not None else np.zeros(3))
+        servo = lj.step(servo, q, y, y_star if y_star is not None else np.zeros(3), blocked=self._blocked())
         if y is not None and y_star is not None and servo.outcome != "running":
             log.info("grasper: at the end y* - y = %s px", np.round(y_star - y, 1).tolist())
         st.servo = servo.to_dict()
@@ -459,12 +467,16 @@ class Grasper(Actor):
     def _shape(self) -> GraspShape:
         return self.config.shapes[self._grasp_type()]
 
+    def _blocked(self) -> np.ndarray:
+        return np.array([self.state.blocked.get(j, 0) > 0 for j in self.config.joints])
+
     def _servo_to(self, q: np.ndarray, y: np.ndarray | None, y_star: np.ndarray) -> tuple[str, Message] | None:
         """One Table 3.1 step towards ``y_star`` with the regions learned so far (no stop test)."""
         st = self.state
         assert st.servo is not None
         servo = lj.LocalJacobiansState.from_dict(st.servo)
-        servo = lj.step(lj.start(servo), q, y, y_star)  # one-step episodes: the regions and Jacobians carry on
+        # one-step episodes: the regions and Jacobians carry on
+        servo = lj.step(lj.start(servo), q, y, y_star, blocked=self._blocked())
         st.servo = servo.to_dict()
         return self._move(q + servo.command) if servo.outcome == "running" else None
 

@@ -467,7 +467,7 @@ def start(state: LocalJacobiansState) -> LocalJacobiansState:
 
 
 def step(
-    state: LocalJacobiansState, theta: Any, y: Any, y_star: Any, x: Any = None
+    state: LocalJacobiansState, theta: Any, y: Any, y_star: Any, x: Any = None, blocked: Any = None
 ) -> LocalJacobiansState:
     """One iteration of Table 3.1 on the observation ``(theta, y)``; the new state's ``command`` is the joint
     displacement to apply next (zeros unless ``outcome == "running"``).
@@ -478,6 +478,9 @@ def step(
         y: ``(m,)`` measured hand features [px] (:func:`skills.stereo.stereo_features`), or None when lost.
         y_star: ``(m,)`` desired features [px].
         x: ``(k,)`` selection state; default ``theta``.
+        blocked: ``(n,)`` bool, joints that cannot move now (at a joint limit: the body clamped their command);
+            their columns are left out of the inversion, so the other joints do the step (not in the thesis; as
+            :func:`skills.servo.without_joints` for the section 2.4 servo). Default: none.
 
     Order: the region used for the previous command is updated with the measured ``(theta - last_theta,
     y - last_y)`` (steps 3-4); then the stop test (step 5), the iteration limit, region choice (step 1) and the
@@ -488,6 +491,9 @@ def step(
     theta = np.asarray(theta, dtype=float).reshape(-1)
     if theta.size != n or not np.all(np.isfinite(theta)):
         raise ValueError(f"theta must be {n} finite values")
+    free = None if blocked is None else ~np.asarray(blocked, dtype=bool).reshape(-1)
+    if free is not None and free.size != n:
+        raise ValueError(f"blocked must have {n} elements")
     zero = np.zeros(n)
     base = replace(state, command=zero, last_theta=None, last_y=None, active=None)
     if y is None:
@@ -514,7 +520,12 @@ def step(
         return replace(base, outcome="unreachable")
 
     regions, i, created = select_region(regions, theta if x is None else x, p, state.J0)
-    dtheta = control_step(regions[i].J, e, p.K, p.step_mode, p.rel, p.weights)
+    J = regions[i].J
+    if free is not None:
+        J = J * free[None, :]
+    dtheta = control_step(J, e, p.K, p.step_mode, p.rel, p.weights)
+    if free is not None:
+        dtheta = np.where(free, dtheta, 0.0)  # exactly still (the pseudo-inverse leaves ~1e-17)
     base = replace(base, regions=regions, n_created=state.n_created + int(created))
     if not np.linalg.norm(dtheta) >= p.min_motion:
         return replace(base, outcome="singular")
@@ -534,8 +545,9 @@ class LocalJacobianServo:
     def start(self, state: LocalJacobiansState) -> LocalJacobiansState:
         return start(state)
 
-    def step(self, state: LocalJacobiansState, theta: Any, y: Any, y_star: Any, x: Any = None) -> LocalJacobiansState:
-        return step(state, theta, y, y_star, x)
+    def step(self, state: LocalJacobiansState, theta: Any, y: Any, y_star: Any, x: Any = None,
+             blocked: Any = None) -> LocalJacobiansState:
+        return step(state, theta, y, y_star, x, blocked)
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> LocalJacobiansState:

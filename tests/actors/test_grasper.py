@@ -161,3 +161,34 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> 
     assert [c["m_fingers"] > 1.0 for c in hand_cmds] == [False, True, False]
     assert trial.tick_closed is not None and trial.tick_end is not None
     assert trial.tick_end - trial.tick_closed >= 12 + 30  # the lift, then 1 s held
+
+
+def test_a_joint_the_body_clamped_sits_out_the_servo_for_a_while() -> None:
+    from schemas.body import MotorState
+
+    actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60, block_ticks=4,
+                                  tolerance_px=0.5))
+    obj, obj_gaze = ready(actor)
+    q = np.array([-0.617, -0.488, -0.84, -1.523])
+    arm_1_moves = []
+    for tick in range(120):
+        js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+        clamped = ["arm_1"] if actor.state.step == Step.SERVO else []  # arm_1 at its limit while servoing
+        motors = MotorState(tick=tick, names=JOINTS, position=NDArray.from_numpy(q), target=NDArray.from_numpy(q),
+                            effort=NDArray.from_numpy(np.zeros(4)), clamped=clamped)
+        frame = GrasperFrame(tick=tick, joints=js, motors=motors,
+                             blobs=blobs(tick, features(gaze_of(q), obj_gaze), features(obj_gaze, obj_gaze)))
+        servoing = actor.state.step == Step.SERVO
+        reaching = actor.state.step in (Step.VIA, Step.REST)
+        for key, msg in actor.on_clock(tick, frame) or []:
+            if key == COMMAND_KEY and "arm_1" in msg.names:
+                new = np.array([dict(zip(msg.names, msg.values, strict=True))[j] for j in JOINTS])
+                if reaching:  # an open loop that misses: the servo has work to do
+                    new = new + np.array([0.0, 0.25, 0.0, 0.3])
+                if servoing and actor.state.step == Step.SERVO and actor.state.blocked:  # a servo step
+                    arm_1_moves.append(abs(new[0] - q[0]))
+                q = new
+        if actor.state.step == Step.DONE:
+            break
+    assert len(arm_1_moves) >= 3 and max(arm_1_moves) == 0.0  # never moved while blocked
+    assert actor.state.trial == 1

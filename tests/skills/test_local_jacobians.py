@@ -385,3 +385,22 @@ def test_state_is_frozen_and_validated():
     with pytest.raises(ValueError):
         init_state(params(), np.zeros((3, 4)), x0=np.zeros(3))  # x of the wrong size for D
     assert start(state).regions is state.regions
+
+
+def test_a_blocked_joint_is_left_out_and_the_others_reach_the_goal():
+    """A joint held at a limit (blocked) gets no command; the redundant others still converge."""
+    q, y_star = Q0.copy(), features(Q_GOAL)
+    state = init_state(params(weights=W3), true_jacobian(Q0))
+    blocked = np.zeros(Q0.size, dtype=bool)
+    blocked[0] = True
+    moved_0 = 0.0
+    for _ in range(200):
+        state = step(state, q, features(q), y_star, blocked=blocked)
+        if state.done:
+            break
+        moved_0 += abs(state.command[0])
+        q = q + state.command
+    assert moved_0 == 0.0
+    assert state.outcome == "converged", state.outcome
+    with pytest.raises(ValueError, match="blocked"):
+        step(state, q, features(q), y_star, blocked=[True])
