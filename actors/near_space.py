@@ -81,6 +81,8 @@ class NearSpaceConfig(ActorConfig):
     timeout_ticks: int = Field(90, ge=1, description="an object not fixated within this is skipped")
     passes: int = Field(1, ge=1, description="passes over every object in view")
     default_reach_m: float = Field(0.6, gt=0, description="the reach before the hand has been fixated [m]")
+    reach_margin_m: float = Field(0.1, ge=0, description="the fingers reach beyond the hand marker the eyes fixate "
+                                                         "(marker to fingertips, about 0.1 m)")
     tilt_offset_m: float = Field(0.15, ge=0, description="a_1 of Table A.1: the head's geometry")
     baseline_m: float = Field(0.07, gt=0, description="interocular distance b [m] (the eyes' innate geometry)")
     image_centre: tuple[float, float] = Field((160.0, 120.0), description="to pick the nearest blob first [px]")
@@ -265,7 +267,7 @@ class NearSpace(Actor):
         st.objects[colour] = NearSpaceObject(
             id=colour, colour=colour, pan=g.pan, tilt=g.tilt, vergence=g.vergence, distance_m=f.distance,
             head_xyz=(float(head[0]), float(head[1]), float(head[2])), last_seen_tick=tick,
-            within_reach=f.distance <= reach)
+            within_reach=f.distance <= reach + c.reach_margin_m)
         st.visited.append(colour)
         st.step = Step.FIND
         return [(NEAR_SPACE_KEY, self._map(tick))]

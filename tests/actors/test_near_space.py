@@ -60,10 +60,14 @@ def test_the_reach_is_the_farthest_hand_fixation_seen() -> None:
     actor.on_clock(0, frame(0, "green", seen=(), distance=0.52))  # the eyes fixate the hand at 52 cm
     actor.on_clock(1, frame(1, "green", seen=(), distance=0.40))
     assert actor.state.reach_m == pytest.approx(0.52)
-    outs = run(actor, 12, lambda a: "red", start=2, seen=("red",), distance=0.6)
+    outs = run(actor, 12, lambda a: "red", start=2, seen=("red",), distance=0.65)
     final = [m for o in outs for m in messages(o, NEAR_SPACE_KEY)][-1]
     assert final.reach_m == pytest.approx(0.52)  # fixating an object does not change the reach
-    assert final.objects[0].within_reach is False  # 60 cm: beyond the hand's 52 cm
+    assert final.objects[0].within_reach is False  # 65 cm: beyond the hand's 52 cm and the fingers' 10 cm
+    near = NearSpace(NearSpaceConfig(search_gaze=None, settle_ticks=2))
+    near.on_clock(0, frame(0, "green", seen=(), distance=0.52))
+    outs = run(near, 12, lambda a: "red", start=1, seen=("red",), distance=0.6)
+    assert [m for o in outs for m in messages(o, NEAR_SPACE_KEY)][-1].objects[0].within_reach  # the fingers reach
 
 
 def test_an_object_never_fixated_is_skipped() -> None:
