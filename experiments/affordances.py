@@ -43,7 +43,7 @@ class AffordancesExperiment(Experiment[AffordancesReport]):
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
         return {"learner": {"stop": "learned"}, "affordances": {"min_tries": trials},
-                "grasper": {"trials": 6 * trials, "place_each_trial": True}}
+                "grasper": {"trials": 6 * trials, "place_each_trial": True, "present": list(OBJECTS)}}
 
     def finished(self, report: AffordancesReport, trials: int) -> bool:
         """Every try made (the grasper's ``6 * trials``; a reach that never got to its object is no try)."""

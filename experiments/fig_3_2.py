@@ -1,7 +1,7 @@
 """``fig-3.2``: reaching for and grasping objects (thesis Fig. 3.2, sections 3.1.2-3.1.3, Table 3.1).
 
 One run of the ``grasping`` config: the robot learns its arm maps (stage "learn"), then makes ``--trials`` (default
-50) grasps in the ``grasp`` scene, the caregiver placing the objects anew (at random, seeded) before each. Per trial:
+50) grasps in the ``grasp`` scene, the caregiver presenting one object at a time at a random (seeded) place. Per trial:
 the open-loop reach with the arm-head map to the object's memorised gaze, then the closed-loop servo of Table 3.1
 (local Jacobians, model-quality-switched Broyden rates) to a point above the object, the approach until touch, the
 grasp (the one the object affords: precision for the small sphere, power for the large sphere and the box), the
@@ -21,6 +21,8 @@ import numpy as np
 from experiments.base import Experiment, Report, Series, fmt, pct, register
 
 TARGETS = {"within_8cm": 0.99, "median_iterations": 30, "grasp_success": 0.9}
+PRESENT = ("small_sphere", "large_sphere", "box")
+"""The caregiver presents one object per trial, these in turn (no neighbour in the arm's way)."""
 
 
 class GraspTrialResult(Report):
@@ -64,7 +66,7 @@ class Fig32(Experiment[Fig32Report]):
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
         return {"learner": {"stop": "learned"},
-                "grasper": {"trials": trials, "place_each_trial": True,
+                "grasper": {"trials": trials, "place_each_trial": True, "present": list(PRESENT),
                             "grasp_for": {"red": "precision", "yellow": "power", "blue": "power"}}}
 
     def finished(self, report: Fig32Report, trials: int) -> bool:
