@@ -141,7 +141,10 @@ class GraspShape(BaseModel):
 
 
 SHAPES: dict[GraspType, GraspShape] = {
-    "power": GraspShape(close={"m_thumb_rot": 1.2, "m_index": 1.3, "m_thumb_close": 0.9, "m_fingers": 1.4}),
+    # the object under the palm's distal half: the marker 10 px right of, 22 px above it at touch (measured in the
+    # grasp scene, 320 x 240 eyes of 60 deg fixating the object); every tendon fully closed
+    "power": GraspShape(close={"m_thumb_rot": 1.57, "m_index": 1.57, "m_thumb_close": 1.57, "m_fingers": 1.57},
+                        offset_px=(10.0, -22.0, 2.0)),
     "precision": GraspShape(preshape={"m_thumb_rot": 1.57},
                             close={"m_thumb_rot": 1.57, "m_index": 1.05, "m_thumb_close": 0.75, "m_fingers": 0.0}),
 }

@@ -104,7 +104,9 @@ class BodySimConfig(BaseModel):
     substeps: int = Field(8, ge=1, le=1000)
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     touch_threshold_n: float = Field(0.05, ge=0)
-    grip_squeeze_rad: float = Field(0.1, ge=0, description="a stopped segment's target past its contact")
+    grip_squeeze_rad: float = Field(0.3, ge=0, description="a stopped segment's target past its contact (0.3: "
+                                                           "about 10 N at the fingertips, the palm kept in contact "
+                                                           "while a power grasp lifts)")
     initial: dict[str, float] | None = Field(None, description="start joint positions (None: sim.robot.HOME)")
     hand_plate: bool = Field(False, description="the servo target on the back of the hand (sim.hand_plate)")
 

@@ -13,8 +13,9 @@ hand's tendon motors :data:`HAND_MOTORS`. A hand motor's position is a closing a
 :data:`GEAR_RATIOS`). The tendon coupling (a finger that touches stops, the others keep closing) is the
 body's controller, not the URDF's; :func:`motor_joint_targets` is the contact-free mapping.
 
-Touch (:data:`TOUCH_SENSORS`): finger pulps (a thin box on the palm side of each distal link, role "pulp"
-in :func:`sim.urdf_gen.link_shapes`) and the palm pad; :func:`touch_shapes` finds those collision shapes.
+Touch (:data:`TOUCH_SENSORS`): each finger's distal segment (its pulp, a thin box on the palm side, role "pulp"
+in :func:`sim.urdf_gen.link_shapes`, and the segment itself) and the palm pad; :func:`touch_shapes` finds those
+collision shapes.
 
 Self-collision is off (every robot shape shares an ignore bit, :data:`ROBOT_IGNORE_GROUP_BIT`, and an id
 :data:`ROBOT_COLLISION_ID`): robot links pass through one another but collide with the world.
@@ -265,8 +266,8 @@ def link_pose_matrices(articulation: sapien.physx.PhysxArticulation) -> dict[str
 
 def touch_shapes(articulation: sapien.physx.PhysxArticulation,
                  params: RobotParams = DEFAULT) -> dict[str, list[sapien.physx.PhysxCollisionShape]]:
-    """Touch sensor -> its pad collision shapes (pulp boxes on the distal links, the palm pad), matched by
-    position in the link's collision list (SAPIEN keeps the URDF's order)."""
+    """Touch sensor -> its collision shapes (every shape of a finger's distal link, pulp box included; the palm
+    pad), matched by position in the link's collision list (SAPIEN keeps the URDF's order)."""
     shapes = link_shapes(params)
     out: dict[str, list] = {}
     for sensor, link_name in TOUCH_SENSORS.items():
@@ -274,7 +275,10 @@ def touch_shapes(articulation: sapien.physx.PhysxArticulation,
         physx = link_by_name(articulation, link_name).get_collision_shapes()
         if len(physx) != len(colliders):
             raise RuntimeError(f"link {link_name}: {len(physx)} collision shapes, expected {len(colliders)}")
-        out[sensor] = [s for s, p in zip(physx, colliders, strict=True) if p.role in ("pulp", "palm_pad")]
+        # a fingertip senses over its whole distal segment (the fingers touch at the segment's base and beyond
+        # the pulp's end as often as on it); the palm on its pad
+        out[sensor] = [s for s, p in zip(physx, colliders, strict=True)
+                       if link_name != "palm" or p.role == "palm_pad"]
     return out
 
 

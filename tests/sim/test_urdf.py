@@ -183,10 +183,13 @@ def test_touch_shapes_and_self_collision(sapien_robot) -> None:
     pads = R.touch_shapes(robot)
     assert set(pads) == {"thumb", "index", "middle", "ring", "little", "palm"}
     for sensor, shapes in pads.items():
-        assert len(shapes) == 1 and isinstance(shapes[0], sapien.physx.PhysxCollisionShapeBox), sensor
-        # the pad is on the palm side: +y of a distal link, -x of the palm
-        p = shapes[0].local_pose.p
-        assert (p[0] < 0) if sensor == "palm" else (p[1] > 0), sensor
+        link = R.TOUCH_SENSORS[sensor]
+        boxes = [s for s in shapes if isinstance(s, sapien.physx.PhysxCollisionShapeBox)]
+        if sensor == "palm":  # the palm senses on its pad only, on the palm side (-x)
+            assert len(shapes) == 1 and boxes and boxes[0].local_pose.p[0] < 0
+        else:  # a fingertip over its whole distal segment, the pulp box (palm side, +y) among them
+            assert len(shapes) == len(R.link_by_name(robot, link).get_collision_shapes()) >= 2, sensor
+            assert any(b.local_pose.p[1] > 0 for b in boxes), sensor
     for link in robot.get_links():
         for s in link.get_collision_shapes():
             g = s.get_collision_groups()
