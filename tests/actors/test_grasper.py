@@ -124,8 +124,12 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> 
     from schemas.grasp import TRIAL_KEY
 
     sensors = ["thumb", "index", "middle", "ring", "little", "palm"]
+    from actors.grasper import SHAPES
+
+    toy_power = SHAPES["power"].model_copy(update={"offset_px": (0.0, 0.0, 0.0)})  # the toy hand grasps at its marker
     actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
-                                  grasp_types=["power"], close_ticks=3, lift_iterations=12))
+                                  grasp_types=["power"], close_ticks=3, lift_iterations=12,
+                                  shapes={"power": toy_power, "precision": SHAPES["precision"]}))
     obj, obj_gaze = ready(actor)
     q = np.array([-0.617, -0.488, -0.84, -1.523])
     obj_y = features(obj_gaze, obj_gaze)
