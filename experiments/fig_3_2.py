@@ -70,7 +70,9 @@ class Fig32(Experiment[Fig32Report]):
                             "grasp_for": {"red": "precision", "yellow": "power", "blue": "power"}}}
 
     def finished(self, report: Fig32Report, trials: int) -> bool:
-        return report.trials >= trials and all(t.grasp is None or t.confirmed is not None for t in report.per_trial)
+        """Every trial reached for and its grasp judged (a trial ends with a grasp trial, reached or not)."""
+        judged = [t for t in report.per_trial if t.grasp is not None and t.confirmed is not None]
+        return report.trials >= trials and len(judged) >= trials
 
     def plot(self, fig: Any, report: Fig32Report) -> None:
         ax1, ax2, ax3 = fig.subplots(1, 3)
