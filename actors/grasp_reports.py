@@ -1,8 +1,9 @@
 """The evaluator's stage-2 experiment reports (issue 10), built from what it has measured: pure functions.
 
 * ``fig-3.2`` (thesis Fig. 3.2, sections 3.1.2-3.1.3): per reach for an object, the open-loop error [cm] (how far
-  the servo then moved the hand), the servo iterations and the image-error curve, and the grasp confirmed from ground
-  truth (lifted >= 5 cm and held 1 s). ``grasp_success`` is over the trials whose grasp the object affords.
+  the servo then moved the hand), the servo iterations and the image-error curve, and the grasp as the evaluator
+  confirmed it from the simulator's poses (lifted >= 5 cm and held 1 s). ``grasp_success`` is over the trials
+  whose grasp the object affords.
 * ``affordances`` (sections 3.1.4, 3.2.1): the robot's own ``p(G | O)`` (the affordance learner's table, objects named
   by the scene, not by colour) with the tries behind it, the confirmed successes, and the thesis' expectation.
 
