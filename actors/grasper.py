@@ -86,7 +86,8 @@ class GrasperConfig(ActorConfig):
     servo_ticks: int = Field(3, ge=1, description="ticks per servo iteration (the arm moves, then is measured)")
     trials: int = Field(0, ge=0, description="reaches to make (0: none)")
     step_rad: float = Field(0.03, gt=0, description="K of Table 3.1 [rad]")
-    tolerance_px: float = Field(3.0, gt=0, description="E of Table 3.1 [px]")
+    tolerance_px: float = Field(5.0, gt=0, description="E of Table 3.1 [px]: about 1 cm at the objects (the local "
+                                                       "models stall at 3-6 px near the arm's limits)")
     region_spacing_rad: float = Field(0.1745, gt=0, description="between region centres (thesis: 10 deg)")
     max_iterations: int = Field(80, ge=1)
     weights: list[float] | None = Field([1.0, 1.0, 3.0], description="feature weights for the inversion (the "
@@ -102,8 +103,8 @@ class GrasperConfig(ActorConfig):
     descend_px: float = Field(3.0, gt=0, description="the approach lowers the target this much per iteration")
     approach_iterations: int = Field(40, ge=1, description="no touch within this: the trial fails")
     close_ticks: int = Field(20, ge=1, description="ticks for the hand to close")
-    lift_px: float = Field(40.0, gt=0, description="the lift raises the hand this far in the image [px]")
-    lift_iterations: int = Field(20, ge=1)
+    lift_px: float = Field(75.0, gt=0, description="the lift raises the hand this far in the image [px] (about 7 cm)")
+    lift_iterations: int = Field(30, ge=1)
     shapes: dict[GraspType, GraspShape] = Field(default_factory=lambda: dict(SHAPES),
                                           description="per grasp type: how the hand is shaped, placed and closed")
     open_hand: dict[str, float] = Field(default_factory=lambda: {"m_thumb_rot": 0.0, "m_index": 0.0,
