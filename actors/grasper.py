@@ -1,4 +1,5 @@
-"""Reaching for objects (thesis sections 3.1.2-3.1.3): open loop with the arm-head map, then Table 3.1's servo.
+"""Reaching for and grasping objects (thesis sections 3.1.2-3.1.3): open loop with the arm-head map, then
+Table 3.1's servo, then the approach until touch, the grasp, the lift and the robot's own verdict.
 
 Stage 2 starts from what stage 1 learned: the learner's ``arm_head`` map (the arm posture that brings the hand to
 a fixated gaze, the free upper-arm rotation kept) and ``head_arm`` map (its forward counterpart, from which the
@@ -6,26 +7,30 @@ first local Jacobian is derived), and the near-space map (:mod:`actors.near_spac
 
 Per trial (:class:`Step`), for the next object of the map within reach:
 
-* ``REACH`` (open loop, 3.1.2): the eyes hold the object's memorised gaze (:class:`~schemas.learning.GazeGoal`);
-  the arm moves, in one position command, to ``arm_head(g*, r)`` for the gaze ``g*`` of the point
-  ``approach_px`` above the object in the image; after ``settle_ticks`` the hand is near the object, in view.
+* ``REST``, ``VIA``: the arm waits out to the side above the table (``rest``) and comes to the object from over it
+  (``arm_head`` at the point ``via_px`` above the object), the hand taking the trial's pre-shape; the eyes hold
+  the object's memorised gaze (:class:`~schemas.learning.GazeGoal`).
+* ``REACH`` (open loop, 3.1.2): the arm moves, in one position command, to ``arm_head(g*, r)`` for the gaze ``g*``
+  of the point ``approach_px`` above the object in the image; after ``settle_ticks`` the hand is near it, in view.
 * ``SERVO`` (closed loop, Table 3.1, :func:`skills.local_jacobians.step`): the hand marker's stereo features
-  ``y = [(u_l+u_r)/2, (v_l+v_r)/2, u_l-u_r]`` are driven to the object's plus the approach offset, one step every
-  ``servo_ticks`` ticks, with local Jacobians per region (Mahalanobis in joint space), the model-quality switched
-  Broyden rate and the 10 % truncated pseudo-inverse; until ``|y* - y| < E``, unreachable, lost or singular.
-* The trial is published (:class:`~schemas.grasp.ReachToObject` on ``grasp/reach``; the evaluator measures the
-  open-loop error in cm) and the arm goes back to ``rest`` for the next one.
+  ``y = [(u_l+u_r)/2, (v_l+v_r)/2, u_l-u_r]`` are driven to the object's plus the grasp's offset and the approach,
+  one step every ``servo_ticks`` ticks, with local Jacobians per region (Mahalanobis in joint space), the
+  model-quality switched Broyden rate and the 10 % truncated pseudo-inverse (a joint the body clamped at a limit
+  sits out); until ``|y* - y| < E``, unreachable, lost or singular. The trial is published
+  (:class:`~schemas.grasp.ReachToObject` on ``grasp/reach``; the evaluator measures the open-loop error in cm).
 
 The first local Jacobian: ``d(gaze)/dq`` of the learned ``head_arm`` map (:func:`skills.lwr.jacobian`) in pixels
 (``u ~ fx pan``, ``v ~ -fy tilt``, disparity ``~ 2 fx vergence``): the learned map, never the kinematics.
 
-With ``grasp`` (the stage2 config): then ``APPROACH``, the target lowered ``descend_px`` per iteration until any
-touch sensor feels contact (section 3.1.3: "the hand closing after touch"); ``CLOSE``, the hand motors to the
-trial's grasp type (``hands``: power or precision); ``LIFT``, the hand raised ``lift_px`` in the image by the same
-servo, recording touch and both eyes' blobs; and the outcome judged from those senses
-(:func:`skills.grasp_outcome.judge_grasp`), published as :class:`~schemas.grasp.GraspTrial` (the affordance
-learner's input). In the simulator the grasps do not succeed yet (the touch is lost on lifting): the hand's
-approach and closing are still to be tuned (issue 10).
+With ``grasp``: then ``APPROACH``, the target lowered ``descend_px`` per iteration until any touch sensor feels
+contact (section 3.1.3: "the hand closing after touch"); ``CLOSE``, the hand motors to the trial's
+:class:`GraspShape` (power or precision); ``LIFT``, the hand raised ``lift_px`` in the image by the same servo and
+held ``hold_ticks``, recording touch and both eyes' blobs (and the left eye's hand views, ``grasp/hand_views``);
+the outcome judged from those senses (:func:`skills.grasp_outcome.judge_grasp`) and published as
+:class:`~schemas.grasp.GraspTrial` (the affordance learner's input); then ``RETREAT`` over the object and back to
+rest. With ``place_each_trial`` the caregiver places the objects anew (``world/place``, one of ``present`` at a
+time if given) and the next trial waits for the new map; an object lost on the way asks for a new map
+(``world/remap``). Most grasps do not succeed yet in the simulator (RESULTS.md; issue 10).
 """
 
 from __future__ import annotations
