@@ -17,8 +17,7 @@ from typing import Any
 import numpy as np
 
 from schemas.grasp import Affordances, GraspEvaluation, ReachToObject
-
-GRASPS = ("precision", "power")
+from skills.affordances import GRASPS
 
 
 def fig_3_2(reaches: dict[int, dict[str, Any]], grasps: dict[int, GraspEvaluation], affords: dict[str, list[str]],

@@ -271,8 +271,7 @@ class Grasper(Actor):
         if st.step == Step.WAIT:
             if not st.rested:  # out of the way while the eyes map the objects
                 st.rested, st.wait = True, c.settle_ticks
-                return [(COMMAND_KEY, MotorCommand(mode="position", names=list(c.rest),
-                                                   values=list(c.rest.values())))]
+                return [self._move(None, c.rest)]
             st.wait -= 1
             if st.wait > 0:
                 return None
