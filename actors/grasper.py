@@ -8,7 +8,7 @@ first local Jacobian is derived), and the near-space map (:mod:`actors.near_spac
 Per trial (:class:`Step`), for the next object of the map within reach:
 
 * ``REST``, ``VIA``: the arm waits out to the side above the table (``rest``) and comes to the object from over it
-  (``arm_head`` at the point ``via_px`` above the object), the hand taking the trial's pre-shape; the eyes hold
+  (the open-loop posture below, raised by the lift primitive), the hand taking the trial's pre-shape; the eyes hold
   the object's memorised gaze (:class:`~schemas.learning.GazeGoal`).
 * ``REACH`` (open loop, 3.1.2): the arm moves, in one position command, to ``arm_head(g*, r)`` for the gaze ``g*``
   of the point ``approach_px`` above the object in the image; after ``settle_ticks`` the hand is near it, in view.
@@ -24,8 +24,8 @@ The first local Jacobian: ``d(gaze)/dq`` of the learned ``head_arm`` map (:func:
 
 With ``grasp``: then ``APPROACH``, the target lowered ``descend_px`` per iteration until any touch sensor feels
 contact (section 3.1.3: "the hand closing after touch"); ``CLOSE``, the hand motors to the trial's
-:class:`GraspShape` (power or precision); ``LIFT``, the hand raised ``lift_px`` in the image by the same servo and
-held ``hold_ticks``, recording touch and both eyes' blobs (and the left eye's hand views, ``grasp/hand_views``);
+:class:`GraspShape` (power or precision); ``LIFT``, the hand raised by a motor primitive (the elbow flexes,
+``lift_rad``) and held ``hold_ticks``, recording touch and both eyes' blobs (and the left eye's hand views, ``grasp/hand_views``);
 the outcome judged from those senses (:func:`skills.grasp_outcome.judge_grasp`) and published as
 :class:`~schemas.grasp.GraspTrial` (the affordance learner's input); then ``RETREAT`` over the object and back to
 rest. With ``place_each_trial`` the caregiver places the objects anew (``world/place``, one of ``present`` at a
@@ -86,7 +86,6 @@ class GrasperConfig(ActorConfig):
                     "hand would sweep them off), hiding none; arm_3, the arm-head map's free joint, as in the babbling")
     hand_colour: str = "green"
     approach_px: float = Field(30.0, description="the hand marker's target this far above the object's [px]")
-    via_px: float = Field(90.0, description="the arm comes to and leaves an object over this point above it [px]")
     settle_ticks: int = Field(20, ge=1)
     servo_ticks: int = Field(3, ge=1, description="ticks per servo iteration (the arm moves, then is measured)")
     trials: int = Field(0, ge=0, description="reaches to make (0: none)")
@@ -108,8 +107,10 @@ class GrasperConfig(ActorConfig):
     descend_px: float = Field(3.0, gt=0, description="the approach lowers the target this much per iteration")
     approach_iterations: int = Field(40, ge=1, description="no touch within this: the trial fails")
     close_ticks: int = Field(20, ge=1, description="ticks for the hand to close")
-    lift_px: float = Field(75.0, gt=0, description="the lift raises the hand this far in the image [px] (about 7 cm)")
-    lift_iterations: int = Field(30, ge=1)
+    lift_rad: dict[str, float] = Field(default_factory=lambda: {"arm_4": -0.4},
+                                       description="the lift: these joints move this much [rad] (the elbow flexes: "
+                                                   "the hand rises 9-13 cm over the table)")
+    lift_iterations: int = Field(30, ge=1, description="ticks over which the lift goes there, in equal joint steps")
     shapes: dict[GraspType, GraspShape] = Field(default_factory=lambda: dict(SHAPES),
                                           description="per grasp type: how the hand is shaped, placed and closed")
     open_hand: dict[str, float] = Field(default_factory=lambda: {"m_thumb_rot": 0.0, "m_index": 0.0,
@@ -190,6 +191,8 @@ class GrasperState(ActorState):
     iterations: int = 0
     lift: list[dict[str, Any]] = []
     tick_closed: int | None = None
+    lift_from: list[float] | None = None
+    """The arm joints when the hand closed [rad]: the lift goes from there to the posture above the object."""
     blocked: dict[str, int] = {}
     """Arm joints whose command the body clamped at a limit, and for how many more ticks they sit out the servo."""
     q_last: list[float] | None = None
@@ -337,16 +340,23 @@ class Grasper(Actor):
                    **{j: float(q[c.joints.index(j)]) for j in free}}
         return np.array([by_name[j] for j in c.joints])
 
+    def _raised(self, q: np.ndarray) -> np.ndarray:
+        """``q`` with the lift primitive applied (``lift_rad``: the elbow flexed, the hand 9-13 cm higher)."""
+        c = self.config
+        return q + np.array([c.lift_rad.get(j, 0.0) for j in c.joints])
+
     def _via(self, q: np.ndarray) -> Outputs:
-        """From the side, first over the object (``via_px`` above it): the arm comes down on it, never sweeping
-        across the table; the hand takes the trial's pre-shape on the way."""
+        """First the open-loop posture raised by the lift primitive: the arm then comes down on the object from
+        above it, never sweeping across the table; the hand takes the trial's pre-shape on the way. (A via
+        posture from the arm-head map for a point high above the object is clamped at the shoulder's limit at the
+        table's far side and ends lower, beside the object: the next move pushed a ball away.)"""
         st, c = self.state, self.config
         assert st.near_space is not None
         obj = next(o for o in st.near_space.objects if o.id == st.object)
         st.step, st.wait = Step.VIA, c.settle_ticks
         hand = {**c.open_hand, **self._shape().preshape, **(self._shape().wrist or {})} if c.grasp else {}
         return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=obj.pan, tilt=obj.tilt, vergence=obj.vergence)),
-                self._move(self._posture_above(q, c.via_px), hand)]
+                self._move(self._raised(self._posture_above(q, c.approach_px)), hand)]
 
     def _reach(self, tick: int, q: np.ndarray) -> Outputs:
         """Open loop: the arm-head map at the gaze of the point ``approach_px`` above the object."""
@@ -432,13 +442,13 @@ class Grasper(Actor):
         return out + self._end_trial()
 
     def _end_trial(self) -> list[tuple[str, Message]]:
-        """The hand opens and the arm retreats over the object (``via_px`` above it), then goes to rest."""
+        """The hand opens and the arm retreats upwards (the lift primitive from where it is), then goes to rest."""
         st, c = self.state, self.config
         st.trial += 1
         out: list[tuple[str, Message]] = [(GAZE_GOAL_KEY, GazeGoal(hold=False)),
                                           (metric_key(self.name, "trials"), Metric(name="trials", value=st.trial))]
         q = np.asarray(st.q_last) if st.q_last is not None else None
-        above = self._posture_above(q, c.via_px) if q is not None and st.near_space is not None else None
+        above = self._raised(q) if q is not None else None
         st.step, st.wait = Step.RETREAT, c.settle_ticks
         out.append(self._move(above, c.open_hand if c.grasp else None))
         return out
@@ -510,21 +520,27 @@ class Grasper(Actor):
             st.wait = c.servo_ticks
             return [move] if move is not None else None
         if st.step == Step.CLOSE:
-            st.step, st.iterations, st.target, st.tick_closed = Step.LIFT, 0, None, tick
-        # LIFT, then hold: raise the hand in the image, recording what the eyes and the touch sense each tick.
+            st.step, st.iterations, st.tick_closed, st.lift_from = Step.LIFT, 0, tick, q.tolist()
+        # LIFT, then hold: raise the hand, recording what the eyes and the touch sense each tick.
         st.lift.append({"touch": touching, "object": self._per_eye(frame.blobs, st.object or ""),
                         "hand": self._per_eye(frame.blobs, c.hand_colour)})
-        if st.target is None and hand is not None:
-            st.target = (hand - np.array([0.0, c.lift_px, 0.0])).tolist()
         if st.iterations % c.view_every == 0:
             self._keep_view(frame)
         st.wait = 1
         if st.iterations >= c.lift_iterations + c.hold_ticks:
             return self._judged(tick, None)
-        if st.iterations >= c.lift_iterations:
+        if st.iterations > c.lift_iterations:
             return None  # holding still
-        move = self._servo_to(q, hand, np.asarray(st.target)) if st.target is not None else None
-        return [move] if move is not None else None
+        return [self._move(self._lift_posture(st.iterations / c.lift_iterations))]
+
+    def _lift_posture(self, fraction: float) -> np.ndarray:
+        """The lift, a motor primitive: from the posture where the hand closed, the ``lift_rad`` joints move in equal
+        steps (the elbow flexes). Image servoing up at a fixed disparity stalls: at the table's far side the
+        shoulder is at its flexion limit (45 deg) and the hand can rise only by coming back; the arm-head posture
+        for a point above is clamped there too. A slow motion keeps the grip."""
+        c = self.config
+        dq = np.array([c.lift_rad.get(j, 0.0) for j in c.joints])
+        return np.asarray(self.state.lift_from) + fraction * dq
 
     def _keep_view(self, frame: GrasperFrame) -> None:
         """The left eye's view of the hand (segmented around its marker), with the hand motors' positions."""

@@ -18,13 +18,17 @@ The judgement (:func:`judge_grasp`; thresholds in :class:`GraspOutcomeParams`):
    ``precision_min_fingers`` (1) other finger pulps touch; the palm is not required (nor, by default, forbidden:
    ``precision_allows_palm``). A *power* grasp holds when the palm and at least ``power_min_pulps`` (3) of the five
    pulps touch (not all five: the simulated fingers of a wrap do not all reach a small side of the object).
-2. **Held**: the touch rule holds on at least ``min_touch_fraction`` (90 %) of the window's ticks.
-3. **Rising with the hand, in each eye**, over the ticks where that eye saw both blobs ("paired" ticks; at least
-   ``min_seen_fraction`` of the window and at least 2): the object's rise ``v_first - v_last`` [px] (first and last
-   paired tick) is at least ``min_rise_px``, and the object follows the hand: the tracking error, the largest drift
-   over the paired ticks of the object's image offset from the hand marker, ``max_t ||(o_t - h_t) - (o_0 - h_0)||``
-   [px], is at most ``max_tracking_error_px``. An object pushed along, or dropped while the hand rises, drifts from
-   the hand and fails; so does one lifted in one eye's view only (e.g. the other eye saw it stay on the table).
+   The grip is **formed** when the rule holds on one of the window's first ``formed_within`` ticks.
+2. **Held**: at least ``held_min_contacts`` (2) sensors touch on at least ``min_touch_fraction`` (90 %) of the
+   window's ticks. (Not the type's rule throughout: once lifted, the object hangs in the fingers and leaves the palm.)
+3. **Moving with the hand, in each eye**, over the ticks where that eye saw both blobs ("paired" ticks; at least
+   ``min_seen_fraction`` of the window and at least 2): the object's image displacement ``||o_last - o_first||``
+   [px] is at least ``min_move_px``, and the object follows the hand: the tracking error, the largest drift over the
+   paired ticks of the object's image offset from the hand marker, ``max_t ||(o_t - h_t) - (o_0 - h_0)||`` [px], is
+   at most ``max_tracking_error_px``. An object left on the table, pushed along, or dropped while the hand rises,
+   drifts from the hand or stays put, and fails; so does one lifted in one eye's view only. (The displacement, not
+   the rise ``v_first - v_last``, which is reported too: the eyes look down on the table at about 55 deg, so a
+   lift by the elbow brings the hand mostly towards them and it rises only some 10 px in the image.)
 
 Missing observations never raise: an unseen blob is a tick not paired for that eye; too few paired ticks in an eye
 is a failure with its reason. The verdict is a frozen :class:`GraspOutcome` with every measure and the reasons.
@@ -119,8 +123,10 @@ class GraspOutcomeParams:
         precision_allows_palm: whether palm contact is allowed in a precision grip (True: the palm is just not
             required; False: the thesis' "only the fingertips", strictly).
         power_min_pulps: pulps (of five, thumb included) a power grasp needs besides the palm, 0..5.
-        min_touch_fraction: fraction of the window's ticks on which the touch rule must hold, in (0, 1].
-        min_rise_px: the object's least upward image displacement in each eye [px].
+        formed_within: the grasp type's touch rule must hold on one of the window's first this many ticks, >= 1.
+        held_min_contacts: the sensors that must touch on a tick for the grip to count as held there, >= 1.
+        min_touch_fraction: fraction of the window's ticks on which the grip must be held, in (0, 1].
+        min_move_px: the object's least image displacement in each eye [px].
         max_tracking_error_px: the largest allowed drift of the object's image offset from the hand marker [px].
         min_seen_fraction: fraction of the window's ticks on which an eye must see both blobs, in [0, 1].
     """
@@ -128,9 +134,11 @@ class GraspOutcomeParams:
     precision_min_fingers: int = 1
     precision_allows_palm: bool = True
     power_min_pulps: int = 3
+    formed_within: int = 10
+    held_min_contacts: int = 2
     min_touch_fraction: float = 0.9
-    min_rise_px: float = 10.0
-    max_tracking_error_px: float = 8.0
+    min_move_px: float = 10.0
+    max_tracking_error_px: float = 15.0
     min_seen_fraction: float = 0.5
 
     def __post_init__(self) -> None:
@@ -140,10 +148,12 @@ class GraspOutcomeParams:
             raise ValueError(f"power_min_pulps must be in 0..{len(PULPS)}")
         if not 0.0 < self.min_touch_fraction <= 1.0:
             raise ValueError("min_touch_fraction must be in (0, 1]")
+        if self.formed_within < 1 or self.held_min_contacts < 1:
+            raise ValueError("formed_within and held_min_contacts must be >= 1")
         if not 0.0 <= self.min_seen_fraction <= 1.0:
             raise ValueError("min_seen_fraction must be in [0, 1]")
-        if not self.min_rise_px >= 0.0 or not self.max_tracking_error_px >= 0.0:
-            raise ValueError("min_rise_px and max_tracking_error_px must be >= 0")
+        if not self.min_move_px >= 0.0 or not self.max_tracking_error_px >= 0.0:
+            raise ValueError("min_move_px and max_tracking_error_px must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -154,6 +164,7 @@ class EyeLift:
         eye: ``"left"`` or ``"right"``.
         seen_ticks: ticks on which the eye saw both the object and the hand marker (paired ticks).
         rise_px: the object's upward displacement ``v_first - v_last`` [px] over the paired ticks (None: < 2 seen).
+        move_px: the object's displacement ``||o_last - o_first||`` [px] (None: < 2 seen).
         hand_rise_px: the same for the hand marker [px].
         tracking_error_px: ``max_t ||(o_t - h_t) - (o_0 - h_0)||`` over the paired ticks [px] (None: < 2 seen).
         ok: the object rose with the hand in this eye.
@@ -163,6 +174,7 @@ class EyeLift:
     eye: str
     seen_ticks: int
     rise_px: float | None
+    move_px: float | None
     hand_rise_px: float | None
     tracking_error_px: float | None
     ok: bool
@@ -174,10 +186,11 @@ class GraspOutcome:
     """The verdict of :func:`judge_grasp`.
 
     Attributes:
-        success: touch held and the object rose with the hand in both eyes.
+        success: the grip formed, touch held and the object moved with the hand in both eyes.
         grasp: the grasp type judged (``"precision"`` or ``"power"``).
         n_ticks: ticks in the window.
-        touch_fraction: fraction of the ticks on which the grasp type's touch rule held (0 for an empty window).
+        grip_formed: the grasp type's touch rule held on one of the first ``formed_within`` ticks.
+        touch_fraction: fraction of the ticks on which the grip was held (0 for an empty window).
         touch_held: ``touch_fraction >= min_touch_fraction`` (and the window not empty).
         eyes: one :class:`EyeLift` per eye, in the order of :data:`EYES`.
         reasons: why it failed, one line per failed condition (empty on success).
@@ -186,6 +199,7 @@ class GraspOutcome:
     success: bool
     grasp: str
     n_ticks: int
+    grip_formed: bool
     touch_fraction: float
     touch_held: bool
     eyes: tuple[EyeLift, ...]
@@ -231,20 +245,21 @@ def eye_lift(eye: str, object_px: Sequence[Pixel | None], hand_px: Sequence[Pixe
     n, seen = len(o), int(paired.sum())
     need = max(2, int(np.ceil(params.min_seen_fraction * n - 1e-9)))
     if seen < need:
-        return EyeLift(eye, seen, None, None, None, False,
+        return EyeLift(eye, seen, None, None, None, None, False,
                        f"{eye} eye saw the object with the hand on {seen} of {n} ticks, fewer than {need}")
     o, h = o[paired], h[paired]
     rise = float(o[0, 1] - o[-1, 1])
+    move = float(np.linalg.norm(o[-1] - o[0]))
     hand_rise = float(h[0, 1] - h[-1, 1])
     drift = (o - h) - (o[0] - h[0])
     tracking = float(np.max(np.linalg.norm(drift, axis=1)))
     reasons = []
-    if rise < params.min_rise_px:
-        reasons.append(f"{eye} eye: the object rose {rise:.1f} px, less than {params.min_rise_px:g} px")
+    if move < params.min_move_px:
+        reasons.append(f"{eye} eye: the object moved {move:.1f} px, less than {params.min_move_px:g} px")
     if tracking > params.max_tracking_error_px:
         reasons.append(f"{eye} eye: the object drifted {tracking:.1f} px from the hand, more than "
                        f"{params.max_tracking_error_px:g} px")
-    return EyeLift(eye, seen, rise, hand_rise, tracking, not reasons, "; ".join(reasons) or None)
+    return EyeLift(eye, seen, rise, move, hand_rise, tracking, not reasons, "; ".join(reasons) or None)
 
 
 def judge_grasp(ticks: Sequence[LiftTick], grasp: str, params: GraspOutcomeParams = GraspOutcomeParams()
@@ -255,17 +270,21 @@ def judge_grasp(ticks: Sequence[LiftTick], grasp: str, params: GraspOutcomeParam
     """
     check_grasp(grasp)
     n = len(ticks)
-    holds = [grip_holds(t.touch, grasp, params) for t in ticks]
+    formed = any(grip_holds(t.touch, grasp, params) for t in ticks[:params.formed_within])
+    holds = [len(t.touch) >= params.held_min_contacts for t in ticks]
     touch_fraction = float(np.mean(holds)) if n else 0.0
     touch_held = n > 0 and touch_fraction >= params.min_touch_fraction
     reasons: list[str] = []
     if n == 0:
         reasons.append("no ticks in the lift window")
-    elif not touch_held:
-        reasons.append(f"the {grasp} touch rule held on {touch_fraction:.0%} of {n} ticks, "
-                       f"less than {params.min_touch_fraction:.0%}")
+    else:
+        if not formed:
+            reasons.append(f"no {grasp} grip formed: its touch rule held on none of the first "
+                           f"{params.formed_within} ticks")
+        if not touch_held:
+            reasons.append(f"touch held on {touch_fraction:.0%} of {n} ticks, less than {params.min_touch_fraction:.0%}")
     eyes = tuple(eye_lift(eye, [t.object_px[eye] for t in ticks], [t.hand_px[eye] for t in ticks], params)
                  for eye in EYES)
     reasons.extend(e.reason for e in eyes if e.reason is not None)
-    success = touch_held and all(e.ok for e in eyes)
-    return GraspOutcome(success, grasp, n, touch_fraction, touch_held, eyes, tuple(reasons))
+    success = formed and touch_held and all(e.ok for e in eyes)
+    return GraspOutcome(success, grasp, n, formed, touch_fraction, touch_held, eyes, tuple(reasons))

@@ -112,11 +112,12 @@ def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
     final = features(gaze_of(q_servoed), obj_gaze)
     np.testing.assert_allclose(final[1], features(obj_gaze, obj_gaze)[1] - 30.0, atol=3.0)
     assert actor.state.step == Step.DONE and not gaze_goals[-1].hold
-    # then it retreated over the object (via_px above) and went back to rest
+    # then it retreated upwards (the lift primitive: the elbow flexed from where the servo ended) and went to rest
     arm = [c for c in commands if "arm_1" in c.names]
     np.testing.assert_allclose(arm[-1].values, list(GrasperConfig().rest.values()))
-    retreat = features(gaze_of(np.array(arm[-2].values)), obj_gaze)
-    np.testing.assert_allclose(retreat[1], features(obj_gaze, obj_gaze)[1] - 90.0, atol=8.0)
+    np.testing.assert_allclose(arm[-2].values, q_servoed + [0.0, 0.0, 0.0, -0.4], atol=1e-9)
+    # and it came to the object from the open-loop posture raised the same way
+    np.testing.assert_allclose(np.array(arm[2].values) - arm[3].values, [0.0, 0.0, 0.0, -0.4], atol=1e-6)
 
 
 def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> None:
@@ -129,6 +130,7 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> 
     toy_power = SHAPES["power"].model_copy(update={"offset_px": (0.0, 0.0, 0.0)})  # the toy hand grasps at its marker
     actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
                                   grasp_types=["power"], close_ticks=3, lift_iterations=12,
+                                  lift_rad={"arm_4": 0.25},  # what raises the toy world's hand
                                   shapes={"power": toy_power, "precision": SHAPES["precision"]}))
     obj, obj_gaze = ready(actor)
     q = np.array([-0.617, -0.488, -0.84, -1.523])

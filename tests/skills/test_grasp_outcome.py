@@ -1,4 +1,4 @@
-"""Grasp success from the robot's own senses: touch held and the object rising with the hand in both eyes
+"""Grasp success from the robot's own senses: the grip formed, touch held and the object moving with the hand in both eyes
 (thesis section 3.1.3, issue 10)."""
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ def test_touch_lost_half_way_fails() -> None:
     out = judge_grasp(lift(touch_lost_from=T // 2), "precision")
     assert not out.success
     assert not out.touch_held and out.touch_fraction == pytest.approx(0.5)
-    assert any("touch rule held on 50%" in r for r in out.reasons)
+    assert any("touch held on 50%" in r for r in out.reasons)
     assert all(e.ok for e in out.eyes)  # the eyes alone would have said yes
     # One tick without touch in 20 (95 %) is still held at the default 90 %.
     assert judge_grasp(lift(touch_lost_from=T - 1), "precision").success
@@ -87,16 +87,16 @@ def test_object_not_rising_fails() -> None:
     assert not out.success and out.touch_held
     for eye in EYES:
         e = out.eye(eye)
-        assert not e.ok and abs(e.rise_px) < 2.0
+        assert not e.ok and abs(e.rise_px) < 2.0 and e.move_px < 2.0
         assert e.tracking_error_px > 25.0
-    assert any("left eye: the object rose" in r for r in out.reasons)
+    assert any("left eye: the object moved" in r for r in out.reasons)
 
 
 def test_hand_and_object_not_rising_fails() -> None:
     # Nothing moves: the object follows the hand perfectly, but nothing was lifted.
     out = judge_grasp(lift(rise=0.0), "precision")
     assert not out.success
-    assert all(e.tracking_error_px < 3.0 and "rose" in e.reason for e in out.eyes)
+    assert all(e.tracking_error_px < 3.0 and "moved" in e.reason for e in out.eyes)
 
 
 def test_object_rising_in_one_eye_only_fails() -> None:
@@ -108,19 +108,21 @@ def test_object_rising_in_one_eye_only_fails() -> None:
 
 
 def test_object_moving_differently_from_the_hand_fails() -> None:
-    # Pushed sideways while lifted: it rises, but drifts 20 px from the hand.
-    out = judge_grasp(lift(object_du=20.0), "precision")
+    # Pushed sideways while lifted: it rises, but drifts 25 px from the hand.
+    out = judge_grasp(lift(object_du=25.0), "precision")
     assert not out.success
     for eye in EYES:
         e = out.eye(eye)
-        assert e.rise_px >= 10.0 and e.tracking_error_px > 15.0
+        assert e.rise_px >= 10.0 and e.tracking_error_px > 20.0
         assert "drifted" in e.reason
-    # Lifted only half as far as the hand (slipping down in the grip): rises 15 px, drifts 15 px.
-    slipping = judge_grasp(lift(object_rise={"left": RISE / 2, "right": RISE / 2}), "precision")
+    # Lifted only a third as far as the hand (slipping down in the grip): rises 10 px, drifts 20 px.
+    slipping = judge_grasp(lift(object_rise={"left": RISE / 3, "right": RISE / 3}), "precision")
     assert not slipping.success and all("drifted" in e.reason for e in slipping.eyes)
+    # A hand that turns as it lifts shifts the object's offset from the marker a little: 10 px is within.
+    assert judge_grasp(lift(object_du=10.0), "precision").success
     # The tolerance is a parameter.
-    loose = dataclasses.replace(GraspOutcomeParams(), max_tracking_error_px=25.0)
-    assert judge_grasp(lift(object_du=20.0), "precision", loose).success
+    loose = dataclasses.replace(GraspOutcomeParams(), max_tracking_error_px=30.0)
+    assert judge_grasp(lift(object_du=25.0), "precision", loose).success
 
 
 def test_dropped_at_the_end_fails() -> None:
@@ -133,6 +135,22 @@ def test_dropped_at_the_end_fails() -> None:
         dropped.append(tick)
     out = judge_grasp(dropped, "precision")
     assert not out.success and all(e.tracking_error_px > 20.0 for e in out.eyes)
+
+
+def test_a_grip_formed_then_held_by_the_fingers_alone_succeeds() -> None:
+    # A power grasp: palm and every pulp at closing; once lifted the object hangs in three fingers, off the palm.
+    ticks = lift(touch=POWER)
+    hanging = [t if i < 3 else LiftTick(touch={"index", "middle", "ring"}, object_px=t.object_px, hand_px=t.hand_px)
+               for i, t in enumerate(ticks)]
+    assert judge_grasp(hanging, "power").success
+    # Formed too late (only after the first formed_within ticks): no grip of that type was made.
+    late = [t if i >= 12 else LiftTick(touch={"index", "middle"}, object_px=t.object_px, hand_px=t.hand_px)
+            for i, t in enumerate(ticks)]
+    assert not judge_grasp(late, "power").success
+    # One finger left touching is no hold.
+    one = [t if i < 3 else LiftTick(touch={"index"}, object_px=t.object_px, hand_px=t.hand_px)
+           for i, t in enumerate(ticks)]
+    assert not judge_grasp(one, "power").touch_held
 
 
 def test_precision_and_power_touch_rules() -> None:
@@ -154,7 +172,8 @@ def test_precision_and_power_touch_rules() -> None:
 
     # Judged as the other type, the same lift fails on touch: fingertips alone are no power grasp.
     out = judge_grasp(lift(touch=PRECISION), "power")
-    assert not out.success and out.touch_fraction == 0.0
+    assert not out.success and not out.grip_formed and out.touch_held
+    assert any("no power grip formed" in r for r in out.reasons)
     assert judge_grasp(lift(touch=POWER), "precision").success  # a power grasp also has thumb + finger
     assert not judge_grasp(lift(touch=POWER), "precision", GraspOutcomeParams(precision_allows_palm=False)).success
 
@@ -189,5 +208,7 @@ def test_bad_inputs_are_rejected_clearly() -> None:
         LiftTick(object_px={"centre": (1.0, 2.0)})
     with pytest.raises(ValueError, match="min_touch_fraction"):
         GraspOutcomeParams(min_touch_fraction=0.0)
+    with pytest.raises(ValueError, match="held_min_contacts"):
+        GraspOutcomeParams(held_min_contacts=0)
     # Touch as a mapping of flags: only the True ones are in contact.
     assert LiftTick(touch={"thumb": True, "index": True, "palm": False}).touch == PRECISION
