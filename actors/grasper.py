@@ -106,6 +106,8 @@ class GrasperConfig(ActorConfig):
                                                         "others take grasp_types in turn")
     descend_px: float = Field(3.0, gt=0, description="the approach lowers the target this much per iteration")
     approach_iterations: int = Field(40, ge=1, description="no touch within this: the trial fails")
+    touch_patience: int = Field(4, ge=1, description="iterations the approach goes on while only sensors other than "
+                                                      "the grasp's close_on touch; then it closes anyway")
     close_ticks: int = Field(20, ge=1, description="ticks for the hand to close")
     lift_rad: dict[str, float] = Field(default_factory=lambda: {"arm_4": -0.4},
                                        description="the lift: these joints move this much [rad] (the elbow flexes: "
@@ -145,15 +147,19 @@ class GraspShape(BaseModel):
     close: dict[str, float]
     wrist: dict[str, float] | None = None
     offset_px: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    close_on: tuple[str, ...] = ()
+    """The touch sensors whose contact closes the hand (empty: any); others touching only let the approach go on,
+    ``touch_patience`` iterations at most (a power grasp closes when the palm is on the object)."""
 
 
 SHAPES: dict[GraspType, GraspShape] = {
     # the object under the palm's distal half: the marker 10 px right of, 22 px above it at touch (measured in the
     # grasp scene, 320 x 240 eyes of 60 deg fixating the object); every tendon fully closed
     "power": GraspShape(close={"m_thumb_rot": 1.57, "m_index": 1.57, "m_thumb_close": 1.57, "m_fingers": 1.57},
-                        offset_px=(10.0, -22.0, 2.0)),
+                        offset_px=(10.0, -22.0, 2.0), close_on=("palm",)),
     "precision": GraspShape(preshape={"m_thumb_rot": 1.57},
-                            close={"m_thumb_rot": 1.57, "m_index": 1.05, "m_thumb_close": 0.75, "m_fingers": 0.0}),
+                            close={"m_thumb_rot": 1.57, "m_index": 1.05, "m_thumb_close": 0.75, "m_fingers": 0.0},
+                            offset_px=(13.0, -24.0, 2.0)),
 }
 """The default shapes (sim/README.md: "a precision grip closes at m_thumb_rot = 90 deg, m_index ~ 60 deg,
 m_thumb_close ~ 42 deg")."""
@@ -189,6 +195,8 @@ class GrasperState(ActorState):
     target: list[float] | None = None
     approach_left: float = 0.0
     iterations: int = 0
+    touched: int = 0
+    """Approach iterations so far with a touch that is not the grasp's ``close_on``."""
     lift: list[dict[str, Any]] = []
     tick_closed: int | None = None
     lift_from: list[float] | None = None
@@ -430,6 +438,7 @@ class Grasper(Actor):
         out: list[tuple[str, Message]] = [(REACH_KEY, trial)]
         if self.config.grasp and servo.outcome == "converged":
             st.step, st.approach_left, st.iterations, st.lift = Step.APPROACH, self.config.approach_px, 0, []
+            st.touched = 0
             st.tick_closed = None
             return out
         if self.config.grasp:  # no grasp without the hand at the object: a failed trial, not a failed grasp
@@ -506,7 +515,9 @@ class Grasper(Actor):
         hand, obj = _features(frame.blobs, c.hand_colour), _features(frame.blobs, st.object or "")
         st.iterations += 1
         if st.step == Step.APPROACH:
-            if touching:
+            close_on = set(self._shape().close_on)
+            st.touched += bool(touching)
+            if touching and (not close_on or close_on & set(touching) or st.touched > c.touch_patience):
                 st.step, st.wait = Step.CLOSE, c.close_ticks
                 close = self._shape().close
                 return [(COMMAND_KEY, MotorCommand(mode="position", names=list(close), values=list(close.values())))]

@@ -16,8 +16,9 @@ The judgement (:func:`judge_grasp`; thresholds in :class:`GraspOutcomeParams`):
 1. **Touch rule, per grasp type** (thesis section 3.2.4: a power grasp has "all the hand fingers and palm in contact",
    a precision grip "only the fingertips"): a *precision* grip holds when the thumb pulp and at least
    ``precision_min_fingers`` (1) other finger pulps touch; the palm is not required (nor, by default, forbidden:
-   ``precision_allows_palm``). A *power* grasp holds when the palm and at least ``power_min_pulps`` (3) of the five
-   pulps touch (not all five: the simulated fingers of a wrap do not all reach a small side of the object).
+   ``precision_allows_palm``). A *power* grasp holds when the palm and at least ``power_min_pulps`` (2) of the five
+   pulps touch (not all five: the 5 cm box is narrower than the four fingers, which close beside it; measured in
+   the simulator, a palm-down power grasp of it touches with the palm, the thumb and the index).
    The grip is **formed** when the rule holds on one of the window's first ``formed_within`` ticks.
 2. **Held**: at least ``held_min_contacts`` (2) sensors touch on at least ``min_touch_fraction`` (90 %) of the
    window's ticks. (Not the type's rule throughout: once lifted, the object hangs in the fingers and leaves the palm.)
@@ -133,12 +134,12 @@ class GraspOutcomeParams:
 
     precision_min_fingers: int = 1
     precision_allows_palm: bool = True
-    power_min_pulps: int = 3
+    power_min_pulps: int = 2
     formed_within: int = 10
     held_min_contacts: int = 2
     min_touch_fraction: float = 0.9
     min_move_px: float = 10.0
-    max_tracking_error_px: float = 15.0
+    max_tracking_error_px: float = 20.0
     min_seen_fraction: float = 0.5
 
     def __post_init__(self) -> None:

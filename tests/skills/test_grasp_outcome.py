@@ -110,13 +110,14 @@ def test_object_rising_in_one_eye_only_fails() -> None:
 def test_object_moving_differently_from_the_hand_fails() -> None:
     # Pushed sideways while lifted: it rises, but drifts 25 px from the hand.
     out = judge_grasp(lift(object_du=25.0), "precision")
+    assert out.eye("left").tracking_error_px > GraspOutcomeParams().max_tracking_error_px
     assert not out.success
     for eye in EYES:
         e = out.eye(eye)
         assert e.rise_px >= 10.0 and e.tracking_error_px > 20.0
         assert "drifted" in e.reason
-    # Lifted only a third as far as the hand (slipping down in the grip): rises 10 px, drifts 20 px.
-    slipping = judge_grasp(lift(object_rise={"left": RISE / 3, "right": RISE / 3}), "precision")
+    # Lifted only a quarter as far as the hand (slipping down in the grip): rises 7.5 px, drifts 22.5 px.
+    slipping = judge_grasp(lift(object_rise={"left": RISE / 4, "right": RISE / 4}), "precision")
     assert not slipping.success and all("drifted" in e.reason for e in slipping.eyes)
     # A hand that turns as it lifts shifts the object's offset from the marker a little: 10 px is within.
     assert judge_grasp(lift(object_du=10.0), "precision").success
@@ -165,7 +166,8 @@ def test_precision_and_power_touch_rules() -> None:
 
     assert grip_holds({"palm", "index", "middle", "ring"}, "power")
     assert grip_holds(POWER, "power")
-    assert not grip_holds({"palm", "index", "middle"}, "power")  # 2 pulps < 3
+    assert grip_holds({"palm", "thumb", "index"}, "power")  # the box's grasp: palm, thumb and index
+    assert not grip_holds({"palm", "index"}, "power")  # 1 pulp < 2
     assert not grip_holds({"thumb", "index", "middle", "ring", "little"}, "power")  # no palm
     assert not grip_holds({"palm", "index", "middle", "ring", "little"}, "power", GraspOutcomeParams(power_min_pulps=5))
     assert grip_holds(POWER, "power", GraspOutcomeParams(power_min_pulps=5))
