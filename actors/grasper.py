@@ -23,11 +23,12 @@ The first local Jacobian: ``d(gaze)/dq`` of the learned ``head_arm`` map (:func:
 (``u ~ fx pan``, ``v ~ -fy tilt``, disparity ``~ 2 fx vergence``): the learned map, never the kinematics.
 
 With ``grasp``: then ``APPROACH``, the target lowered ``descend_px`` per iteration until any touch sensor feels
-contact (section 3.1.3: "the hand closing after touch"); ``CLOSE``, the hand motors to the trial's
-:class:`GraspShape` (power or precision); ``LIFT``, the hand raised by a motor primitive (the elbow flexes,
-``lift_rad``) and held ``hold_ticks``, recording touch and both eyes' blobs (and the left eye's hand views, ``grasp/hand_views``);
-the outcome judged from those senses (:func:`skills.grasp_outcome.judge_grasp`) and published as
-:class:`~schemas.grasp.GraspTrial` (the affordance learner's input); then ``RETREAT`` over the object and back to
+contact (section 3.1.3: "the hand closing after touch"; a power grasp waits for the palm, ``touch_patience``
+iterations at most); ``CLOSE``, the hand motors to the trial's :class:`GraspShape` (power or precision); ``LIFT``,
+the hand raised by a motor primitive (the elbow flexes, ``lift_rad``) and held ``hold_ticks``, recording touch and
+both eyes' blobs (and the left eye's hand views, ``grasp/hand_views``); the outcome judged from those senses
+(:func:`skills.grasp_outcome.judge_grasp`) and published as :class:`~schemas.grasp.GraspTrial` (the affordance
+learner's input); then ``RETREAT`` upwards (the lift primitive) and back to
 rest. With ``place_each_trial`` the caregiver places the objects anew (``world/place``, one of ``present`` at a
 time if given) and the next trial waits for the new map; an object lost on the way asks for a new map
 (``world/remap``). Most grasps do not succeed yet in the simulator (RESULTS.md; issue 10).

@@ -283,7 +283,8 @@ def judge_grasp(ticks: Sequence[LiftTick], grasp: str, params: GraspOutcomeParam
             reasons.append(f"no {grasp} grip formed: its touch rule held on none of the first "
                            f"{params.formed_within} ticks")
         if not touch_held:
-            reasons.append(f"touch held on {touch_fraction:.0%} of {n} ticks, less than {params.min_touch_fraction:.0%}")
+            reasons.append(f"touch held on {touch_fraction:.0%} of {n} ticks, "
+                           f"less than {params.min_touch_fraction:.0%}")
     eyes = tuple(eye_lift(eye, [t.object_px[eye] for t in ticks], [t.hand_px[eye] for t in ticks], params)
                  for eye in EYES)
     reasons.extend(e.reason for e in eyes if e.reason is not None)

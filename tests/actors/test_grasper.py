@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from actors.grasper import COMMAND_KEY, Grasper, GrasperConfig, GrasperFrame, Step
 from schemas.base import NDArray
@@ -120,7 +121,10 @@ def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
     np.testing.assert_allclose(np.array(arm[2].values) - arm[3].values, [0.0, 0.0, 0.0, -0.4], atol=1e-6)
 
 
-def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> None:
+@pytest.mark.parametrize("first", ["palm", "index"])
+def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges(first: str) -> None:
+    """A power grasp closes when the palm touches; a finger touching first lets the approach go on
+    ``touch_patience`` iterations, then it closes anyway."""
     from schemas.body import Touch
     from schemas.grasp import TRIAL_KEY
 
@@ -135,7 +139,7 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> 
     obj, obj_gaze = ready(actor)
     q = np.array([-0.617, -0.488, -0.84, -1.523])
     obj_y = features(obj_gaze, obj_gaze)
-    closed, grasped_offset, hand_cmds, trials = False, None, [], []
+    closed, grasped_offset, hand_cmds, trials, touching_approach = False, None, [], [], 0
     for tick in range(400):
         hand = features(gaze_of(q), obj_gaze)
         # A toy world: the hand touches the object once it is within 12 px above it; a closed hand holds it.
@@ -144,7 +148,8 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> 
         touching = hand[1] >= obj_y[1] - 12.0
         if closed and touching and grasped_offset is None:
             grasped_offset = obj_y - hand
-        contact = [touching and closed or (touching and s == "palm") for s in sensors]
+        contact = [touching and closed or (touching and s == first) for s in sensors]
+        touching_approach += touching and actor.state.step == Step.APPROACH
         touch = Touch(tick=tick, sensors=sensors, force=NDArray.from_numpy(np.array(contact, dtype=float)),
                       contact=contact, threshold_n=0.05)
         js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
@@ -167,6 +172,7 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges() -> 
     assert [c["m_fingers"] > 1.0 for c in hand_cmds] == [False, True, False]
     assert trial.tick_closed is not None and trial.tick_end is not None
     assert trial.tick_end - trial.tick_closed >= 12 + 30  # the lift, then 1 s held
+    assert touching_approach == (1 if first == "palm" else GrasperConfig().touch_patience + 1)
 
 
 def test_a_joint_the_body_clamped_sits_out_the_servo_for_a_while() -> None:

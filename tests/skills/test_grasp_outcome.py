@@ -1,5 +1,5 @@
-"""Grasp success from the robot's own senses: the grip formed, touch held and the object moving with the hand in both eyes
-(thesis section 3.1.3, issue 10)."""
+"""Grasp success from the robot's own senses: the grip formed, touch held and the object moving with the hand in
+both eyes (thesis section 3.1.3, issue 10)."""
 
 from __future__ import annotations
 
