@@ -107,6 +107,8 @@ class GrasperConfig(ActorConfig):
                                                         "others take grasp_types in turn")
     descend_px: float = Field(3.0, gt=0, description="the approach lowers the target this much per iteration")
     approach_iterations: int = Field(40, ge=1, description="no touch within this: the trial fails")
+    occluded_iterations: int = Field(10, ge=0, description="approach iterations the object may stay unseen (the "
+                                     "hand hides a small one from above) before it counts as lost")
     touch_patience: int = Field(4, ge=1, description="iterations the approach goes on while only sensors other than "
                                                       "the grasp's close_on touch; then it closes anyway")
     close_ticks: int = Field(20, ge=1, description="ticks for the hand to close")
@@ -151,6 +153,14 @@ class GraspShape(BaseModel):
     close_on: tuple[str, ...] = ()
     """The touch sensors whose contact closes the hand (empty: any); others touching only let the approach go on,
     ``touch_patience`` iterations at most (a power grasp closes when the palm is on the object)."""
+    back_off: bool = False
+    """On touch the arm first goes back to the previous approach posture (a few mm up), so that a fingertip on the
+    table does not stop the closing."""
+    close_ramp_ticks: int = 0
+    """The closing targets are reached linearly from the pre-shape over this many ticks (0: at once)."""
+    hold_on: tuple[str, ...] = ()
+    """While closing, once all these sensors touch, the hand motors hold the targets reached so far: a pinch that
+    squeezes on pushes a small ball out sideways."""
 
 
 SHAPES: dict[GraspType, GraspShape] = {
@@ -158,12 +168,17 @@ SHAPES: dict[GraspType, GraspShape] = {
     # grasp scene, 320 x 240 eyes of 60 deg fixating the object); every tendon fully closed
     "power": GraspShape(close={"m_thumb_rot": 1.57, "m_index": 1.57, "m_thumb_close": 1.57, "m_fingers": 1.57},
                         offset_px=(10.0, -22.0, 2.0), close_on=("palm",)),
-    "precision": GraspShape(preshape={"m_thumb_rot": 1.57},
-                            close={"m_thumb_rot": 1.57, "m_index": 1.05, "m_thumb_close": 0.75, "m_fingers": 0.0},
-                            offset_px=(13.0, -24.0, 2.0)),
+    # fingertip to fingertip at the object's mid-height, about 75 mm below the palm: the thumb turned to oppose the
+    # index and both a little flexed while reaching; down until a touch (the thumb tip on the table), 6 mm back up,
+    # then both tips close over 20 ticks and hold once both touch; the other fingers stay straight, at palm height
+    # (a dev probe with ground-truth placement: 8/10 small spheres and 9/10 boxes lifted, the failures all bumps
+    # into a neighbouring object); the marker 17 px right of and 21 px above the object at touch
+    "precision": GraspShape(preshape={"m_thumb_rot": 1.57, "m_index": 0.4, "m_thumb_close": 0.2, "m_fingers": 0.0},
+                            close={"m_thumb_rot": 1.57, "m_index": 1.57, "m_thumb_close": 1.57, "m_fingers": 0.0},
+                            offset_px=(17.0, -21.0, 2.0), back_off=True, close_ramp_ticks=20,
+                            hold_on=("thumb", "index")),
 }
-"""The default shapes (sim/README.md: "a precision grip closes at m_thumb_rot = 90 deg, m_index ~ 60 deg,
-m_thumb_close ~ 42 deg")."""
+"""The default shapes, measured in the ``grasp`` scene (320 x 240 eyes of 60 deg)."""
 
 
 class Step(StrEnum):
@@ -198,6 +213,15 @@ class GrasperState(ActorState):
     iterations: int = 0
     touched: int = 0
     """Approach iterations so far with a touch that is not the grasp's ``close_on``."""
+    unseen: int = 0
+    """Approach iterations so far without the object in view (it was last seen at ``object_y``)."""
+    object_y: list[float] | None = None
+    """The object's last seen stereo features [px]."""
+    q_prev: list[float] | None = None
+    """The arm joints at the previous approach iteration [rad] (where ``back_off`` returns)."""
+    close_k: int = 0
+    hand_hold: dict[str, float] | None = None
+    """The hand motor targets held once ``hold_on`` touched."""
     lift: list[dict[str, Any]] = []
     tick_closed: int | None = None
     lift_from: list[float] | None = None
@@ -391,6 +415,10 @@ class Grasper(Actor):
 
     def _target(self, blobs: BlobFeatures | None) -> np.ndarray | None:
         y = _features(blobs, self.state.object or "")
+        if y is None and blobs is not None and blobs.camera is not None:
+            # unseen (the hand above hides a small object): the eyes hold its memorised gaze, with symmetric
+            # vergence on it, so it is at the image centre with zero disparity
+            y = np.array([blobs.camera[2], blobs.camera[3], 0.0])
         offset = np.asarray(self._shape().offset_px) if self.config.grasp else np.zeros(3)
         return None if y is None else y + offset - np.array([0.0, self.config.approach_px, 0.0])
 
@@ -439,7 +467,9 @@ class Grasper(Actor):
         out: list[tuple[str, Message]] = [(REACH_KEY, trial)]
         if self.config.grasp and servo.outcome == "converged":
             st.step, st.approach_left, st.iterations, st.lift = Step.APPROACH, self.config.approach_px, 0, []
-            st.touched = 0
+            st.touched, st.unseen, st.q_prev, st.close_k, st.hand_hold = 0, 0, None, 0, None
+            st.object_y = None if st.target is None else (np.asarray(st.target) - np.asarray(self._shape().offset_px)
+                                                          + np.array([0.0, self.config.approach_px, 0.0])).tolist()
             st.tick_closed = None
             return out
         if self.config.grasp:  # no grasp without the hand at the object: a failed trial, not a failed grasp
@@ -519,19 +549,29 @@ class Grasper(Actor):
             close_on = set(self._shape().close_on)
             st.touched += bool(touching)
             if touching and (not close_on or close_on & set(touching) or st.touched > c.touch_patience):
-                st.step, st.wait = Step.CLOSE, c.close_ticks
-                close = self._shape().close
-                return [(COMMAND_KEY, MotorCommand(mode="position", names=list(close), values=list(close.values())))]
-            if obj is None:  # knocked over or rolled out of view: the map is made anew
+                st.step, st.close_k, st.hand_hold = Step.CLOSE, 0, None
+                back = np.asarray(st.q_prev) if self._shape().back_off and st.q_prev is not None else None
+                return self._close_step(touching, back)
+            if obj is not None:
+                st.object_y, st.unseen = obj.tolist(), 0
+            else:
+                st.unseen += 1
+            if obj is None and (st.unseen > c.occluded_iterations or st.object_y is None):
+                # knocked over or rolled out of view: the map is made anew
                 return [*self._judged(tick, "object lost while approaching"), *self._remap("lost while approaching")]
             if st.iterations > c.approach_iterations:
                 return self._judged(tick, "no touch while approaching")
             st.approach_left -= c.descend_px
             offset = np.asarray(self._shape().offset_px)
-            move = self._servo_to(q, hand, obj + offset - np.array([0.0, st.approach_left, 0.0]))
+            st.q_prev = q.tolist()
+            y_obj = np.asarray(st.object_y)
+            move = self._servo_to(q, hand, y_obj + offset - np.array([0.0, st.approach_left, 0.0]))
             st.wait = c.servo_ticks
             return [move] if move is not None else None
         if st.step == Step.CLOSE:
+            st.close_k += 1
+            if st.close_k < c.close_ticks + self._shape().close_ramp_ticks:
+                return self._close_step(touching, None)
             st.step, st.iterations, st.tick_closed, st.lift_from = Step.LIFT, 0, tick, q.tolist()
         # LIFT, then hold: raise the hand, recording what the eyes and the touch sense each tick.
         st.lift.append({"touch": touching, "object": self._per_eye(frame.blobs, st.object or ""),
@@ -544,6 +584,25 @@ class Grasper(Actor):
         if st.iterations > c.lift_iterations:
             return None  # holding still
         return [self._move(self._lift_posture(st.iterations / c.lift_iterations))]
+
+    def _close_step(self, touching: list[str], arm: np.ndarray | None) -> Outputs:
+        """One tick of the closing: the hand motors ``close_k / close_ramp_ticks`` of the way from the pre-shape to
+        the grasp's closing targets, or held where they are once ``hold_on`` all touch; ``arm``: also this posture."""
+        st, shape = self.state, self._shape()
+        if st.hand_hold is None and shape.hold_on and set(shape.hold_on) <= set(touching) and st.close_k > 0:
+            st.hand_hold = self._closing(st.close_k - 1)
+        st.wait = 1
+        if st.hand_hold is not None:
+            return [self._move(arm, st.hand_hold)] if arm is not None else None
+        if shape.close_ramp_ticks == 0 and st.close_k > 0 and arm is None:
+            return None  # closed at once, waiting for the fingers
+        return [self._move(arm, self._closing(st.close_k))]
+
+    def _closing(self, k: int) -> dict[str, float]:
+        shape = self._shape()
+        start = {**self.config.open_hand, **shape.preshape}
+        a = 1.0 if shape.close_ramp_ticks == 0 else min(1.0, (k + 1) / shape.close_ramp_ticks)
+        return {m: start.get(m, 0.0) + a * (v - start.get(m, 0.0)) for m, v in shape.close.items()}
 
     def _lift_posture(self, fraction: float) -> np.ndarray:
         """The lift, a motor primitive: from the posture where the hand closed, the ``lift_rad`` joints move in equal

@@ -140,7 +140,7 @@ class GraspOutcomeParams:
     min_touch_fraction: float = 0.9
     min_move_px: float = 10.0
     max_tracking_error_px: float = 20.0
-    min_seen_fraction: float = 0.5
+    min_seen_fraction: float = 0.3
 
     def __post_init__(self) -> None:
         if not 1 <= self.precision_min_fingers <= len(FINGER_PULPS):

@@ -204,3 +204,28 @@ def test_a_joint_the_body_clamped_sits_out_the_servo_for_a_while() -> None:
             break
     assert len(arm_1_moves) >= 3 and max(arm_1_moves) == 0.0  # never moved while blocked
     assert actor.state.trial == 1
+
+
+def test_a_precision_grip_backs_off_ramps_and_holds_once_thumb_and_index_touch() -> None:
+    from actors.grasper import SHAPES
+
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"]))
+    shape = SHAPES["precision"]
+    assert shape.back_off and shape.close_ramp_ticks == 20 and shape.hold_on == ("thumb", "index")
+    back = np.array([-0.6, -0.4, -0.8, -1.1])
+    (key, first), = actor._close_step(["thumb"], back)  # the touch: back up to the previous posture, start closing
+    named = dict(zip(first.names, first.values, strict=True))
+    np.testing.assert_allclose([named[j] for j in JOINTS], back)
+    index = [named["m_index"]]
+    for k in range(1, 6):  # ramping on while only the thumb touches
+        actor.state.close_k = k
+        (_, msg), = actor._close_step(["thumb"], None)
+        assert msg.names == list(shape.close)  # the hand only
+        index.append(dict(zip(msg.names, msg.values, strict=True))["m_index"])
+    assert np.all(np.diff(index) > 0) and index[-1] < shape.close["m_index"]
+    np.testing.assert_allclose(index[0], 0.4 + (1.57 - 0.4) / 20)
+    actor.state.close_k = 6  # thumb and index on the object: the targets stay where they were
+    assert actor._close_step(["thumb", "index"], None) is None
+    assert actor.state.hand_hold is not None and actor.state.hand_hold["m_index"] == pytest.approx(index[-1])
+    actor.state.close_k = 15
+    assert actor._close_step(["index"], None) is None and actor.state.hand_hold["m_index"] == pytest.approx(index[-1])
