@@ -31,7 +31,7 @@ both eyes' blobs (and the left eye's hand views, ``grasp/hand_views``); the outc
 learner's input); then ``RETREAT`` upwards (the lift primitive) and back to
 rest. With ``place_each_trial`` the caregiver places the objects anew (``world/place``, one of ``present`` at a
 time if given) and the next trial waits for the new map; an object lost on the way asks for a new map
-(``world/remap``). Most grasps do not succeed yet in the simulator (RESULTS.md; issue 10).
+(``world/remap``). Power grasps mostly succeed in the simulator, precision grips not yet (RESULTS.md; issue 10).
 """
 
 from __future__ import annotations
@@ -225,7 +225,7 @@ class GrasperState(ActorState):
     lift: list[dict[str, Any]] = []
     tick_closed: int | None = None
     lift_from: list[float] | None = None
-    """The arm joints when the hand closed [rad]: the lift goes from there to the posture above the object."""
+    """The arm joints when the hand closed [rad]: the lift primitive starts there."""
     blocked: dict[str, int] = {}
     """Arm joints whose command the body clamped at a limit, and for how many more ticks they sit out the servo."""
     q_last: list[float] | None = None
@@ -609,9 +609,8 @@ class Grasper(Actor):
         steps (the elbow flexes). Image servoing up at a fixed disparity stalls: at the table's far side the
         shoulder is at its flexion limit (45 deg) and the hand can rise only by coming back; the arm-head posture
         for a point above is clamped there too. A slow motion keeps the grip."""
-        c = self.config
-        dq = np.array([c.lift_rad.get(j, 0.0) for j in c.joints])
-        return np.asarray(self.state.lift_from) + fraction * dq
+        q0 = np.asarray(self.state.lift_from)
+        return q0 + fraction * (self._raised(q0) - q0)
 
     def _keep_view(self, frame: GrasperFrame) -> None:
         """The left eye's view of the hand (segmented around its marker), with the hand motors' positions."""
