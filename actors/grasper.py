@@ -171,7 +171,7 @@ SHAPES: dict[GraspType, GraspShape] = {
     # fingertip to fingertip at the object's mid-height, about 75 mm below the palm: the thumb turned to oppose the
     # index and both a little flexed while reaching; down until a touch (the thumb tip on the table), 6 mm back up,
     # then both tips close over 20 ticks and hold once both touch; the other fingers stay straight, at palm height
-    # (a dev probe with ground-truth placement: 8/10 small spheres and 9/10 boxes lifted, the failures all bumps
+    # (a dev probe placing the hand by IK: 8/10 small spheres and 9/10 boxes lifted, the failures all bumps
     # into a neighbouring object); the marker 17 px right of and 21 px above the object at touch
     "precision": GraspShape(preshape={"m_thumb_rot": 1.57, "m_index": 0.4, "m_thumb_close": 0.2, "m_fingers": 0.0},
                             close={"m_thumb_rot": 1.57, "m_index": 1.57, "m_thumb_close": 1.57, "m_fingers": 0.0},
