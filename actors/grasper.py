@@ -216,7 +216,7 @@ class GrasperState(ActorState):
     unseen: int = 0
     """Approach iterations so far without the object in view (it was last seen at ``object_y``)."""
     object_y: list[float] | None = None
-    """The object's last seen stereo features [px]."""
+    """The object's last seen stereo features [px] (from the servo's start on)."""
     q_prev: list[float] | None = None
     """The arm joints at the previous approach iteration [rad] (where ``back_off`` returns)."""
     close_k: int = 0
@@ -413,18 +413,23 @@ class Grasper(Actor):
         return lj.GraspServoParams(D=D, C=C, K=c.step_rad, E=c.tolerance_px, max_iterations=c.max_iterations,
                                    weights=None if c.weights is None else np.asarray(c.weights))
 
-    def _target(self, blobs: BlobFeatures | None) -> np.ndarray | None:
+    def _object_features(self, blobs: BlobFeatures | None) -> np.ndarray | None:
+        """The object's stereo features [px]; unseen (the hand above hides a small object), its fixation: the eyes
+        hold its memorised gaze, with symmetric vergence on it, so it is at the image centre with zero disparity."""
         y = _features(blobs, self.state.object or "")
         if y is None and blobs is not None and blobs.camera is not None:
-            # unseen (the hand above hides a small object): the eyes hold its memorised gaze, with symmetric
-            # vergence on it, so it is at the image centre with zero disparity
             y = np.array([blobs.camera[2], blobs.camera[3], 0.0])
+        return y
+
+    def _target(self, y_obj: np.ndarray | None) -> np.ndarray | None:
         offset = np.asarray(self._shape().offset_px) if self.config.grasp else np.zeros(3)
-        return None if y is None else y + offset - np.array([0.0, self.config.approach_px, 0.0])
+        return None if y_obj is None else y_obj + offset - np.array([0.0, self.config.approach_px, 0.0])
 
     def _start_servo(self, tick: int, q: np.ndarray, blobs: BlobFeatures | None) -> Outputs:
         st, c = self.state, self.config
-        y, y_star = _features(blobs, c.hand_colour), self._target(blobs)
+        y_obj = self._object_features(blobs)
+        y, y_star = _features(blobs, c.hand_colour), self._target(y_obj)
+        st.object_y = None if y_obj is None else y_obj.tolist()
         st.tick_open_loop = tick
         st.open_loop_error = None if y is None or y_star is None else float(np.linalg.norm(y_star - y))
         st.target = None if y_star is None else y_star.tolist()
@@ -468,8 +473,6 @@ class Grasper(Actor):
         if self.config.grasp and servo.outcome == "converged":
             st.step, st.approach_left, st.iterations, st.lift = Step.APPROACH, self.config.approach_px, 0, []
             st.touched, st.unseen, st.q_prev, st.close_k, st.hand_hold = 0, 0, None, 0, None
-            st.object_y = None if st.target is None else (np.asarray(st.target) - np.asarray(self._shape().offset_px)
-                                                          + np.array([0.0, self.config.approach_px, 0.0])).tolist()
             st.tick_closed = None
             return out
         if self.config.grasp:  # no grasp without the hand at the object: a failed trial, not a failed grasp
