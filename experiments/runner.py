@@ -77,10 +77,11 @@ def experiment_config(base: SupervisorConfig, exp: Experiment, *, seed: int, sam
     for actor, impl in impls.items():
         if actor not in values:
             actors[actor] = actors[actor].model_copy(update={"impl": impl})
+    # the experiment decides when it is finished (Experiment.finished), not the stages' protocols
     if exp.all_stages:  # e.g. learn, then grasp: the stages and their gates as the config has them
-        stages = list(base.stages)
+        stages = [s.model_copy(update={"done_when": []}) for s in base.stages]
     else:
-        stages = [base.stages[0].model_copy(update={"advance": []})]
+        stages = [base.stages[0].model_copy(update={"advance": [], "done_when": []})]
     if exp.reporter not in stages[-1].actors:
         raise ExperimentError(f"experiment {exp.name} is reported by {exp.reporter!r}, which the config's "
                               f"{'last' if exp.all_stages else 'first'} stage does not run "

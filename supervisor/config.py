@@ -49,6 +49,10 @@ class StageSpec(_Strict):
     actors: list[str]
     participants: list[str] = Field(default_factory=list, description="actors the lockstep clock waits for")
     advance: list[Condition] = Field(default_factory=list, description="all must hold to advance")
+    done_when: list[Condition] = Field(default_factory=list,
+                                       description="the stage's protocol is over when all of these hold (e.g. its "
+                                                   "trials are done): if its gate has not passed by then, the run "
+                                                   "ends, saying which conditions failed")
 
 
 class RestartPolicy(_Strict):

@@ -1,7 +1,8 @@
 """The developmental stage machine as pure functions: ``observe(stages, state, key, value)``.
 
 A stage advances to the next one in the config when every one of its conditions holds on the
-latest value of its metric. The last stage never advances.
+latest value of its metric. The last stage never advances. A stage whose protocol is over
+(:func:`protocol_over`: its ``done_when`` conditions hold) without its gate passing ends the run.
 """
 
 from __future__ import annotations
@@ -46,3 +47,8 @@ def observe(
         transition = Transition(current.name, stages[state.index + 1].name, reason, shown)
         return StageState(state.index + 1, latest), transition
     return StageState(state.index, latest), None
+
+
+def protocol_over(stage: StageSpec, latest: Mapping[str, float]) -> bool:
+    """The stage's ``done_when`` conditions all hold (False when it has none: its protocol never ends)."""
+    return bool(stage.done_when) and all(holds(c, latest) for c in stage.done_when)

@@ -45,7 +45,7 @@ from supervisor import processes
 from supervisor.config import SupervisorConfig
 from supervisor.processes import LaunchSpec, ManagedActor, RestartTracker
 from supervisor.progress import progress_line
-from supervisor.stages import StageState, Transition, holds, observe
+from supervisor.stages import StageState, Transition, holds, observe, protocol_over
 
 log = logging.getLogger("baltazar.supervisor")
 
@@ -99,7 +99,9 @@ class Supervisor:
         self.metrics: dict[str, float] = {}
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.stop_requested = threading.Event()
-        self.stop_at: float | None = None  # set when run.stop_at_stage is entered
+        self.stop_at: float | None = None  # set when run.stop_at_stage is entered or a protocol is over
+        self.stop_message = ""
+        self.stop_cancellable = False  # a stage's protocol over before its gate: a late gate still advances
         self.started_at = time.monotonic()
         self.progress_at = self.started_at + (options.progress_every_s or 0.0)  # next progress line
         self.learner_progress: bytes | None = None  # the last learner/progress payload, decoded when said
@@ -248,8 +250,14 @@ class Supervisor:
         self.say("stage", f"stage {previous + ' -> ' if previous else ''}{stage.name}: {reason}")
         self._record()
         self._announce_stage()
+        if self.stop_cancellable:  # the gate passed within the linger after the last stage's protocol ended
+            self.stop_at, self.stop_cancellable = None, False
         if stage.name == self.config.run.stop_at_stage and self.stop_at is None:
-            self.stop_at = time.monotonic() + self.config.run.linger_s
+            self._stop_after_linger(f"stage {stage.name} reached: the run is complete")
+
+    def _stop_after_linger(self, message: str, cancellable: bool = False) -> None:
+        self.stop_at = time.monotonic() + self.config.run.linger_s
+        self.stop_message, self.stop_cancellable = message, cancellable
 
     def _announce_stage(self) -> None:
         stage = self.config.stages[self.stage.index]
@@ -265,7 +273,7 @@ class Supervisor:
                 self.say("info", f"duration of {duration:g} s reached")
                 break
             if self.stop_at is not None and time.monotonic() >= self.stop_at:
-                self.say("info", f"stage {self.config.run.stop_at_stage} reached: the run is complete")
+                self.say("info", self.stop_message)
                 break
             try:
                 item = self.inbox.get(timeout=0.1)
@@ -321,7 +329,12 @@ class Supervisor:
             self._enter_stage(transition, transition.reason)
         stop_on = self.config.run.stop_on
         if stop_on and self.stop_at is None and all(holds(c, self.metrics) for c in stop_on):
-            self.stop_at = time.monotonic() + self.config.run.linger_s
+            self._stop_after_linger(f"stage {self.config.run.stop_at_stage} reached: the run is complete")
+            self._say_gate()
+        stage = self.config.stages[self.stage.index]
+        if self.stop_at is None and protocol_over(stage, self.metrics):
+            self._stop_after_linger(f"stage {stage.name}: its protocol is over and its gate did not pass: the run "
+                                    "ends", cancellable=True)
             self._say_gate()
 
     def _say_gate(self) -> None:

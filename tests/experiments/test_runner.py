@@ -26,6 +26,7 @@ def test_config_sets_seed_budget_trials_and_drops_the_gate(base, tmp_path):
     assert cfg.actors["reacher"].config["seed"] == 8
     assert cfg.actors["reacher"].config["trials"] == 5 and cfg.actors["reacher"].config["optimise_trials"] == 0
     assert len(cfg.stages) == 1 and cfg.stages[0].advance == [] and cfg.run.stop_at_stage is None
+    assert cfg.stages[0].done_when == [] and base.stages[0].done_when, "the experiment ends itself, not the stage"
     assert cfg.run.stop_on == [] and cfg.run.port == 7999 and cfg.run.out_dir == tmp_path
     assert base.stages[0].advance, "the base config is not changed"
 

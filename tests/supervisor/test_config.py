@@ -197,8 +197,30 @@ def test_stage1_is_the_default_run_and_gates_on_the_thesis_thresholds() -> None:
                     "metrics/evaluator/reach_within_8cm": 0.99, "metrics/evaluator/reach_trials": 100}
     learner = cfg.actors["learner"].config
     assert learner["stop"] == "learned" and learner["max_samples"] == 2000  # performance-driven, not a budget
-    assert cfg.run.stop_at_stage == cfg.stages[1].name
     assert set(cfg.stages[0].participants) == {"eyes", "babbler", "learner", "reacher"}
+    assert [c.metric for c in cfg.stages[0].done_when] == ["metrics/reacher/done"]  # reaches done, gate shut: end
+
+
+def test_the_default_run_goes_on_into_stage2_and_ends_after_its_gate() -> None:
+    cfg = load_config(CONFIG_DIR / "stage1.toml")
+    assert [s.name for s in cfg.stages] == ["stage-1", "stage-2", "stage-3"] and cfg.run.stop_at_stage == "stage-3"
+    two = cfg.stages[1]
+    assert {c.metric: (c.op, c.threshold) for c in two.advance} == {
+        "metrics/evaluator/grasp_success": (">=", 0.9), "metrics/evaluator/near_space_error_max": ("<=", 0.03),
+        "metrics/affordances/tries_min": (">=", 10)}
+    assert [c.metric for c in two.done_when] == ["metrics/grasper/done"] and cfg.run.stop_on == []
+    assert {"near_space", "grasper", "affordances", "learner"} <= set(two.actors)
+    assert cfg.actors["grasper"].config["trials"] >= 60  # 10 tries per object and grasp type at least
+    resumed = load_config(CONFIG_DIR / "stage2.toml")
+    assert resumed.stages[0].advance == two.advance and resumed.stages[0].done_when == two.done_when
+
+
+def test_done_when_conditions_parse(tmp_path: Path) -> None:
+    text = GOOD.replace('actors = ["counter", "worker"]', 'actors = ["counter", "worker"]\ndone_when = '
+                                                          '[{ metric = "metrics/w/done", threshold = 1 }]', 1)
+    assert text != GOOD
+    cfg = load_config(write(tmp_path, text))
+    assert cfg.stages[0].done_when[0].metric == "metrics/w/done" and cfg.stages[1].done_when == []
 
 
 def test_a_stage1_actor_config_error_is_one_line_without_a_dangling_dot(tmp_path: Path) -> None:

@@ -35,6 +35,8 @@ def small_stage1(path: Path, port: int, out: Path) -> Path:
     (``learned``) between MIN_SAMPLES and BUDGET samples, the SMM thresholds (its criterion and the gate's) lowered
     to what 240 samples give (the thesis' 0.9 needs ~2000, RESULTS.md); the reach thresholds are the thesis'."""
     text = (CONFIG_DIR / "stage1.toml").read_text()
+    # stage 1 alone: the run ends on entering stage 2 (the grasping of stage 2 is fig-3.2's)
+    text = text.replace('stop_at_stage = "stage-3"', 'stop_at_stage = "stage-2"')
     text = text.replace('port = 7447', f'port = {port}').replace('out_dir = "recordings"', f'out_dir = "{out}"')
     text, n = re.subn(r"(\[actors\.learner\]\n(?:#.*\n)*)config = \{[^}]*\}",
                       rf'\1config = {{ stop = "learned", min_samples = {MIN_SAMPLES}, max_samples = {BUDGET}, '
@@ -46,7 +48,7 @@ def small_stage1(path: Path, port: int, out: Path) -> Path:
     text = text.replace('"metrics/evaluator/reach_trials", op = ">=", threshold = 100',
                         '"metrics/evaluator/reach_trials", op = ">=", threshold = 3')
     assert f"max_samples = {BUDGET}" in text and "trials = 3" in text and "threshold = 0.6" in text
-    assert "threshold = 100" not in text
+    assert "threshold = 100" not in text and 'stop_at_stage = "stage-2"' in text
     tomllib.loads(text)
     path.write_text(text)
     return path

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from supervisor.config import Condition, StageSpec
-from supervisor.stages import StageState, Transition, holds, observe
+from supervisor.stages import StageState, Transition, holds, observe, protocol_over
 
 A, B = "metrics/worker/handled", "metrics/body/balance"
 
@@ -153,3 +153,17 @@ def test_observe_does_not_mutate_its_inputs() -> None:
     assert state is not start and state.latest is not start.latest
     with pytest.raises(AttributeError):
         state.index = 0  # type: ignore[misc]
+
+
+def test_a_protocol_is_over_when_all_its_done_when_conditions_hold() -> None:
+    done = StageSpec(name="one", actors=[], advance=[Condition(metric=A, threshold=10)],
+                     done_when=[Condition(metric="metrics/reacher/done", threshold=1),
+                                Condition(metric=B, threshold=2)])
+    assert not protocol_over(done, {})
+    assert not protocol_over(done, {"metrics/reacher/done": 1.0})  # B unseen
+    assert not protocol_over(done, {"metrics/reacher/done": 0.0, B: 5.0})
+    assert protocol_over(done, {"metrics/reacher/done": 1.0, B: 2.0, A: 0.0})  # whatever the gate says
+
+
+def test_a_stage_without_done_when_never_ends_its_protocol() -> None:
+    assert not protocol_over(stage("one", (A, ">=", 1)), {A: 5.0, "metrics/reacher/done": 1.0})

@@ -42,6 +42,20 @@ def test_stage_advances_and_shutdown_leaves_no_orphans(tmp_path, port):
     assert not [p for p in pids if pid_alive(p)], "actor processes outlived the supervisor"
 
 
+def test_a_stage_whose_protocol_ends_before_its_gate_ends_the_run_saying_why(tmp_path, port):
+    config = write_config(tmp_path / "c.toml", port, tmp_path / "rec", threshold=100000)
+    text = config.read_text()
+    config.write_text(text.replace('threshold = 100000 }]', 'threshold = 100000 }]\n'
+                                   'done_when = [{ metric = "metrics/worker/handled", threshold = 15 }]', 1))
+    assert config.read_text() != text
+    run = Run(config, port)
+    out, _ = run.proc.communicate(timeout=60)  # no signal: it ends by itself
+    assert run.proc.returncode == 0, out
+    assert "stage first gate not passed: metrics/worker/handled" in out and "(needs >= 100000)" in out, out
+    assert "stage first: its protocol is over and its gate did not pass: the run ends" in out, out
+    assert "-> second" not in out, out
+
+
 def test_crashed_actor_restarts_from_its_checkpoint(tmp_path, port):
     run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", worker_config="{ crash_on = 60 }",
                            threshold=1000), port)
