@@ -16,7 +16,7 @@ Frames and units (SI, world z up; the robot stands at the world origin facing +x
   0.70) by 1.00 m wide (y from -0.50 to 0.50), 4 cm thick. 0.75 m is a seated adult's table and what
   sim/params.py's ``Workspace`` suggests: the robot's right shoulder (1.05 m high, y = -0.30) is 0.30 m
   above the top and its palm reaches world x 0.33-0.50, y -0.45 to 0.0 there. The shipped scenes drop their
-  objects in that rectangle (table frame regions; the ``grasp`` scene in x 0.415-0.54, y -0.46 to -0.18, where
+  objects in that rectangle (table frame regions; the ``grasp`` scene in x 0.405-0.54, y -0.46 to -0.18, where
   the vision-guided grasps reach them: sim/README.md), and leave the strip y in [-0.06, 0.06] free for the
   demonstrator to put things down. The demonstrator sits across the table (torso at world x 0.86 at
   azimuth 180, shoulders 1.12 m high) and reaches the same rectangle with its left hand (its right hand
