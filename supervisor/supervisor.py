@@ -329,7 +329,7 @@ class Supervisor:
             self._enter_stage(transition, transition.reason)
         stop_on = self.config.run.stop_on
         if stop_on and self.stop_at is None and all(holds(c, self.metrics) for c in stop_on):
-            self._stop_after_linger(f"stage {self.config.run.stop_at_stage} reached: the run is complete")
+            self._stop_after_linger("the run's stop_on conditions hold: the run is complete")
             self._say_gate()
         stage = self.config.stages[self.stage.index]
         if self.stop_at is None and protocol_over(stage, self.metrics):
