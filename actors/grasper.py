@@ -32,6 +32,12 @@ learner's input); then ``RETREAT`` upwards (the lift primitive) and back to
 rest. With ``place_each_trial`` the caregiver places the objects anew (``world/place``, one of ``present`` at a
 time if given) and the next trial waits for the new map; an object lost on the way asks for a new map
 (``world/remap``). Power grasps mostly succeed in the simulator, precision grips not yet (RESULTS.md; issue 10).
+
+With ``oriented_precision`` (opt-in, under development) the precision grip's approach is section 3.1.3's two
+tasks instead (:data:`ORIENTED_PRECISION`): after the marker's servo to above the object, one exploratory move per
+joint measures the Jacobian of the thumb tip (the hand's lowest image point) and the marker; the thumb tip is then
+servoed from above the object down to its touch (approaching), the marker in that task's null space (orienting:
+how the hand is turned), with the object's features from its most complete view (:mod:`skills.orienting`).
 """
 
 from __future__ import annotations
@@ -43,7 +49,7 @@ from enum import StrEnum
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.lockstep import TickFrame, port
@@ -70,7 +76,8 @@ from schemas.world import NEAR_SPACE_KEY, PLACE_KEY, REMAP_KEY, NearSpaceMap, Pl
 from skills import grasp_outcome as go
 from skills import local_jacobians as lj
 from skills import lwr
-from skills.hand_segment import hand_vector
+from skills.hand_segment import hand_vector, lowest_point, segment_hand
+from skills.orienting import orienting_step, probe_column
 from skills.stereo import stereo_features
 
 log = logging.getLogger(__name__)
@@ -106,6 +113,23 @@ class GrasperConfig(ActorConfig):
                                             description="the experimenter's grasp per object id (fig-3.2); the "
                                                         "others take grasp_types in turn")
     descend_px: float = Field(3.0, gt=0, description="the approach lowers the target this much per iteration")
+    align_px: float = Field(2.0, gt=0, description="a grasp whose approach servos another hand point than the "
+                                                   "marker lowers the target only while that point is within this "
+                                                   "of it [px, with the feature weights]: aligned over the "
+                                                   "object, then down")
+    oriented_precision: bool = Field(False, description="the precision grip approached with the orienting task "
+                                                        "(ORIENTED_PRECISION; under development, issue 10)")
+    oriented_iterations: int = Field(80, ge=1, description="approach_iterations of the two-point approach (its "
+                                                          "probe and alignment take some)")
+    probe_rad: float = Field(0.02, gt=0, description="the approach's exploratory move per joint [rad]")
+    descend_steps: int = Field(8, ge=1, description="... in this many aligned iterations from above to the touch")
+    descend_from: float = Field(-0.8, le=0.0, description="... starting this fraction of the way above the "
+                                                          "'above' pose (-0.8: 9 cm over the touch, clear of it "
+                                                          "with the marker's servo within E)")
+    touch_from: float = Field(0.5, description="... whose touches count from this fraction of the way on (before, "
+                                               "the hand is not where the touch was planned)")
+    descend_beyond: float = Field(1.6, ge=1.0, description="... and on down, to this fraction of the way at "
+                                                           "most, until a touch")
     approach_iterations: int = Field(40, ge=1, description="no touch within this: the trial fails")
     occluded_iterations: int = Field(10, ge=0, description="approach iterations the object may stay unseen (the "
                                      "hand hides a small one from above) before it counts as lost")
@@ -135,6 +159,33 @@ class GrasperConfig(ActorConfig):
     hand_motors: list[str] = Field(default_factory=lambda: ["m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"])
 
 
+class HandPoint(StrEnum):
+    """The point of the hand whose stereo features a servo drives."""
+
+    MARKER = "marker"
+    """The marker on the back of the hand (Table 3.1's features)."""
+    LOWEST = "lowest"
+    """The hand's lowest point in each eye (:func:`skills.hand_segment.lowest_point`): for the precision grip's
+    pre-shape the thumb tip, about 2 cm from the grip's centre (the marker is about 10 cm from it, so its offset
+    from the object changes with the hand's orientation, which the servo leaves free, by 1-2 cm)."""
+
+
+class PointOffset(BaseModel):
+    """A hand point's image offset from the object ``[du, dv, d disparity]`` [px] for one hand pose relative to
+    the object, as a function of the object's gaze: ``at_ref`` at the gaze ``gaze_ref`` (pan, tilt) [rad], plus
+    ``slope @ (gaze - gaze_ref)`` (``slope``: 3 x 2 [px/rad]; the same pose seen from another gaze)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    at_ref: tuple[float, float, float]
+    gaze_ref: tuple[float, float] = (0.0, 0.0)
+    slope: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = ((0.0, 0.0),) * 3
+
+    def at(self, pan: float, tilt: float) -> np.ndarray:
+        """The offset for an object fixated at ``(pan, tilt)`` [rad] -> (3,) [px]."""
+        g = np.array([pan - self.gaze_ref[0], tilt - self.gaze_ref[1]])
+        return np.asarray(self.at_ref) + np.asarray(self.slope) @ g
+
+
 class GraspShape(BaseModel):
     """How the hand takes an object with one grasp type (sections 3.1.3, 3.2.4).
 
@@ -161,6 +212,27 @@ class GraspShape(BaseModel):
     hold_on: tuple[str, ...] = ()
     """While closing, once all these sensors touch, the hand motors hold the targets reached so far: a pinch that
     squeezes on pushes a small ball out sideways."""
+    approach_point: HandPoint = HandPoint.MARKER
+    """The hand point the approach servos down onto the object (the servo before it always servos the marker).
+    Other than the marker, it goes from ``point_above`` to ``point_touch`` (a straight line in feature space, for
+    the hand's straight way down), one ``1 / descend_steps`` of the way per iteration aligned within ``align_px``."""
+    point_above: PointOffset | None = None
+    """Where that point is put, relative to the object's stereo features, with the hand 5 cm above the touch."""
+    point_touch: PointOffset | None = None
+    """... and at the touch (the thumb tip on the table, beside the object)."""
+    marker_above: PointOffset | None = None
+    """With ``point_above``: the marker's offset from the object then, servoed with the point's (the orienting
+    task of section 3.1.3: two points of the hand fix where it is and how it is turned about the vertical)."""
+    marker_touch: PointOffset | None = None
+    """... and at the touch."""
+
+    @model_validator(mode="after")
+    def _offsets_for_the_point(self) -> GraspShape:
+        if self.approach_point != HandPoint.MARKER and None in (self.point_above, self.point_touch,
+                                                                 self.marker_above, self.marker_touch):
+            raise ValueError(f"approach_point {self.approach_point.value} needs point_above, point_touch, "
+                             "marker_above and marker_touch")
+        return self
 
 
 SHAPES: dict[GraspType, GraspShape] = {
@@ -179,6 +251,25 @@ SHAPES: dict[GraspType, GraspShape] = {
                             hold_on=("thumb", "index")),
 }
 """The default shapes, measured in the ``grasp`` scene (320 x 240 eyes of 60 deg)."""
+
+ORIENTED_PRECISION: GraspShape = SHAPES["precision"].model_copy(update=dict(
+    approach_point=HandPoint.LOWEST,
+    # the thumb tip and the marker 5 cm above the touch and at it (the thumb tip 11 px below the object): fitted
+    # (residuals <= 0.8 px) on the 10 lifts of 12 of the dev probe above, at gazes pan 0.42-0.78, tilt -1.01 to
+    # -0.83 rad
+    point_above=PointOffset(at_ref=(12.46, 4.09, 1.28), gaze_ref=(0.65, -0.9),
+                            slope=((10.7, -48.01), (-10.22, 16.01), (2.18, -7.33))),
+    point_touch=PointOffset(at_ref=(11.8, 11.23, 0.39), gaze_ref=(0.65, -0.9),
+                            slope=((15.3, -56.39), (-15.83, 33.27), (5.84, -12.48))),
+    marker_above=PointOffset(at_ref=(19.03, -27.41, 3.65), gaze_ref=(0.65, -0.9),
+                             slope=((11.37, -49.05), (-9.07, 21.3), (6.32, -22.19))),
+    marker_touch=PointOffset(at_ref=(16.47, -20.12, 2.38), gaze_ref=(0.65, -0.9),
+                             slope=((17.3, -56.08), (-8.73, 23.76), (8.08, -23.37)))))
+"""The precision grip approached with the orienting task (``oriented_precision``; under development, issue 10:
+not yet better than the default, RESULTS.md): after the marker's servo, one exploratory move per joint
+measures the Jacobian of the thumb tip's and the marker's features, and both are servoed from above the object
+down to the touch, which fixes where the hand is and how it is turned. The marker alone leaves the turn free:
+its offset from the grip, 10 cm, then changes by 1-2 cm, beyond the grip's tolerance (about 5 mm)."""
 
 
 class Step(StrEnum):
@@ -205,16 +296,33 @@ class GrasperState(ActorState):
     near_space: NearSpaceMap | None = None
     servo: dict[str, Any] | None = None
     """The local-Jacobian state (:meth:`skills.local_jacobians.LocalJacobiansState.to_dict`), kept across trials."""
+    point_region: dict[str, Any] | None = None
+    """The approach's two-point Jacobian (:class:`skills.local_jacobians.Region`), measured by the probe."""
+    point_last: list[list[float]] | None = None
+    """The joints and both points' features at the last two-point step (the Broyden update's pair)."""
     tick_open_loop: int = 0
     open_loop_error: float | None = None
     errors: list[float] = []
     target: list[float] | None = None
     approach_left: float = 0.0
+    descent: float = 0.0
+    """With an approach point other than the marker: how far down the way from above to the touch (0 .. 1, and
+    from ``descend_from`` below 0 to ``descend_beyond`` above 1)."""
+    probe_k: int = -1
+    """The joint the approach's exploratory move is at (-1: none yet; ``len(joints)``: done)."""
+    probe_y: list[float] | None = None
+    """Both points' features before that move [px]."""
+    probe_J: list[list[float]] | None = None
+    """The two points' Jacobian measured so far (6 x n) [px/rad]."""
     iterations: int = 0
     touched: int = 0
     """Approach iterations so far with a touch that is not the grasp's ``close_on``."""
     unseen: int = 0
     """Approach iterations so far without the object in view (it was last seen at ``object_y``)."""
+    object_seen: list[float] | None = None
+    """The object's stereo features from its most complete view in this trial (the two-point approach's)."""
+    object_area: float = 0.0
+    """... and that view's blob area (the smaller eye's) [px]."""
     object_y: list[float] | None = None
     """The object's last seen stereo features [px] (from the servo's start on)."""
     q_prev: list[float] | None = None
@@ -242,6 +350,7 @@ class GrasperFrame(TickFrame):
     joints: JointState | None = port(JOINTS_KEY)
     motors: MotorState | None = port(MOTORS_KEY)
     left: EyeImage | None = port(EYE_KEYS["left"])
+    right: EyeImage | None = port(EYE_KEYS["right"])
     blobs: BlobFeatures | None = port(BLOBS_KEY)
     touch: Touch | None = port(TOUCH_KEY)
 
@@ -304,6 +413,9 @@ class Grasper(Actor):
         for j in clamped & set(c.joints):  # at a limit: the others do the servo's steps for a while
             blocked[j] = c.block_ticks
         st.blocked = blocked
+        if st.step in (Step.REACH, Step.SERVO, Step.APPROACH) and c.grasp and \
+                self._shape().approach_point != HandPoint.MARKER:
+            self._see_object(frame.blobs)
         if st.step == Step.WAIT:
             if not st.rested:  # out of the way while the eyes map the objects
                 st.rested, st.wait = True, c.settle_ticks
@@ -387,6 +499,7 @@ class Grasper(Actor):
         assert st.near_space is not None
         obj = next(o for o in st.near_space.objects if o.id == st.object)
         st.step, st.wait = Step.VIA, c.settle_ticks
+        st.object_seen, st.object_area = None, 0.0
         hand = {**c.open_hand, **self._shape().preshape, **(self._shape().wrist or {})} if c.grasp else {}
         return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=obj.pan, tilt=obj.tilt, vergence=obj.vergence)),
                 self._move(self._raised(self._posture_above(q, c.approach_px)), hand)]
@@ -422,8 +535,16 @@ class Grasper(Actor):
         return y
 
     def _target(self, y_obj: np.ndarray | None) -> np.ndarray | None:
-        offset = np.asarray(self._shape().offset_px) if self.config.grasp else np.zeros(3)
-        return None if y_obj is None else y_obj + offset - np.array([0.0, self.config.approach_px, 0.0])
+        shape, c = self._shape(), self.config
+        if y_obj is None:
+            return None
+        if c.grasp and shape.approach_point != HandPoint.MARKER:  # the marker where the two-point approach starts
+            assert shape.marker_above is not None and shape.marker_touch is not None
+            obj, a = self._map_object(), c.descend_from
+            return y_obj + (1.0 - a) * shape.marker_above.at(obj.pan, obj.tilt) + a * shape.marker_touch.at(
+                obj.pan, obj.tilt)
+        offset = np.asarray(shape.offset_px) if c.grasp else np.zeros(3)
+        return y_obj + offset - np.array([0.0, c.approach_px, 0.0])
 
     def _start_servo(self, tick: int, q: np.ndarray, blobs: BlobFeatures | None) -> Outputs:
         st, c = self.state, self.config
@@ -472,6 +593,8 @@ class Grasper(Actor):
         out: list[tuple[str, Message]] = [(REACH_KEY, trial)]
         if self.config.grasp and servo.outcome == "converged":
             st.step, st.approach_left, st.iterations, st.lift = Step.APPROACH, self.config.approach_px, 0, []
+            st.descent, st.probe_k, st.probe_y, st.probe_J = self.config.descend_from, -1, None, None
+            st.point_region, st.point_last = None, None  # a fresh Jacobian each trial, from the probe
             st.touched, st.unseen, st.q_prev, st.close_k, st.hand_hold = 0, 0, None, 0, None
             st.tick_closed = None
             return out
@@ -526,7 +649,9 @@ class Grasper(Actor):
         return c.grasp_types[(st.trial // n) % len(c.grasp_types)]
 
     def _shape(self) -> GraspShape:
-        return self.config.shapes[self._grasp_type()]
+        kind = self._grasp_type()
+        return ORIENTED_PRECISION if kind == "precision" and self.config.oriented_precision else \
+            self.config.shapes[kind]
 
     def _blocked(self) -> np.ndarray:
         return np.array([self.state.blocked.get(j, 0) > 0 for j in self.config.joints])
@@ -541,6 +666,99 @@ class Grasper(Actor):
         st.servo = servo.to_dict()
         return self._move(q + servo.command) if servo.outcome == "running" else None
 
+    def _orient_to(self, q: np.ndarray, y: np.ndarray | None, y_star: np.ndarray) -> tuple[str, Message] | None:
+        """One step of the two prioritised tasks (:func:`skills.orienting.orienting_step`) with the two points'
+        Jacobian, Broyden-updated first with the last step's effect (Table 3.1 step 4)."""
+        st, c = self.state, self.config
+        if y is None or st.point_region is None:
+            st.point_last = None
+            return None
+        params = self._params()
+        region = lj.Region.from_dict(st.point_region)
+        if st.point_last is not None:
+            last_q, last_y = (np.asarray(v) for v in st.point_last)
+            region = lj.update_region(region, q - last_q, y - last_y, params)
+        st.point_region = region.to_dict()
+        dq = orienting_step(region.J, y, y_star, 3, c.step_rad, free=~self._blocked())
+        if not np.linalg.norm(dq) >= params.min_motion:
+            st.point_last = None
+            return None
+        st.point_last = [q.tolist(), y.tolist()]
+        return self._move(q + dq)
+
+    def _point_target(self, y_obj: np.ndarray) -> np.ndarray:
+        """Both points' targets ``(6,)`` [px], the grip point's then the marker's: ``descent`` of the way from
+        above the object (0) to the touch (1), along a straight line in feature space (the hand's way down)."""
+        shape, obj = self._shape(), self._map_object()
+        assert shape.point_above and shape.point_touch and shape.marker_above and shape.marker_touch
+        a = self.state.descent
+        return np.concatenate([y_obj + (1.0 - a) * up.at(obj.pan, obj.tilt) + a * down.at(obj.pan, obj.tilt)
+                               for up, down in ((shape.point_above, shape.point_touch),
+                                                (shape.marker_above, shape.marker_touch))])
+
+    def _probe(self, q: np.ndarray, y: np.ndarray | None) -> Outputs:
+        """One exploratory move: joint ``probe_k`` by ``probe_rad``; the change of both points' features gives
+        that column of their Jacobian (6 x n [px/rad]; a turn of the hand moves them differently, which the
+        marker's learned Jacobian cannot tell)."""
+        st, c = self.state, self.config
+        st.wait = c.servo_ticks
+        n = len(c.joints)
+        if y is None:  # a point unseen: the learned marker Jacobian for both, the turn unknown
+            st.probe_k, st.probe_y = n, None
+            J = np.vstack([self._first_jacobian(q)] * 2)
+        else:
+            k = st.probe_k
+            J = np.asarray(st.probe_J) if st.probe_J is not None else np.zeros((6, n))
+            if k >= 0 and st.probe_y is not None:
+                J[:, k] = probe_column(np.asarray(st.probe_y), y, c.probe_rad)
+            st.probe_k, st.probe_y, st.probe_J = k + 1, y.tolist(), J.tolist()
+        if st.probe_k >= n:
+            st.point_region = lj.Region(x=q, D=self._params().D, J=J).to_dict()
+            st.point_last = None
+            return None
+        dq = np.zeros(n)
+        dq[st.probe_k] = c.probe_rad
+        return [self._move(q + dq)]
+
+    def _see_object(self, blobs: BlobFeatures | None) -> None:
+        """Keep the object's stereo features from its most complete view (the largest blob, in the eye that sees
+        less of it) since the eyes hold its gaze: the hand coming over a small object hides part of it in one
+        eye, which shifts that blob's centre and the disparity (1.6 px, 4 cm in depth, measured)."""
+        st = self.state
+        if blobs is None:
+            return
+        seen = [next((b for b in eye if b.name == st.object and not b.at_border), None)
+                for eye in (blobs.left, blobs.right)]
+        if None in seen:
+            return
+        area = min(b.area for b in seen if b is not None)
+        y = stereo_features(seen[0], seen[1])
+        if y is not None and area >= st.object_area:
+            st.object_area, st.object_seen = float(area), y.tolist()
+
+    def _map_object(self) -> Any:
+        st = self.state
+        assert st.near_space is not None
+        return next(o for o in st.near_space.objects if o.id == st.object)
+
+    def _hand_point(self, frame: GrasperFrame) -> np.ndarray | None:
+        """The stereo features ``[(u_l + u_r) / 2, (v_l + v_r) / 2, u_l - u_r]`` [px] of the hand's lowest point
+        (:func:`skills.hand_segment.lowest_point` of the hand segmented around its marker in each eye), or None
+        when either eye lacks the image, the marker or a whole hand."""
+        if frame.blobs is None or frame.left is None or frame.right is None:
+            return None
+        uv = []
+        for image, seen in ((frame.left, frame.blobs.left), (frame.right, frame.blobs.right)):
+            marker = next((b for b in seen if b.name == self.config.hand_colour and not b.at_border), None)
+            if marker is None:
+                return None
+            p = lowest_point(segment_hand(image.rgb.to_numpy(), (marker.u, marker.v), marker.area))
+            if p is None:
+                return None
+            uv.append(p)
+        (ul, vl), (ur, vr) = uv
+        return np.array([(ul + ur) / 2.0, (vl + vr) / 2.0, ul - ur])
+
     def _grasp_step(self, tick: int, q: np.ndarray, frame: GrasperFrame) -> Outputs:
         """Approach until touch (section 3.1.3: "the hand closing after touch"), close, lift, hold, judge."""
         st, c = self.state, self.config
@@ -550,25 +768,47 @@ class Grasper(Actor):
         st.iterations += 1
         if st.step == Step.APPROACH:
             close_on = set(self._shape().close_on)
+            if self._shape().approach_point != HandPoint.MARKER and st.descent < c.touch_from:
+                touching = []  # far above the planned touch: a finger on the table, the servo lifts it off
             st.touched += bool(touching)
             if touching and (not close_on or close_on & set(touching) or st.touched > c.touch_patience):
                 st.step, st.close_k, st.hand_hold = Step.CLOSE, 0, None
                 back = np.asarray(st.q_prev) if self._shape().back_off and st.q_prev is not None else None
                 return self._close_step(touching, back)
             if obj is not None:
-                st.object_y, st.unseen = obj.tolist(), 0
+                st.unseen = 0
+                if self._shape().approach_point == HandPoint.MARKER:
+                    # (the other point's offset holds for the object's features from before the hand came over
+                    # it: the hand hides part of a small one, which shifts its blob's centre)
+                    st.object_y = obj.tolist()
             else:
                 st.unseen += 1
             if obj is None and (st.unseen > c.occluded_iterations or st.object_y is None):
                 # knocked over or rolled out of view: the map is made anew
                 return [*self._judged(tick, "object lost while approaching"), *self._remap("lost while approaching")]
-            if st.iterations > c.approach_iterations:
+            oriented = self._shape().approach_point != HandPoint.MARKER
+            if st.iterations > (c.oriented_iterations if oriented else c.approach_iterations):
                 return self._judged(tick, "no touch while approaching")
-            st.approach_left -= c.descend_px
-            offset = np.asarray(self._shape().offset_px)
             st.q_prev = q.tolist()
             y_obj = np.asarray(st.object_y)
-            move = self._servo_to(q, hand, y_obj + offset - np.array([0.0, st.approach_left, 0.0]))
+            shape = self._shape()
+            if shape.approach_point == HandPoint.MARKER:
+                st.approach_left -= c.descend_px
+                offset = np.asarray(shape.offset_px)
+                move = self._servo_to(q, hand, y_obj + offset - np.array([0.0, st.approach_left, 0.0]))
+            else:  # approaching and orienting (section 3.1.3): aligned over the object first, then straight down
+                point = self._hand_point(frame)
+                both = None if point is None or hand is None else np.concatenate([point, hand])
+                if st.probe_k < len(c.joints):  # the two points' Jacobian: one small move per joint
+                    return self._probe(q, both)
+                if st.object_seen is not None:
+                    y_obj = np.asarray(st.object_seen)
+                target = self._point_target(y_obj)
+                w = np.ones(3) if c.weights is None else np.asarray(c.weights)
+                if both is not None and np.linalg.norm(w * (target[:3] - both[:3])) <= c.align_px:
+                    st.descent = min(st.descent + 1.0 / c.descend_steps, c.descend_beyond)
+                    target = self._point_target(y_obj)
+                move = self._orient_to(q, both, target)
             st.wait = c.servo_ticks
             return [move] if move is not None else None
         if st.step == Step.CLOSE:

@@ -195,3 +195,21 @@ def hand_vector(
     bbox = cv2.boundingRect(pts)
     hand = np.where(mask[..., None] > 0, rgb, 0).astype(np.uint8)
     return normalise_hand(hand, tuple(int(b) for b in bbox), size)
+
+
+def lowest_point(mask: np.ndarray | None, band_px: float = 2.0) -> tuple[float, float] | None:
+    """The hand's lowest point in the image: the centroid ``(u, v)`` [pixels] of the mask's pixels within
+    ``band_px`` rows of its lowest one (largest ``v``), or None for no mask or an empty one.
+
+    Seen from the head (above and behind the hand), a hand pre-shaped for a precision grip, palm down, has the
+    thumb tip lowest: it hangs below the palm, opposed to the index, about 2 cm from the grip's centre, where the
+    marker on the back of the hand is about 10 cm from it. A point that close to the grip moves far less with the
+    hand's orientation than the marker does (:mod:`actors.grasper` servos it for the precision grip's approach).
+    The band averages over a few rows, for a sub-pixel estimate that does not jump with one pixel."""
+    if mask is None:
+        return None
+    vs, us = np.nonzero(mask)
+    if vs.size == 0:
+        return None
+    sel = vs >= vs.max() - band_px
+    return float(us[sel].mean()), float(vs[sel].mean())

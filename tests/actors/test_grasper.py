@@ -16,6 +16,7 @@ from schemas.grasp import REACH_KEY
 from schemas.learning import GAZE_GOAL_KEY, ModelMessage
 from schemas.vision import BlobFeatures, BlobObservation
 from schemas.world import NearSpaceMap, NearSpaceObject
+from skills import local_jacobians as lj
 from skills import lwr
 
 JOINTS = ["arm_1", "arm_2", "arm_3", "arm_4"]
@@ -229,3 +230,106 @@ def test_a_precision_grip_backs_off_ramps_and_holds_once_thumb_and_index_touch()
     assert actor.state.hand_hold is not None and actor.state.hand_hold["m_index"] == pytest.approx(index[-1])
     actor.state.close_k = 15
     assert actor._close_step(["index"], None) is None and actor.state.hand_hold["m_index"] == pytest.approx(index[-1])
+
+
+def test_a_point_offset_is_linear_in_the_gaze() -> None:
+    from actors.grasper import PointOffset
+
+    p = PointOffset(at_ref=(1.0, 2.0, 3.0), gaze_ref=(0.5, -0.9), slope=((10.0, 0.0), (0.0, -20.0), (1.0, 1.0)))
+    np.testing.assert_allclose(p.at(0.5, -0.9), [1.0, 2.0, 3.0])
+    np.testing.assert_allclose(p.at(0.6, -0.8), [2.0, 0.0, 3.2], atol=1e-12)
+
+
+def test_the_oriented_precision_approach_probes_its_jacobian_then_descends_only_when_aligned(monkeypatch) -> None:
+    """The orienting task (ORIENTED_PRECISION): one exploratory move per joint measures the Jacobian of the thumb
+    tip's and the marker's stereo features; then the target goes from above the object towards the touch, one
+    ``1 / descend_steps`` per iteration with both points within ``align_px`` of it, and not while they are not."""
+    from actors.grasper import ORIENTED_PRECISION
+
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, servo_ticks=1))
+    obj, obj_gaze = ready(actor)
+    assert actor._shape() is ORIENTED_PRECISION
+    actor.state.object = obj.id
+    q = np.array([-0.6, -0.4, -0.8, -1.1])
+    actor.state.servo = lj.init_state(actor._params(), actor._first_jacobian(q)).to_dict()
+    actor._finish(0, lj.replace(lj.LocalJacobiansState.from_dict(actor.state.servo), outcome="converged"))
+    start = actor.config.descend_from
+    assert actor.state.step == Step.APPROACH and actor.state.descent == start < 0.0
+    y_obj = np.array([160.0, 120.0, 0.0])
+    actor.state.object_y = y_obj.tolist()
+    # a toy hand: both points' features linear in the joints
+    A = np.random.default_rng(3).normal(0.0, 60.0, size=(6, 4))  # [px/rad]
+    y0 = actor._point_target(y_obj) - A @ np.array([0.1, -0.05, 0.08, 0.02])  # above it at q + that: 10 px off
+    seen: dict[str, np.ndarray] = {"q": q}
+    monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: (y0 + A @ (seen["q"] - q))[:3])
+
+    def tick(t: int) -> None:
+        marker = (y0 + A @ (seen["q"] - q))[3:]
+        js = JointState(tick=t, names=JOINTS, q=NDArray.from_numpy(seen["q"]), dq=NDArray.from_numpy(np.zeros(4)))
+        frame = GrasperFrame(tick=t, joints=js, blobs=blobs(t, marker, y_obj))
+        for key, msg in actor.on_clock(t, frame) or []:
+            if key == COMMAND_KEY:
+                named = dict(zip(msg.names, msg.values, strict=True))
+                seen["q"] = np.array([named.get(j, seen["q"][i]) for i, j in enumerate(JOINTS)])
+
+    for t in range(1, 6):  # the first observation, then one move per joint
+        tick(t)
+    assert actor.state.probe_k == 4 and actor.state.point_region is not None
+    J0 = lj.Region.from_dict(actor.state.point_region).J
+    np.testing.assert_allclose(J0, A, atol=1e-6)  # the exploratory moves measured it
+    q_probed = seen["q"].copy()
+    tick(6)  # misaligned: the servo moves, the target stays above the object
+    assert actor.state.descent == start and not np.allclose(seen["q"], q_probed)
+    for t in range(7, 60):
+        tick(t)
+        if actor.state.descent > start:
+            break
+    assert start < actor.state.descent <= start + 1.0 / actor.config.descend_steps + 1e-9
+    actor.state.descent = 0.0
+    above = actor._point_target(y_obj)
+    actor.state.descent = 1.0
+    touch = actor._point_target(y_obj)
+    shape = ORIENTED_PRECISION
+    np.testing.assert_allclose(touch[:3] - y_obj, shape.point_touch.at(obj.pan, obj.tilt))
+    np.testing.assert_allclose(touch[3:] - y_obj, shape.marker_touch.at(obj.pan, obj.tilt))
+    assert touch[1] > above[1] + 3.0  # the way down is down in the image
+
+
+def test_the_oriented_approach_keeps_the_most_complete_view_and_ignores_touches_far_above(monkeypatch) -> None:
+    """The hand coming over a small object hides part of it: the object's features are taken from its largest
+    blob since the gaze hold; a finger touching the table long before the planned touch does not close the hand."""
+    from schemas.body import Touch
+    from schemas.vision import BlobObservation
+
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True))
+    obj, _ = ready(actor)
+    actor.state.object = obj.id
+
+    def seen(area: float, u: float) -> BlobFeatures:
+        left = [BlobObservation(name="red", u=u + 1.0, v=120.0, area=area, theta=0.0, at_border=False)]
+        right = [BlobObservation(name="red", u=u - 1.0, v=120.0, area=area, theta=0.0, at_border=False)]
+        return BlobFeatures(tick=0, left=left, right=right, lost=[])
+
+    actor._see_object(seen(40.0, 160.0))
+    actor._see_object(seen(25.0, 150.0))  # half hidden: its centre shifted, not kept
+    assert actor.state.object_seen == pytest.approx([160.0, 120.0, 2.0]) and actor.state.object_area == 40.0
+    actor._see_object(seen(41.0, 159.0))
+    assert actor.state.object_seen == pytest.approx([159.0, 120.0, 2.0])
+
+    q = np.array([-0.6, -0.4, -0.8, -1.1])
+    actor.state.servo = lj.init_state(actor._params(), actor._first_jacobian(q)).to_dict()
+    actor._finish(0, lj.replace(lj.LocalJacobiansState.from_dict(actor.state.servo), outcome="converged"))
+    actor.state.object_y = [160.0, 120.0, 0.0]
+    monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: None)
+    sensors = ["thumb", "index", "middle", "ring", "little", "palm"]
+    contact = [s == "thumb" for s in sensors]
+    touch = Touch(tick=1, sensors=sensors, force=NDArray.from_numpy(np.array(contact, dtype=float)),
+                  contact=contact, threshold_n=0.05)
+    js = JointState(tick=1, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+    frame = GrasperFrame(tick=1, joints=js, blobs=blobs(1, np.array([170.0, 100.0, 2.0]), np.array([160., 120, 0])),
+                         touch=touch)
+    actor._grasp_step(1, q, frame)
+    assert actor.state.step == Step.APPROACH  # far above the planned touch: not a grasp's touch
+    actor.state.descent = actor.config.touch_from
+    actor._grasp_step(2, q, frame)
+    assert actor.state.step == Step.CLOSE

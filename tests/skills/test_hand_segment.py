@@ -190,3 +190,16 @@ def test_hand_vector_is_normalised_and_scale_invariant() -> None:
     assert vc is not None and float(v1 @ vc) < float(v1 @ v2)
     assert hand_vector(img1, *marker(img1), size=(16, 8)).shape == (128,)
     assert hand_vector(img1, marker(img1)[0], marker(img1)[1], min_area_ratio=1e6) is None
+
+
+def test_lowest_point_is_the_centroid_of_the_masks_bottom_rows() -> None:
+    from skills.hand_segment import lowest_point
+
+    mask = np.zeros((60, 80), np.uint8)
+    mask[10:30, 20:50] = 255  # the palm
+    mask[30:41, 44:47] = 255  # a finger hanging below it, bottom row 40
+    u, v = lowest_point(mask, band_px=2.0)
+    assert u == pytest.approx(45.0) and v == pytest.approx(39.0)  # rows 38-40 of the finger only
+    u, v = lowest_point(mask, band_px=12.0)  # the band reaches the palm's bottom rows: pulled towards its centre
+    assert 34.0 < u < 45.0 and v < 39.0
+    assert lowest_point(np.zeros((5, 5), np.uint8)) is None and lowest_point(None) is None

@@ -1,0 +1,50 @@
+"""Approaching and orienting as prioritised image tasks (thesis section 3.1.3): the approach is met exactly, the
+orientation as well as the joints left over allow; the step is clipped; blocked joints stay still."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skills.orienting import orienting_step, probe_column
+
+
+def _problem(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    J = rng.normal(0.0, 50.0, size=(6, 4))  # [px/rad]
+    y = rng.normal(160.0, 5.0, size=6)
+    y_star = y + rng.normal(0.0, 3.0, size=6)
+    return J, y, y_star
+
+
+def test_the_approach_is_met_exactly_and_the_orientation_in_what_is_left() -> None:
+    J, y, y_star = _problem()
+    dq = orienting_step(J, y, y_star, 3, K=10.0, rel=1e-6)
+    np.testing.assert_allclose(J[:3] @ dq, (y_star - y)[:3], atol=1e-9)  # the approach: exact (3 of 4 joints)
+    # the orientation: the best that the approach's null space (one joint direction n) allows: what is left of
+    # its error is orthogonal to what a move along n would do to it
+    n = np.linalg.svd(J[:3])[2][-1]
+    left = J[3:] @ dq - (y_star - y)[3:]
+    assert abs(float((J[3:] @ n) @ left)) < 1e-6 * np.linalg.norm(J[3:] @ n) * np.linalg.norm(left)
+    only_approach = np.linalg.pinv(J[:3]) @ (y_star - y)[:3]
+    assert np.linalg.norm(J[3:] @ dq - (y_star - y)[3:]) < np.linalg.norm(J[3:] @ only_approach - (y_star - y)[3:])
+
+
+def test_the_step_is_clipped_and_blocked_joints_stay_still() -> None:
+    J, y, y_star = _problem(1)
+    full = orienting_step(J, y, y_star, 3, K=10.0)
+    short = orienting_step(J, y, y_star, 3, K=0.2 * np.linalg.norm(full))
+    assert np.linalg.norm(short) == pytest.approx(0.2 * np.linalg.norm(full))
+    np.testing.assert_allclose(short / np.linalg.norm(short), full / np.linalg.norm(full))
+    free = np.array([True, False, True, True])
+    dq = orienting_step(J, y, y_star, 3, K=10.0, free=free, rel=1e-6)
+    assert dq[1] == 0.0
+    np.testing.assert_allclose(J[:3] @ dq, (y_star - y)[:3], atol=1e-9)  # three free joints still do the approach
+
+
+def test_a_probe_column_is_the_feature_change_per_radian() -> None:
+    np.testing.assert_allclose(probe_column(np.array([1.0, 2.0]), np.array([1.5, 1.0]), 0.02), [25.0, -50.0])
+    with pytest.raises(ValueError):
+        probe_column(np.zeros(2), np.ones(2), 0.0)
+    with pytest.raises(ValueError):
+        orienting_step(np.zeros((6, 4)), np.zeros(6), np.zeros(5), 3, K=1.0)
