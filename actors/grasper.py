@@ -71,8 +71,16 @@ from schemas.body import (
 from schemas.grasp import HAND_VIEWS_KEY, REACH_KEY, TRIAL_KEY, GraspTrial, GraspType, HandViews, ReachToObject
 from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, GazeGoal, ModelMessage
 from schemas.metrics import METRIC_KEY, Metric, metric_key
-from schemas.vision import BLOBS_KEY, BlobFeatures
-from schemas.world import NEAR_SPACE_KEY, PLACE_KEY, REMAP_KEY, NearSpaceMap, PlaceObjects, RemapRequest
+from schemas.vision import BLOBS_KEY, BlobFeatures, BlobObservation
+from schemas.world import (
+    NEAR_SPACE_KEY,
+    PLACE_KEY,
+    REMAP_KEY,
+    NearSpaceMap,
+    NearSpaceObject,
+    PlaceObjects,
+    RemapRequest,
+)
 from skills import grasp_outcome as go
 from skills import local_jacobians as lj
 from skills import lwr
@@ -355,12 +363,17 @@ class GrasperFrame(TickFrame):
     touch: Touch | None = port(TOUCH_KEY)
 
 
-def _features(blobs: BlobFeatures | None, colour: str) -> np.ndarray | None:
+def _pair(blobs: BlobFeatures | None, colour: str) -> tuple[BlobObservation | None, BlobObservation | None]:
+    """The ``colour`` blob in each eye (None where lost or at the image border)."""
     if blobs is None:
-        return None
+        return None, None
     left = next((b for b in blobs.left if b.name == colour and not b.at_border), None)
     right = next((b for b in blobs.right if b.name == colour and not b.at_border), None)
-    return stereo_features(left, right)
+    return left, right
+
+
+def _features(blobs: BlobFeatures | None, colour: str) -> np.ndarray | None:
+    return stereo_features(*_pair(blobs, colour))
 
 
 @register
@@ -474,8 +487,7 @@ class Grasper(Actor):
     def _posture_above(self, q: np.ndarray, px: float) -> np.ndarray:
         """The arm-head map's posture for the gaze of the point ``px`` above the object in the image."""
         st, c = self.state, self.config
-        assert st.near_space is not None
-        obj = next(o for o in st.near_space.objects if o.id == st.object)
+        obj = self._map_object()
         tilt = obj.tilt + math.atan(px / c.fx)  # above in the image: up
         m = st.models["arm_head"]
         free = [j for j in m.inputs if j in c.joints]
@@ -496,8 +508,7 @@ class Grasper(Actor):
         posture from the arm-head map for a point high above the object is clamped at the shoulder's limit at the
         table's far side and ends lower, beside the object: the next move pushed a ball away.)"""
         st, c = self.state, self.config
-        assert st.near_space is not None
-        obj = next(o for o in st.near_space.objects if o.id == st.object)
+        obj = self._map_object()
         st.step, st.wait = Step.VIA, c.settle_ticks
         st.object_seen, st.object_area = None, 0.0
         hand = {**c.open_hand, **self._shape().preshape, **(self._shape().wrist or {})} if c.grasp else {}
@@ -725,18 +736,16 @@ class Grasper(Actor):
         less of it) since the eyes hold its gaze: the hand coming over a small object hides part of it in one
         eye, which shifts that blob's centre and the disparity (1.6 px, 4 cm in depth, measured)."""
         st = self.state
-        if blobs is None:
+        left, right = _pair(blobs, st.object or "")
+        if left is None or right is None:
             return
-        seen = [next((b for b in eye if b.name == st.object and not b.at_border), None)
-                for eye in (blobs.left, blobs.right)]
-        if None in seen:
-            return
-        area = min(b.area for b in seen if b is not None)
-        y = stereo_features(seen[0], seen[1])
+        area = min(left.area, right.area)
+        y = stereo_features(left, right)
         if y is not None and area >= st.object_area:
             st.object_area, st.object_seen = float(area), y.tolist()
 
-    def _map_object(self) -> Any:
+    def _map_object(self) -> NearSpaceObject:
+        """The trial's object in the near-space map."""
         st = self.state
         assert st.near_space is not None
         return next(o for o in st.near_space.objects if o.id == st.object)
@@ -745,11 +754,11 @@ class Grasper(Actor):
         """The stereo features ``[(u_l + u_r) / 2, (v_l + v_r) / 2, u_l - u_r]`` [px] of the hand's lowest point
         (:func:`skills.hand_segment.lowest_point` of the hand segmented around its marker in each eye), or None
         when either eye lacks the image, the marker or a whole hand."""
-        if frame.blobs is None or frame.left is None or frame.right is None:
+        if frame.left is None or frame.right is None:
             return None
         uv = []
-        for image, seen in ((frame.left, frame.blobs.left), (frame.right, frame.blobs.right)):
-            marker = next((b for b in seen if b.name == self.config.hand_colour and not b.at_border), None)
+        for image, marker in zip((frame.left, frame.right), _pair(frame.blobs, self.config.hand_colour),
+                                 strict=True):
             if marker is None:
                 return None
             p = lowest_point(segment_hand(image.rgb.to_numpy(), (marker.u, marker.v), marker.area))
