@@ -689,7 +689,9 @@ def test_baltazar_run_body_config_records_both_eyes(tmp_path) -> None:
             .replace("width = 320", "width = 80").replace("height = 240", "height = 60"))
     config = tmp_path / "body.toml"
     config.write_text(text)
-    cmd = [sys.executable, "-m", "supervisor.cli", "run", "--config", str(config), "--duration", "8",
+    # 20 s of wall-clock (lockstep ticks as fast as the machine allows): on a loaded machine the actors' start-up
+    # and the first renders took most of 8 s, and the recording then held no eye image
+    cmd = [sys.executable, "-m", "supervisor.cli", "run", "--config", str(config), "--duration", "20",
            "--run-id", "bodyrun"]
     r = subprocess.run(cmd, cwd=repo, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
