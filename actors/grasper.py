@@ -234,9 +234,14 @@ class GraspShape(BaseModel):
     marker_touch: PointOffset | None = None
     """... and at the touch."""
 
+    @property
+    def two_point(self) -> bool:
+        """Whether the approach servos the other hand point with the marker (approaching and orienting)."""
+        return self.approach_point != HandPoint.MARKER
+
     @model_validator(mode="after")
     def _offsets_for_the_point(self) -> GraspShape:
-        if self.approach_point != HandPoint.MARKER and None in (self.point_above, self.point_touch,
+        if self.two_point and None in (self.point_above, self.point_touch,
                                                                  self.marker_above, self.marker_touch):
             raise ValueError(f"approach_point {self.approach_point.value} needs point_above, point_touch, "
                              "marker_above and marker_touch")
@@ -426,8 +431,7 @@ class Grasper(Actor):
         for j in clamped & set(c.joints):  # at a limit: the others do the servo's steps for a while
             blocked[j] = c.block_ticks
         st.blocked = blocked
-        if st.step in (Step.REACH, Step.SERVO, Step.APPROACH) and c.grasp and \
-                self._shape().approach_point != HandPoint.MARKER:
+        if st.step in (Step.REACH, Step.SERVO, Step.APPROACH) and c.grasp and self._shape().two_point:
             self._see_object(frame.blobs)
         if st.step == Step.WAIT:
             if not st.rested:  # out of the way while the eyes map the objects
@@ -549,11 +553,8 @@ class Grasper(Actor):
         shape, c = self._shape(), self.config
         if y_obj is None:
             return None
-        if c.grasp and shape.approach_point != HandPoint.MARKER:  # the marker where the two-point approach starts
-            assert shape.marker_above is not None and shape.marker_touch is not None
-            obj, a = self._map_object(), c.descend_from
-            return y_obj + (1.0 - a) * shape.marker_above.at(obj.pan, obj.tilt) + a * shape.marker_touch.at(
-                obj.pan, obj.tilt)
+        if c.grasp and shape.two_point:  # the marker where the two-point approach starts
+            return self._point_target(y_obj, c.descend_from)[3:]
         offset = np.asarray(shape.offset_px) if c.grasp else np.zeros(3)
         return y_obj + offset - np.array([0.0, c.approach_px, 0.0])
 
@@ -697,12 +698,13 @@ class Grasper(Actor):
         st.point_last = [q.tolist(), y.tolist()]
         return self._move(q + dq)
 
-    def _point_target(self, y_obj: np.ndarray) -> np.ndarray:
-        """Both points' targets ``(6,)`` [px], the grip point's then the marker's: ``descent`` of the way from
-        above the object (0) to the touch (1), along a straight line in feature space (the hand's way down)."""
+    def _point_target(self, y_obj: np.ndarray, descent: float | None = None) -> np.ndarray:
+        """Both points' targets ``(6,)`` [px], the grip point's then the marker's: ``descent`` (default: the
+        state's) of the way from above the object (0) to the touch (1), along a straight line in feature space (the
+        hand's way down)."""
         shape, obj = self._shape(), self._map_object()
         assert shape.point_above and shape.point_touch and shape.marker_above and shape.marker_touch
-        a = self.state.descent
+        a = self.state.descent if descent is None else descent
         return np.concatenate([y_obj + (1.0 - a) * up.at(obj.pan, obj.tilt) + a * down.at(obj.pan, obj.tilt)
                                for up, down in ((shape.point_above, shape.point_touch),
                                                 (shape.marker_above, shape.marker_touch))])
@@ -776,17 +778,18 @@ class Grasper(Actor):
         hand, obj = _features(frame.blobs, c.hand_colour), _features(frame.blobs, st.object or "")
         st.iterations += 1
         if st.step == Step.APPROACH:
-            close_on = set(self._shape().close_on)
-            if self._shape().approach_point != HandPoint.MARKER and st.descent < c.touch_from:
+            shape = self._shape()
+            close_on = set(shape.close_on)
+            if shape.two_point and st.descent < c.touch_from:
                 touching = []  # far above the planned touch: a finger on the table, the servo lifts it off
             st.touched += bool(touching)
             if touching and (not close_on or close_on & set(touching) or st.touched > c.touch_patience):
                 st.step, st.close_k, st.hand_hold = Step.CLOSE, 0, None
-                back = np.asarray(st.q_prev) if self._shape().back_off and st.q_prev is not None else None
+                back = np.asarray(st.q_prev) if shape.back_off and st.q_prev is not None else None
                 return self._close_step(touching, back)
             if obj is not None:
                 st.unseen = 0
-                if self._shape().approach_point == HandPoint.MARKER:
+                if not shape.two_point:
                     # (the other point's offset holds for the object's features from before the hand came over
                     # it: the hand hides part of a small one, which shifts its blob's centre)
                     st.object_y = obj.tolist()
@@ -795,13 +798,11 @@ class Grasper(Actor):
             if obj is None and (st.unseen > c.occluded_iterations or st.object_y is None):
                 # knocked over or rolled out of view: the map is made anew
                 return [*self._judged(tick, "object lost while approaching"), *self._remap("lost while approaching")]
-            oriented = self._shape().approach_point != HandPoint.MARKER
-            if st.iterations > (c.oriented_iterations if oriented else c.approach_iterations):
+            if st.iterations > (c.oriented_iterations if shape.two_point else c.approach_iterations):
                 return self._judged(tick, "no touch while approaching")
             st.q_prev = q.tolist()
             y_obj = np.asarray(st.object_y)
-            shape = self._shape()
-            if shape.approach_point == HandPoint.MARKER:
+            if not shape.two_point:
                 st.approach_left -= c.descend_px
                 offset = np.asarray(shape.offset_px)
                 move = self._servo_to(q, hand, y_obj + offset - np.array([0.0, st.approach_left, 0.0]))
