@@ -130,6 +130,10 @@ class GrasperConfig(ActorConfig):
     oriented_iterations: int = Field(80, ge=1, description="approach_iterations of the two-point approach (its "
                                                           "probe and alignment take some)")
     probe_rad: float = Field(0.02, gt=0, description="the approach's exploratory move per joint [rad]")
+    orient_joints: list[str] = Field(default_factory=list,
+                                     description="joints the two-point approach moves besides ``joints`` (the "
+                                                 "wrist, arm_5 and arm_6: six joints for the two points' six "
+                                                 "features, where four leave the orientation short)")
     descend_steps: int = Field(8, ge=1, description="... in this many aligned iterations from above to the touch")
     descend_from: float = Field(-0.8, le=0.0, description="... starting this fraction of the way above the "
                                                           "'above' pose (-0.8: 9 cm over the touch, clear of it "
@@ -428,7 +432,7 @@ class Grasper(Actor):
         st.q_last = q.tolist()
         clamped = set() if frame.motors is None else set(frame.motors.clamped)
         blocked = {j: n - 1 for j, n in st.blocked.items() if n > 1}
-        for j in clamped & set(c.joints):  # at a limit: the others do the servo's steps for a while
+        for j in clamped & set(c.joints + c.orient_joints):  # at a limit: the others do the servo's steps for a while
             blocked[j] = c.block_ticks
         st.blocked = blocked
         if st.step in (Step.REACH, Step.SERVO, Step.APPROACH) and c.grasp and self._shape().two_point:
@@ -665,8 +669,18 @@ class Grasper(Actor):
         return ORIENTED_PRECISION if kind == "precision" and self.config.oriented_precision else \
             self.config.shapes[kind]
 
-    def _blocked(self) -> np.ndarray:
-        return np.array([self.state.blocked.get(j, 0) > 0 for j in self.config.joints])
+    def _blocked(self, joints: list[str] | None = None) -> np.ndarray:
+        return np.array([self.state.blocked.get(j, 0) > 0 for j in (joints or self.config.joints)])
+
+    def _approach_joints(self) -> list[str]:
+        """The two-point approach's joints: the arm's and ``orient_joints``."""
+        c = self.config
+        return c.joints + [j for j in c.orient_joints if j not in c.joints]
+
+    def _move_approach(self, qx: np.ndarray) -> tuple[str, Message]:
+        """A position command for :meth:`_approach_joints` at ``qx``."""
+        n = len(self.config.joints)
+        return self._move(qx[:n], dict(zip(self._approach_joints()[n:], qx[n:].tolist(), strict=True)))
 
     def _servo_to(self, q: np.ndarray, y: np.ndarray | None, y_star: np.ndarray) -> tuple[str, Message] | None:
         """One Table 3.1 step towards ``y_star`` with the regions learned so far (no stop test)."""
@@ -691,12 +705,12 @@ class Grasper(Actor):
             last_q, last_y = (np.asarray(v) for v in st.point_last)
             region = lj.update_region(region, q - last_q, y - last_y, params)
         st.point_region = region.to_dict()
-        dq = orienting_step(region.J, y, y_star, 3, c.step_rad, free=~self._blocked())
+        dq = orienting_step(region.J, y, y_star, 3, c.step_rad, free=~self._blocked(self._approach_joints()))
         if not np.linalg.norm(dq) >= params.min_motion:
             st.point_last = None
             return None
         st.point_last = [q.tolist(), y.tolist()]
-        return self._move(q + dq)
+        return self._move_approach(q + dq)
 
     def _point_target(self, y_obj: np.ndarray, descent: float | None = None) -> np.ndarray:
         """Both points' targets ``(6,)`` [px], the grip point's then the marker's: ``descent`` (default: the
@@ -715,10 +729,11 @@ class Grasper(Actor):
         marker's learned Jacobian cannot tell)."""
         st, c = self.state, self.config
         st.wait = c.servo_ticks
-        n = len(c.joints)
+        n = len(self._approach_joints())
         if y is None:  # a point unseen: the learned marker Jacobian for both, the turn unknown
             st.probe_k, st.probe_y = n, None
-            J = np.vstack([self._first_jacobian(q)] * 2)
+            J = np.zeros((6, n))
+            J[:, :len(c.joints)] = np.vstack([self._first_jacobian(q[:len(c.joints)])] * 2)
         else:
             k = st.probe_k
             J = np.asarray(st.probe_J) if st.probe_J is not None else np.zeros((6, n))
@@ -726,12 +741,13 @@ class Grasper(Actor):
                 J[:, k] = probe_column(np.asarray(st.probe_y), y, c.probe_rad)
             st.probe_k, st.probe_y, st.probe_J = k + 1, y.tolist(), J.tolist()
         if st.probe_k >= n:
-            st.point_region = lj.Region(x=q, D=self._params().D, J=J).to_dict()
+            D, _ = lj.metric_for_spacing(c.region_spacing_rad, n)
+            st.point_region = lj.Region(x=q, D=D, J=J).to_dict()
             st.point_last = None
             return None
         dq = np.zeros(n)
         dq[st.probe_k] = c.probe_rad
-        return [self._move(q + dq)]
+        return [self._move_approach(q + dq)]
 
     def _see_object(self, blobs: BlobFeatures | None) -> None:
         """Keep the object's stereo features from its most complete view (the largest blob, in the eye that sees
@@ -809,8 +825,11 @@ class Grasper(Actor):
             else:  # approaching and orienting (section 3.1.3): aligned over the object first, then straight down
                 point = self._hand_point(frame)
                 both = None if point is None or hand is None else np.concatenate([point, hand])
-                if st.probe_k < len(c.joints):  # the two points' Jacobian: one small move per joint
-                    return self._probe(q, both)
+                assert frame.joints is not None
+                q_all = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=False))
+                qx = np.array([q_all[j] for j in self._approach_joints()])
+                if st.probe_k < len(qx):  # the two points' Jacobian: one small move per joint
+                    return self._probe(qx, both)
                 if st.object_seen is not None:
                     y_obj = np.asarray(st.object_seen)
                 target = self._point_target(y_obj)
@@ -818,7 +837,7 @@ class Grasper(Actor):
                 if both is not None and np.linalg.norm(w * (target[:3] - both[:3])) <= c.align_px:
                     st.descent = min(st.descent + 1.0 / c.descend_steps, c.descend_beyond)
                     target = self._point_target(y_obj)
-                move = self._orient_to(q, both, target)
+                move = self._orient_to(qx, both, target)
             st.wait = c.servo_ticks
             return [move] if move is not None else None
         if st.step == Step.CLOSE:

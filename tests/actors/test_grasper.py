@@ -333,3 +333,48 @@ def test_the_oriented_approach_keeps_the_most_complete_view_and_ignores_touches_
     actor.state.descent = actor.config.touch_from
     actor._grasp_step(2, q, frame)
     assert actor.state.step == Step.CLOSE
+
+
+def test_the_oriented_approach_with_the_wrist_meets_both_points_where_the_arm_alone_cannot(monkeypatch) -> None:
+    """``orient_joints``: the wrist joins the two-point approach; the probe measures all six columns, the commands
+    name arm_5 and arm_6, and with six joints for six features both the thumb tip and the marker reach a target
+    the four arm joints alone leave the marker short of."""
+    rng = np.random.default_rng(5)
+    A = rng.normal(0.0, 60.0, size=(6, 6))  # [px/rad] both points' features, linear in the six joints
+    names = [*JOINTS, "arm_5", "arm_6"]
+
+    def run(orient_joints: list[str]) -> tuple[Grasper, np.ndarray, np.ndarray, set[str]]:
+        actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, servo_ticks=1,
+                                      orient_joints=orient_joints, descend_steps=1000))
+        obj, _ = ready(actor)
+        actor.state.object = obj.id
+        q = np.array([-0.6, -0.4, -0.8, -1.1, -0.8, 0.1])
+        actor.state.servo = lj.init_state(actor._params(), actor._first_jacobian(q[:4])).to_dict()
+        actor._finish(0, lj.replace(lj.LocalJacobiansState.from_dict(actor.state.servo), outcome="converged"))
+        y_obj = np.array([160.0, 120.0, 0.0])
+        actor.state.object_y = y_obj.tolist()
+        target = actor._point_target(y_obj)
+        y0 = target - A @ np.array([0.1, -0.05, 0.08, 0.02, 0.1, -0.1])  # reachable with the wrist only
+        seen = {"q": q.copy()}
+        named_seen: set[str] = set()
+        monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: (y0 + A @ (seen["q"] - q))[:3])
+        for t in range(1, 80):
+            marker = (y0 + A @ (seen["q"] - q))[3:]
+            js = JointState(tick=t, names=names, q=NDArray.from_numpy(seen["q"]), dq=NDArray.from_numpy(np.zeros(6)))
+            for key, msg in actor.on_clock(t, GrasperFrame(tick=t, joints=js, blobs=blobs(t, marker, y_obj))) or []:
+                if key == COMMAND_KEY:
+                    named = dict(zip(msg.names, msg.values, strict=True))
+                    named_seen |= set(named)
+                    seen["q"] = np.array([named.get(j, seen["q"][i]) for i, j in enumerate(names)])
+            actor.state.descent = actor.config.descend_from  # hold the target above the object
+        y = y0 + A @ (seen["q"] - q)
+        return actor, y, actor._point_target(y_obj), named_seen
+
+    actor, y, target, named = run(["arm_5", "arm_6"])
+    assert {"arm_5", "arm_6"} <= named
+    np.testing.assert_allclose(lj.Region.from_dict(actor.state.point_region).J.shape, (6, 6))
+    assert np.linalg.norm(y[:3] - target[:3]) < 0.5 and np.linalg.norm(y[3:] - target[3:]) < 0.5
+    _, y4, target4, named4 = run([])
+    assert not {"arm_5", "arm_6"} & named4
+    assert np.linalg.norm(y4[:3] - target4[:3]) < 0.5  # the approach first
+    assert np.linalg.norm(y4[3:] - target4[3:]) > 2.0  # the orientation short without the wrist
