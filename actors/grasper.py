@@ -121,16 +121,18 @@ class GrasperConfig(ActorConfig):
                                             description="the experimenter's grasp per object id (fig-3.2); the "
                                                         "others take grasp_types in turn")
     descend_px: float = Field(3.0, gt=0, description="the approach lowers the target this much per iteration")
-    align_px: float = Field(2.0, gt=0, description="a grasp whose approach servos another hand point than the "
+    align_px: float = Field(3.0, gt=0, description="a grasp whose approach servos another hand point than the "
                                                    "marker lowers the target only while that point is within this "
                                                    "of it [px, with the feature weights]: aligned over the "
                                                    "object, then down")
-    oriented_precision: bool = Field(False, description="the precision grip approached with the orienting task "
-                                                        "(ORIENTED_PRECISION; under development, issue 10)")
+    oriented_precision: bool = Field(True, description="the precision grip approached with the orienting task "
+                                                       "(ORIENTED_PRECISION; False: the marker's approach of "
+                                                       "SHAPES['precision'])")
     oriented_iterations: int = Field(80, ge=1, description="approach_iterations of the two-point approach (its "
                                                           "probe and alignment take some)")
-    probe_rad: float = Field(0.02, gt=0, description="the approach's exploratory move per joint [rad]")
-    orient_joints: list[str] = Field(default_factory=list,
+    probe_rad: float = Field(0.05, gt=0, description="the approach's exploratory move per joint [rad] (0.02 moved "
+                                                     "the thumb tip by a pixel or less: columns in the noise)")
+    orient_joints: list[str] = Field(default_factory=lambda: ["arm_5", "arm_6"],
                                      description="joints the two-point approach moves besides ``joints`` (the "
                                                  "wrist, arm_5 and arm_6: six joints for the two points' six "
                                                  "features, where four leave the orientation short)")
@@ -145,6 +147,9 @@ class GrasperConfig(ActorConfig):
     approach_iterations: int = Field(40, ge=1, description="no touch within this: the trial fails")
     occluded_iterations: int = Field(10, ge=0, description="approach iterations the object may stay unseen (the "
                                      "hand hides a small one from above) before it counts as lost")
+    oriented_occluded_iterations: int = Field(30, ge=0, description="... in the two-point approach, which goes on "
+                                                                    "with the object's most complete view while "
+                                                                    "the hand over it hides it in one eye")
     touch_patience: int = Field(4, ge=1, description="iterations the approach goes on while only sensors other than "
                                                       "the grasp's close_on touch; then it closes anyway")
     close_ticks: int = Field(20, ge=1, description="ticks for the hand to close")
@@ -811,7 +816,8 @@ class Grasper(Actor):
                     st.object_y = obj.tolist()
             else:
                 st.unseen += 1
-            if obj is None and (st.unseen > c.occluded_iterations or st.object_y is None):
+            patience = c.oriented_occluded_iterations if shape.two_point else c.occluded_iterations
+            if obj is None and (st.unseen > patience or st.object_y is None):
                 # knocked over or rolled out of view: the map is made anew
                 return [*self._judged(tick, "object lost while approaching"), *self._remap("lost while approaching")]
             if st.iterations > (c.oriented_iterations if shape.two_point else c.approach_iterations):

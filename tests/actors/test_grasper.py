@@ -246,7 +246,8 @@ def test_the_oriented_precision_approach_probes_its_jacobian_then_descends_only_
     ``1 / descend_steps`` per iteration with both points within ``align_px`` of it, and not while they are not."""
     from actors.grasper import ORIENTED_PRECISION
 
-    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, servo_ticks=1))
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, servo_ticks=1,
+                                  orient_joints=[]))
     obj, obj_gaze = ready(actor)
     assert actor._shape() is ORIENTED_PRECISION
     actor.state.object = obj.id
@@ -301,7 +302,7 @@ def test_the_oriented_approach_keeps_the_most_complete_view_and_ignores_touches_
     from schemas.body import Touch
     from schemas.vision import BlobObservation
 
-    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True))
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, orient_joints=[]))
     obj, _ = ready(actor)
     actor.state.object = obj.id
 
@@ -378,3 +379,33 @@ def test_the_oriented_approach_with_the_wrist_meets_both_points_where_the_arm_al
     assert not {"arm_5", "arm_6"} & named4
     assert np.linalg.norm(y4[:3] - target4[:3]) < 0.5  # the approach first
     assert np.linalg.norm(y4[3:] - target4[3:]) > 2.0  # the orientation short without the wrist
+
+
+@pytest.mark.parametrize("oriented", [True, False])
+def test_the_two_point_approach_waits_longer_for_an_object_the_hand_hides(oriented: bool, monkeypatch) -> None:
+    """The object unseen for ``occluded_iterations`` + 5 approach iterations: the marker's approach judges it lost
+    (knocked away: the trial fails and the map is made anew); the two-point approach goes on with the object's
+    most complete view, up to ``oriented_occluded_iterations``."""
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=oriented,
+                                  orient_joints=[]))
+    obj, _ = ready(actor)
+    actor.state.object = obj.id
+    q = np.array([-0.6, -0.4, -0.8, -1.1])
+    actor.state.servo = lj.init_state(actor._params(), actor._first_jacobian(q)).to_dict()
+    actor._finish(0, lj.replace(lj.LocalJacobiansState.from_dict(actor.state.servo), outcome="converged"))
+    actor.state.object_y = actor.state.object_seen = [160.0, 120.0, 0.0]
+    actor.state.probe_k = len(actor.config.joints)  # probed
+    monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: None)
+    js = JointState(tick=1, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+    hand_only = BlobFeatures(tick=1, left=[BlobObservation(name="green", u=171.0, v=100.0, area=50.0, theta=0.0,
+                                                           at_border=False)],
+                             right=[BlobObservation(name="green", u=169.0, v=100.0, area=50.0, theta=0.0,
+                                                    at_border=False)], lost=[])
+    out: list = []
+    for t in range(actor.config.occluded_iterations + 5):
+        out = actor._grasp_step(t, q, GrasperFrame(tick=t, joints=js, blobs=hand_only)) or []
+        if actor.state.step != Step.APPROACH:
+            break
+    lost = any(getattr(m, "reason", None) == "object lost while approaching" for _, m in out)
+    assert lost is not oriented and (actor.state.step == Step.APPROACH) is oriented
+    assert actor.config.oriented_occluded_iterations > actor.config.occluded_iterations + 5
