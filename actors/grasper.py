@@ -96,10 +96,12 @@ COMMAND_KEY = command_key("grasper")
 class GrasperConfig(ActorConfig):
     joints: list[str] = Field(default_factory=lambda: ["arm_1", "arm_2", "arm_3", "arm_4"])
     rest: dict[str, float] = Field(
-        default_factory=lambda: {"arm_1": -0.785, "arm_2": -1.3, "arm_3": -0.84, "arm_4": -1.2},
+        default_factory=lambda: {"arm_1": -0.785, "arm_2": -1.3, "arm_3": -0.84, "arm_4": -1.2, "arm_5": -0.813,
+                                 "arm_6": 0.067},
         description="where the arm waits and each trial starts: raised out to the side, beyond the table's edge and "
                     "above the objects (from over the table a hanging arm would be pushed into it; from below it the "
-                    "hand would sweep them off), hiding none; arm_3, the arm-head map's free joint, as in the babbling")
+                    "hand would sweep them off), hiding none; arm_3, the arm-head map's free joint, as in the babbling; "
+                    "the wrist at the body's home (the two-point approach turns it: the next trial starts afresh)")
     hand_colour: str = "green"
     approach_px: float = Field(30.0, description="the hand marker's target this far above the object's [px]")
     settle_ticks: int = Field(20, ge=1)
@@ -136,7 +138,9 @@ class GrasperConfig(ActorConfig):
                                      description="joints the two-point approach moves besides ``joints`` (the "
                                                  "wrist, arm_5 and arm_6: six joints for the two points' six "
                                                  "features, where four leave the orientation short)")
-    descend_steps: int = Field(8, ge=1, description="... in this many aligned iterations from above to the touch")
+    descend_steps: int = Field(16, ge=1, description="... in this many aligned iterations from above to the touch "
+                                                     "(3 mm a step: the back-off to the step before the touch "
+                                                     "then stays within the pinch's few mm of height)")
     descend_from: float = Field(-0.8, le=0.0, description="... starting this fraction of the way above the "
                                                           "'above' pose (-0.8: 9 cm over the touch, clear of it "
                                                           "with the marker's servo within E)")
@@ -229,6 +233,9 @@ class GraspShape(BaseModel):
     hold_on: tuple[str, ...] = ()
     """While closing, once all these sensors touch, the hand motors hold the targets reached so far: a pinch that
     squeezes on pushes a small ball out sideways."""
+    hold_squeeze: dict[str, float] = Field(default_factory=dict)
+    """... plus these [rad] per motor: the targets just past the first touch of both give a grip too weak to lift
+    (about 1.4 N a pad in the ground-truth probe, against 3.8 N in the lifts)."""
     approach_point: HandPoint = HandPoint.MARKER
     """The hand point the approach servos down onto the object (the servo before it always servos the marker).
     Other than the marker, it goes from ``point_above`` to ``point_touch`` (a straight line in feature space, for
@@ -276,6 +283,9 @@ SHAPES: dict[GraspType, GraspShape] = {
 
 ORIENTED_PRECISION: GraspShape = SHAPES["precision"].model_copy(update=dict(
     approach_point=HandPoint.LOWEST,
+    # held 0.05 rad past the first touch of both pads (ground-truth probe, 8 placements: 7 lifted at the planned
+    # pinch, 7 with it 5 mm off either way across it; without, 7, 6 and 1)
+    hold_squeeze={"m_index": 0.05, "m_thumb_close": 0.05},
     # the thumb tip and the marker 5 cm above the touch and at it (the thumb tip 11 px below the object): fitted
     # (residuals <= 0.8 px) on the 10 lifts of 12 of the dev probe above, at gazes pan 0.42-0.78, tilt -1.01 to
     # -0.83 rad
@@ -868,7 +878,7 @@ class Grasper(Actor):
         the grasp's closing targets, or held where they are once ``hold_on`` all touch; ``arm``: also this posture."""
         st, shape = self.state, self._shape()
         if st.hand_hold is None and shape.hold_on and set(shape.hold_on) <= set(touching) and st.close_k > 0:
-            st.hand_hold = self._closing(st.close_k - 1)
+            st.hand_hold = {m: v + shape.hold_squeeze.get(m, 0.0) for m, v in self._closing(st.close_k - 1).items()}
         st.wait = 1
         if st.hand_hold is not None:
             return [self._move(arm, st.hand_hold)] if arm is not None else None

@@ -207,11 +207,15 @@ def test_a_joint_the_body_clamped_sits_out_the_servo_for_a_while() -> None:
     assert actor.state.trial == 1
 
 
-def test_a_precision_grip_backs_off_ramps_and_holds_once_thumb_and_index_touch() -> None:
-    from actors.grasper import SHAPES
+@pytest.mark.parametrize("oriented", [False, True])
+def test_a_precision_grip_backs_off_ramps_and_holds_once_thumb_and_index_touch(oriented: bool) -> None:
+    from actors.grasper import ORIENTED_PRECISION, SHAPES
 
-    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"]))
-    shape = SHAPES["precision"]
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=oriented))
+    shape = actor._shape()
+    assert shape is (ORIENTED_PRECISION if oriented else SHAPES["precision"])
+    squeeze = shape.hold_squeeze.get("m_index", 0.0)
+    assert (squeeze > 0.0) is oriented
     assert shape.back_off and shape.close_ramp_ticks == 20 and shape.hold_on == ("thumb", "index")
     back = np.array([-0.6, -0.4, -0.8, -1.1])
     (key, first), = actor._close_step(["thumb"], back)  # the touch: back up to the previous posture, start closing
@@ -227,9 +231,12 @@ def test_a_precision_grip_backs_off_ramps_and_holds_once_thumb_and_index_touch()
     np.testing.assert_allclose(index[0], 0.4 + (1.57 - 0.4) / 20)
     actor.state.close_k = 6  # thumb and index on the object: the targets stay where they were
     assert actor._close_step(["thumb", "index"], None) is None
-    assert actor.state.hand_hold is not None and actor.state.hand_hold["m_index"] == pytest.approx(index[-1])
+    # (held where they were, plus the shape's squeeze)
+    assert actor.state.hand_hold is not None
+    assert actor.state.hand_hold["m_index"] == pytest.approx(index[-1] + squeeze)
     actor.state.close_k = 15
-    assert actor._close_step(["index"], None) is None and actor.state.hand_hold["m_index"] == pytest.approx(index[-1])
+    assert actor._close_step(["index"], None) is None
+    assert actor.state.hand_hold["m_index"] == pytest.approx(index[-1] + squeeze)
 
 
 def test_a_point_offset_is_linear_in_the_gaze() -> None:
