@@ -720,7 +720,9 @@ class Grasper(Actor):
             last_q, last_y = (np.asarray(v) for v in st.point_last)
             region = lj.update_region(region, q - last_q, y - last_y, params)
         st.point_region = region.to_dict()
-        dq = orienting_step(region.J, y, y_star, 3, c.step_rad, free=~self._blocked(self._approach_joints()))
+        w = None if c.weights is None else np.tile(np.asarray(c.weights, dtype=float), 2)
+        dq = orienting_step(region.J, y, y_star, 3, c.step_rad, free=~self._blocked(self._approach_joints()),
+                            weights=w)
         if not np.linalg.norm(dq) >= params.min_motion:
             st.point_last = None
             return None

@@ -38,11 +38,14 @@ def orienting_step(
     K: float,
     free: np.ndarray | None = None,
     rel: float = PINV_REL,
+    weights: np.ndarray | None = None,
 ) -> np.ndarray:
     """The joint step ``(n,)`` [rad] of the two tasks: rows ``:n_primary`` of ``J`` (``(m, n)``), ``y``,
     ``y_star`` (``(m,)`` [px]) are the approach, the rest the orientation, in the approach's null space; the full
     Gauss-Newton step, shortened to ``K`` [rad] when longer (as Table 3.1's clipped step). ``free``: ``(n,)``
-    bool, the joints that may move (a joint at its limit sits out); ``rel``: the pseudo-inverse truncation."""
+    bool, the joints that may move (a joint at its limit sits out); ``rel``: the pseudo-inverse truncation;
+    ``weights``: ``(m,)`` per feature row, scaling ``J`` and the error alike (as Table 3.1's weighted inversion: a
+    weak disparity row is otherwise truncated away, and the depth never converges)."""
     J = np.asarray(J, dtype=float)
     y, y_star = np.asarray(y, dtype=float), np.asarray(y_star, dtype=float)
     if J.shape[0] != y.size or y.size != y_star.size or not 0 < n_primary <= y.size:
@@ -52,8 +55,11 @@ def orienting_step(
     dtheta = np.zeros(J.shape[1])
     if not free_.any():
         return dtheta
-    Jf = J[:, free_]
-    e = y - y_star
+    w = np.ones(y.size) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    if w.size != y.size or not np.all(w > 0.0):
+        raise ValueError("weights must be (m,) and positive")
+    Jf = w[:, None] * J[:, free_]
+    e = w * (y - y_star)
     tasks = [Task("approach", e=e[:n_primary], J=Jf[:n_primary])]
     sv = np.linalg.svd(Jf[:n_primary], compute_uv=False)
     rank = int(np.sum(sv >= rel * sv[0])) if sv.size and sv[0] > 0.0 else 0

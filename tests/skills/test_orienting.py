@@ -48,3 +48,20 @@ def test_a_probe_column_is_the_feature_change_per_radian() -> None:
         probe_column(np.zeros(2), np.ones(2), 0.0)
     with pytest.raises(ValueError):
         orienting_step(np.zeros((6, 4)), np.zeros(6), np.zeros(5), 3, K=1.0)
+
+
+def test_weights_keep_a_weak_disparity_row_from_being_truncated() -> None:
+    """A disparity row 20 times weaker than the others falls under the 10 % truncation: unweighted, the step leaves
+    the depth error as it is; weighted (as Table 3.1's [1, 1, 3] scaled to this row), it is met."""
+    rng = np.random.default_rng(2)
+    J = rng.normal(0.0, 50.0, size=(6, 6))
+    J[[2, 5]] *= 0.05  # both points' disparity rows, weak
+    y = np.zeros(6)
+    y_star = np.array([0.0, 0.0, 1.5, 0.0, 0.0, 1.5])  # only the depth is off
+    plain = orienting_step(J, y, y_star, 3, K=10.0)
+    assert np.linalg.norm(J @ plain - (y_star - y)) > 1.0
+    w = np.array([1.0, 1.0, 20.0, 1.0, 1.0, 20.0])
+    weighted = orienting_step(J, y, y_star, 3, K=10.0, weights=w)
+    np.testing.assert_allclose(J @ weighted, y_star - y, atol=1e-6)
+    with pytest.raises(ValueError):
+        orienting_step(J, y, y_star, 3, K=1.0, weights=np.ones(5))
