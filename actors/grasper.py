@@ -100,8 +100,9 @@ class GrasperConfig(ActorConfig):
                                  "arm_6": 0.067},
         description="where the arm waits and each trial starts: raised out to the side, beyond the table's edge and "
                     "above the objects (from over the table a hanging arm would be pushed into it; from below it the "
-                    "hand would sweep them off), hiding none; arm_3, the arm-head map's free joint, as in the babbling; "
-                    "the wrist at the body's home (the two-point approach turns it: the next trial starts afresh)")
+                    "hand would sweep them off), hiding none; arm_3, the arm-head map's free joint, as in the "
+                    "babbling; the wrist at the body's home (the two-point approach turns it: each trial starts "
+                    "afresh)")
     hand_colour: str = "green"
     approach_px: float = Field(30.0, description="the hand marker's target this far above the object's [px]")
     settle_ticks: int = Field(20, ge=1)
@@ -127,11 +128,15 @@ class GrasperConfig(ActorConfig):
                                                    "marker lowers the target only while that point is within this "
                                                    "of it [px, with the feature weights]: aligned over the "
                                                    "object, then down")
-    oriented_precision: bool = Field(True, description="the precision grip approached with the orienting task "
-                                                       "(ORIENTED_PRECISION; False: the marker's approach of "
-                                                       "SHAPES['precision'])")
-    oriented_iterations: int = Field(80, ge=1, description="approach_iterations of the two-point approach (its "
+    oriented_precision: bool = Field(False, description="the precision grip approached with the orienting task "
+                                                        "(ORIENTED_PRECISION; under development, issue 10)")
+    oriented_iterations: int = Field(120, ge=1, description="approach_iterations of the two-point approach (its "
                                                           "probe and alignment take some)")
+    orient_weights: list[float] | None = Field(None, min_length=6, max_length=6,
+                                               description="the two-point approach's feature weights (thumb tip's "
+                                                           "then marker's; None: unweighted: [1, 1, 3] each made "
+                                                           "the thumb tip's noisy disparity jerk the hand, 1 of 8 "
+                                                           "lifted in the dev harness against 2 of 5)")
     probe_rad: float = Field(0.05, gt=0, description="the approach's exploratory move per joint [rad] (0.02 moved "
                                                      "the thumb tip by a pixel or less: columns in the noise)")
     orient_joints: list[str] = Field(default_factory=lambda: ["arm_5", "arm_6"],
@@ -720,7 +725,7 @@ class Grasper(Actor):
             last_q, last_y = (np.asarray(v) for v in st.point_last)
             region = lj.update_region(region, q - last_q, y - last_y, params)
         st.point_region = region.to_dict()
-        w = None if c.weights is None else np.tile(np.asarray(c.weights, dtype=float), 2)
+        w = None if c.orient_weights is None else np.asarray(c.orient_weights, dtype=float)
         dq = orienting_step(region.J, y, y_star, 3, c.step_rad, free=~self._blocked(self._approach_joints()),
                             weights=w)
         if not np.linalg.norm(dq) >= params.min_motion:
