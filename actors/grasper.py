@@ -166,6 +166,10 @@ class GrasperConfig(ActorConfig):
                                        description="the lift: these joints move this much [rad] (the elbow flexes: "
                                                    "the hand rises 9-13 cm over the table)")
     lift_iterations: int = Field(30, ge=1, description="ticks over which the lift goes there, in equal joint steps")
+    lift_to: float | None = Field(-1.0, description="the two-point approach lifts by servoing both hand points back up "
+                                                    "its way down, to this fraction of it (-1: 10 cm over the touch; "
+                                                    "None: the lift primitive, whose elbow flexion turns the hand "
+                                                    "23 deg and rolls a pinched ball out)")
     shapes: dict[GraspType, GraspShape] = Field(default_factory=lambda: dict(SHAPES),
                                           description="per grasp type: how the hand is shaped, placed and closed")
     open_hand: dict[str, float] = Field(default_factory=lambda: {"m_thumb_rot": 0.0, "m_index": 0.0,
@@ -345,6 +349,10 @@ class GrasperState(ActorState):
     descent: float = 0.0
     """With an approach point other than the marker: how far down the way from above to the touch (0 .. 1, and
     from ``descend_from`` below 0 to ``descend_beyond`` above 1)."""
+    lift_y0: list[float] | None = None
+    """The two-point lift: both points' features and their target when it began [px] (12,)."""
+    descent_closed: float = 0.0
+    """The descent where the hand closed."""
     probe_k: int = -1
     """The joint the approach's exploratory move is at (-1: none yet; ``len(joints)``: done)."""
     probe_y: list[float] | None = None
@@ -846,11 +854,7 @@ class Grasper(Actor):
                 offset = np.asarray(shape.offset_px)
                 move = self._servo_to(q, hand, y_obj + offset - np.array([0.0, st.approach_left, 0.0]))
             else:  # approaching and orienting (section 3.1.3): aligned over the object first, then straight down
-                point = self._hand_point(frame)
-                both = None if point is None or hand is None else np.concatenate([point, hand])
-                assert frame.joints is not None
-                q_all = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=False))
-                qx = np.array([q_all[j] for j in self._approach_joints()])
+                qx, both = self._two_point_seen(frame)
                 if st.probe_k < len(qx):  # the two points' Jacobian: one small move per joint
                     return self._probe(qx, both)
                 if st.object_seen is not None:
@@ -868,6 +872,7 @@ class Grasper(Actor):
             if st.close_k < c.close_ticks + self._shape().close_ramp_ticks:
                 return self._close_step(touching, None)
             st.step, st.iterations, st.tick_closed, st.lift_from = Step.LIFT, 0, tick, q.tolist()
+            st.lift_y0, st.descent_closed, st.point_last = None, st.descent, None
         # LIFT, then hold: raise the hand, recording what the eyes and the touch sense each tick.
         st.lift.append({"touch": touching, "object": self._per_eye(frame.blobs, st.object or ""),
                         "hand": self._per_eye(frame.blobs, c.hand_colour)})
@@ -878,7 +883,35 @@ class Grasper(Actor):
             return self._judged(tick, None)
         if st.iterations > c.lift_iterations:
             return None  # holding still
+        if self._shape().two_point and c.lift_to is not None and st.point_region is not None:
+            move = self._lift_two_point(frame)
+            return [move] if move is not None else None
         return [self._move(self._lift_posture(st.iterations / c.lift_iterations))]
+
+    def _two_point_seen(self, frame: GrasperFrame) -> tuple[np.ndarray, np.ndarray | None]:
+        """The two-point approach's joints (:meth:`_approach_joints`) and both points' features ``(6,)`` [px] (None:
+        either unseen)."""
+        assert frame.joints is not None
+        q_all = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=False))
+        qx = np.array([q_all[j] for j in self._approach_joints()])
+        point, hand = self._hand_point(frame), _features(frame.blobs, self.config.hand_colour)
+        return qx, None if point is None or hand is None else np.concatenate([point, hand])
+
+    def _lift_two_point(self, frame: GrasperFrame) -> tuple[str, Message] | None:
+        """One tick of the two-point lift: both points go back up the approach's way down (its feature-space line,
+        the hand's straight way down), ``lift_to`` reached at ``lift_iterations``; relative to where they were at
+        the close, since the closed thumb's lowest point is not the open one's. The hand keeps its turn."""
+        st, c = self.state, self.config
+        assert c.lift_to is not None
+        qx, both = self._two_point_seen(frame)
+        y_obj = np.asarray(st.object_seen if st.object_seen is not None else st.object_y)
+        if st.lift_y0 is None:
+            if both is None:
+                return None
+            st.lift_y0 = [*both.tolist(), *self._point_target(y_obj, st.descent_closed).tolist()]
+        y0, t0 = np.asarray(st.lift_y0[:6]), np.asarray(st.lift_y0[6:])
+        a = st.descent_closed + (c.lift_to - st.descent_closed) * min(1.0, st.iterations / c.lift_iterations)
+        return self._orient_to(qx, both, y0 + self._point_target(y_obj, a) - t0)
 
     def _close_step(self, touching: list[str], arm: np.ndarray | None) -> Outputs:
         """One tick of the closing: the hand motors ``close_k / close_ramp_ticks`` of the way from the pre-shape to
