@@ -416,3 +416,38 @@ def test_the_two_point_approach_waits_longer_for_an_object_the_hand_hides(orient
     lost = any(getattr(m, "reason", None) == "object lost while approaching" for _, m in out)
     assert lost is not oriented and (actor.state.step == Step.APPROACH) is oriented
     assert actor.config.oriented_occluded_iterations > actor.config.occluded_iterations + 5
+
+
+def test_the_two_point_lift_takes_both_points_back_up_the_way_down(monkeypatch) -> None:
+    """After a two-point approach closed the hand at ``descent_closed``, the lift servoes both points by the way
+    down's feature-space line, back up to ``lift_to``, relative to where they were at the close (the closed thumb
+    tip is not the open one's); the primitive (the elbow flexing) is not used."""
+    rng = np.random.default_rng(7)
+    A = rng.normal(0.0, 60.0, size=(6, 6))  # [px/rad]
+    names = [*JOINTS, "arm_5", "arm_6"]
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True))
+    obj, _ = ready(actor)
+    st = actor.state
+    st.object, st.step, st.iterations, st.lift = obj.id, Step.LIFT, 0, []
+    st.object_y = st.object_seen = [160.0, 120.0, 0.0]
+    q = np.array([-0.6, -0.4, -0.8, -1.1, -0.8, 0.1])
+    st.lift_from = q[:4].tolist()
+    D, _ = lj.metric_for_spacing(actor.config.region_spacing_rad, 6)
+    st.point_region = lj.Region(x=q, D=D, J=A).to_dict()
+    st.descent_closed = st.descent = 1.0
+    y_start = rng.normal(150.0, 10.0, size=6)
+    seen = {"q": q.copy()}
+    monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: (y_start + A @ (seen["q"] - q))[:3])
+    for t in range(1, actor.config.lift_iterations + 2):
+        marker = (y_start + A @ (seen["q"] - q))[3:]
+        js = JointState(tick=t, names=names, q=NDArray.from_numpy(seen["q"]), dq=NDArray.from_numpy(np.zeros(6)))
+        frame = GrasperFrame(tick=t, joints=js, blobs=blobs(t, marker, np.array(st.object_y)))
+        for key, msg in actor._grasp_step(t, seen["q"][:4], frame) or []:
+            if key == COMMAND_KEY:
+                named = dict(zip(msg.names, msg.values, strict=True))
+                assert {"arm_5", "arm_6"} <= set(named)
+                seen["q"] = np.array([named.get(j, seen["q"][i]) for i, j in enumerate(names)])
+    y_obj = np.array(st.object_y)
+    way_up = actor._point_target(y_obj, actor.config.lift_to) - actor._point_target(y_obj, 1.0)
+    assert way_up[1] < -3.0 and way_up[4] < -3.0  # up in the image, both points
+    np.testing.assert_allclose(y_start + A @ (seen["q"] - q), y_start + way_up, atol=0.5)
