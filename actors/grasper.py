@@ -132,11 +132,13 @@ class GrasperConfig(ActorConfig):
                                                         "(ORIENTED_PRECISION; under development, issue 10)")
     oriented_iterations: int = Field(120, ge=1, description="approach_iterations of the two-point approach (its "
                                                           "probe and alignment take some)")
-    orient_weights: list[float] | None = Field(None, min_length=6, max_length=6,
-                                               description="the two-point approach's feature weights (thumb tip's "
-                                                           "then marker's; None: unweighted: [1, 1, 3] each made "
-                                                           "the thumb tip's noisy disparity jerk the hand, 1 of 8 "
-                                                           "lifted in the dev harness against 2 of 5)")
+    orient_weights: list[float] | None = Field(default_factory=lambda: [1.0, 1.0, 3.0, 1.0, 1.0, 1.0],
+                                               min_length=6, max_length=6,
+                                               description="the two-point approach's feature weights, the thumb "
+                                                           "tip's then the marker's (dev harness, 8 small spheres: "
+                                                           "unweighted, the tip's weak disparity row was truncated "
+                                                           "and the approach stalled in depth, 3 lifted; [1, 1, 3] "
+                                                           "for both points, 1; [1, 1, 2] for both, 2; this, 4)")
     probe_rad: float = Field(0.05, gt=0, description="the approach's exploratory move per joint [rad] (0.02 moved "
                                                      "the thumb tip by a pixel or less: columns in the noise)")
     orient_joints: list[str] = Field(default_factory=lambda: ["arm_5", "arm_6"],
