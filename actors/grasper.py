@@ -31,13 +31,15 @@ both eyes' blobs (and the left eye's hand views, ``grasp/hand_views``); the outc
 learner's input); then ``RETREAT`` upwards (the lift primitive) and back to
 rest. With ``place_each_trial`` the caregiver places the objects anew (``world/place``, one of ``present`` at a
 time if given) and the next trial waits for the new map; an object lost on the way asks for a new map
-(``world/remap``). Power grasps mostly succeed in the simulator, precision grips not yet (RESULTS.md; issue 10).
+(``world/remap``). Power grasps succeed in the simulator (32 of 33 in fig-3.2), precision grips in 5 of 17
+(RESULTS.md; issue 10).
 
-With ``oriented_precision`` (opt-in, under development) the precision grip's approach is section 3.1.3's two
-tasks instead (:data:`ORIENTED_PRECISION`): after the marker's servo to above the object, one exploratory move per
-joint measures the Jacobian of the thumb tip (the hand's lowest image point) and the marker; the thumb tip is then
-servoed from above the object down to its touch (approaching), the marker in that task's null space (orienting:
-how the hand is turned), with the object's features from its most complete view (:mod:`skills.orienting`).
+With ``oriented_precision`` (the default) the precision grip's approach is section 3.1.3's two tasks
+(:data:`ORIENTED_PRECISION`): after the marker's servo to above the object, one exploratory move per joint (the
+arm's and the wrist's) measures the Jacobian of the thumb tip (the hand's lowest image point) and the marker; the
+thumb tip is then servoed from above the object down to its touch (approaching), the marker in that task's null
+space (orienting: how the hand is turned), with the object's features from its most complete view
+(:mod:`skills.orienting`); after the close both points are servoed back up the same way (the lift).
 """
 
 from __future__ import annotations
@@ -128,8 +130,9 @@ class GrasperConfig(ActorConfig):
                                                    "marker lowers the target only while that point is within this "
                                                    "of it [px, with the feature weights]: aligned over the "
                                                    "object, then down")
-    oriented_precision: bool = Field(False, description="the precision grip approached with the orienting task "
-                                                        "(ORIENTED_PRECISION; under development, issue 10)")
+    oriented_precision: bool = Field(True, description="the precision grip approached with the orienting task "
+                                                       "(ORIENTED_PRECISION; False: the marker's approach of "
+                                                       "SHAPES['precision'], which lifted 0 of 17 in fig-3.2)")
     oriented_iterations: int = Field(120, ge=1, description="approach_iterations of the two-point approach (its "
                                                           "probe and alignment take some)")
     orient_weights: list[float] | None = Field(default_factory=lambda: [1.0, 1.0, 3.0, 1.0, 1.0, 1.0],
@@ -308,8 +311,8 @@ ORIENTED_PRECISION: GraspShape = SHAPES["precision"].model_copy(update=dict(
                              slope=((11.37, -49.05), (-9.07, 21.3), (6.32, -22.19))),
     marker_touch=PointOffset(at_ref=(16.47, -20.12, 2.38), gaze_ref=(0.65, -0.9),
                              slope=((17.3, -56.08), (-8.73, 23.76), (8.08, -23.37)))))
-"""The precision grip approached with the orienting task (``oriented_precision``; under development, issue 10:
-not yet better than the default, RESULTS.md): after the marker's servo, one exploratory move per joint
+"""The precision grip approached with the orienting task (``oriented_precision``, the default; 5 of 17 small
+spheres lifted in fig-3.2, RESULTS.md): after the marker's servo, one exploratory move per joint
 measures the Jacobian of the thumb tip's and the marker's features, and both are servoed from above the object
 down to the touch, which fixes where the hand is and how it is turned. The marker alone leaves the turn free:
 its offset from the grip, 10 cm, then changes by 1-2 cm, beyond the grip's tolerance (about 5 mm)."""
