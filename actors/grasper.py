@@ -355,9 +355,7 @@ class GrasperState(ActorState):
     """With an approach point other than the marker: how far down the way from above to the touch (0 .. 1, and
     from ``descend_from`` below 0 to ``descend_beyond`` above 1)."""
     lift_y0: list[float] | None = None
-    """The two-point lift: both points' features and their target when it began [px] (12,)."""
-    descent_closed: float = 0.0
-    """The descent where the hand closed."""
+    """The two-point lift: both points' features when it began [px] (6,)."""
     probe_k: int = -1
     """The joint the approach's exploratory move is at (-1: none yet; ``len(joints)``: done)."""
     probe_y: list[float] | None = None
@@ -877,7 +875,7 @@ class Grasper(Actor):
             if st.close_k < c.close_ticks + self._shape().close_ramp_ticks:
                 return self._close_step(touching, None)
             st.step, st.iterations, st.tick_closed, st.lift_from = Step.LIFT, 0, tick, q.tolist()
-            st.lift_y0, st.descent_closed, st.point_last = None, st.descent, None
+            st.lift_y0, st.point_last = None, None
         # LIFT, then hold: raise the hand, recording what the eyes and the touch sense each tick.
         st.lift.append({"touch": touching, "object": self._per_eye(frame.blobs, st.object or ""),
                         "hand": self._per_eye(frame.blobs, c.hand_colour)})
@@ -913,10 +911,11 @@ class Grasper(Actor):
         if st.lift_y0 is None:
             if both is None:
                 return None
-            st.lift_y0 = [*both.tolist(), *self._point_target(y_obj, st.descent_closed).tolist()]
-        y0, t0 = np.asarray(st.lift_y0[:6]), np.asarray(st.lift_y0[6:])
-        a = st.descent_closed + (c.lift_to - st.descent_closed) * min(1.0, st.iterations / c.lift_iterations)
-        return self._orient_to(qx, both, y0 + self._point_target(y_obj, a) - t0)
+            st.lift_y0 = both.tolist()
+        # (the descent stays where the hand closed)
+        a = st.descent + (c.lift_to - st.descent) * min(1.0, st.iterations / c.lift_iterations)
+        y0 = np.asarray(st.lift_y0)
+        return self._orient_to(qx, both, y0 + self._point_target(y_obj, a) - self._point_target(y_obj))
 
     def _close_step(self, touching: list[str], arm: np.ndarray | None) -> Outputs:
         """One tick of the closing: the hand motors ``close_k / close_ramp_ticks`` of the way from the pre-shape to

@@ -419,7 +419,7 @@ def test_the_two_point_approach_waits_longer_for_an_object_the_hand_hides(orient
 
 
 def test_the_two_point_lift_takes_both_points_back_up_the_way_down(monkeypatch) -> None:
-    """After a two-point approach closed the hand at ``descent_closed``, the lift servoes both points by the way
+    """After a two-point approach closed the hand at ``descent``, the lift servoes both points by the way
     down's feature-space line, back up to ``lift_to``, relative to where they were at the close (the closed thumb
     tip is not the open one's); the primitive (the elbow flexing) is not used."""
     rng = np.random.default_rng(7)
@@ -434,7 +434,7 @@ def test_the_two_point_lift_takes_both_points_back_up_the_way_down(monkeypatch) 
     st.lift_from = q[:4].tolist()
     D, _ = lj.metric_for_spacing(actor.config.region_spacing_rad, 6)
     st.point_region = lj.Region(x=q, D=D, J=A).to_dict()
-    st.descent_closed = st.descent = 1.0
+    st.descent = 1.0
     y_start = rng.normal(150.0, 10.0, size=6)
     seen = {"q": q.copy()}
     monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: (y_start + A @ (seen["q"] - q))[:3])
