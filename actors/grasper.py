@@ -249,7 +249,7 @@ class GraspShape(BaseModel):
     squeezes on pushes a small ball out sideways."""
     hold_squeeze: dict[str, float] = Field(default_factory=dict)
     """... plus these [rad] per motor: the targets just past the first touch of both give a grip too weak to lift
-    (about 1.4 N a pad in the ground-truth probe, against 3.8 N in the lifts)."""
+    (about 1.4 N a pad in the dev probe placing the hand by IK, against 3.8 N in the lifts)."""
     approach_point: HandPoint = HandPoint.MARKER
     """The hand point the approach servos down onto the object (the servo before it always servos the marker).
     Other than the marker, it goes from ``point_above`` to ``point_touch`` (a straight line in feature space, for
@@ -297,7 +297,7 @@ SHAPES: dict[GraspType, GraspShape] = {
 
 ORIENTED_PRECISION: GraspShape = SHAPES["precision"].model_copy(update=dict(
     approach_point=HandPoint.LOWEST,
-    # held 0.05 rad past the first touch of both pads (ground-truth probe, 8 placements: 7 lifted at the planned
+    # held 0.05 rad past the first touch of both pads (the dev probe, 8 placements: 7 lifted at the planned
     # pinch, 7 with it 5 mm off either way across it; without, 7, 6 and 1)
     hold_squeeze={"m_index": 0.05, "m_thumb_close": 0.05},
     # the thumb tip and the marker 5 cm above the touch and at it (the thumb tip 11 px below the object): fitted
