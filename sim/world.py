@@ -146,8 +146,10 @@ def yaw_quaternion(yaw: float) -> np.ndarray:
     return rotations.quat_about((0.0, 0.0, 1.0), yaw)
 
 
-def place_objects(config: SceneConfig, seed: int) -> dict[str, ObjectPose]:
-    """World poses where the objects start, resting (plus 1 mm) on the table top.
+def place_objects(config: SceneConfig, seed: int, only: Sequence[str] | None = None) -> dict[str, ObjectPose]:
+    """World poses where the objects start, resting (plus 1 mm) on the table top; ``only``: of just those, laid
+    out alone (objects put away do not crowd them: one object presented alone is uniform over its region,
+    where laid out after larger ones it was pushed to the region's edge, beyond the precision grip's reach).
 
     Pinned objects keep their ``position``; the others, largest first, are drawn uniformly in their region
     (shrunk by the object's footprint so that it lies wholly inside) and redrawn until the footprint circle
@@ -158,7 +160,8 @@ def place_objects(config: SceneConfig, seed: int) -> dict[str, ObjectPose]:
     """
     rng = np.random.default_rng(seed)
     regions = {r.name: r for r in config.regions}
-    for o in config.objects:
+    objects = [o for o in config.objects if only is None or o.name in only]
+    for o in objects:
         if o.position is None:
             reg = regions[o.region]  # validated
             if min(reg.size) / 2 < o.footprint_radius:
@@ -167,12 +170,12 @@ def place_objects(config: SceneConfig, seed: int) -> dict[str, ObjectPose]:
                     f"does not fit region '{reg.name}'"
                 )
     # pinned objects first so that random ones avoid them, then the largest
-    order = sorted(config.objects, key=lambda o: (o.position is None, -o.footprint_radius))
+    order = sorted(objects, key=lambda o: (o.position is None, -o.footprint_radius))
     stuck = ""
     for _ in range(config.placement.max_restarts + 1):
         out = _try_layout(config, order, regions, rng)
         if isinstance(out, dict):
-            return {o.name: out[o.name] for o in config.objects}
+            return {o.name: out[o.name] for o in objects}
         stuck = out
     raise PlacementError(
         f"scene '{config.name}', seed {seed}: no room for '{stuck}' after "
@@ -395,13 +398,13 @@ class World:
     # ---- episodes ----
     def reset(self, seed: int | None = None, only: Sequence[str] | None = None) -> dict[str, ObjectPose]:
         """Put every object back on the table at the placement of ``seed`` (default: this world's seed),
-        dynamic and at rest. ``only``: just those on the table (at their places in that placement), the others
-        put away on the floor behind the robot, out of its sight and reach."""
+        dynamic and at rest. ``only``: just those on the table (laid out alone: :func:`place_objects`), the
+        others put away on the floor behind the robot, out of its sight and reach."""
         if seed is not None:
             self.seed = seed
         if only is not None and (unknown := set(only) - set(self.objects)):
             raise KeyError(f"no object(s) {sorted(unknown)} in the scene (objects: {', '.join(self.objects)})")
-        self.placement = place_objects(self.config, self.seed)
+        self.placement = place_objects(self.config, self.seed, only)
         for i, name in enumerate(self.objects):
             if only is not None and name not in only:
                 self.placement[name] = ObjectPose(position=np.array([-1.5 - 0.3 * i, 1.5, 0.1]),

@@ -30,7 +30,7 @@ def command(sim: BodySim, k: int) -> None:
     if k == 40:
         sim.place_objects(7)
     if k == 50:
-        sim.place_objects(7, only=["small_sphere"])  # the same place for the one the demonstrator takes
+        sim.place_objects(7, only=["small_sphere"])  # the one the demonstrator takes, alone
     if k % 10 == 0:
         sim.apply_command("position", ["arm_1", "arm_4", "m_index", "m_fingers"],
                           [-0.3 + 0.03 * (k % 7), -0.9, 0.2 + 0.05 * (k % 5), 0.4])
@@ -133,7 +133,8 @@ def test_placing_the_objects_anew_puts_them_at_that_seeds_placement_and_is_no_mo
     for _ in range(5):
         sim.step_control()
     names, pos, _ = sim.truth_poses()
-    assert np.linalg.norm(pos[names.index("box")][:2] - place_objects(sim.scene_config, 6)["box"].position[:2]) < 0.01
+    at = place_objects(sim.scene_config, 6, ["box"])["box"].position
+    assert np.linalg.norm(pos[names.index("box")][:2] - at[:2]) < 0.01
     assert pos[names.index("small_sphere")][0] < -1.0 and pos[names.index("large_sphere")][0] < -1.0  # put away
     with pytest.raises(KeyError):
         sim.place_objects(6, only=["teapot"])
