@@ -142,6 +142,13 @@ class GrasperConfig(ActorConfig):
                                                            "unweighted, the tip's weak disparity row was truncated "
                                                            "and the approach stalled in depth, 3 lifted; [1, 1, 3] "
                                                            "for both points, 1; [1, 1, 2] for both, 2; this, 4)")
+    orient_rest: dict[str, float] = Field(default_factory=lambda: {"arm_5": -0.813, "arm_6": 0.067},
+                                          description="the two-point approach's third task, in the null space of "
+                                                      "both points' (skills.orienting.orienting_step's posture): "
+                                                      "these joints towards these [rad] (the wrist's home, where "
+                                                      "the point offsets were measured; two points leave the turn "
+                                                      "about the line through them free); empty: none")
+    orient_rest_gain: float = Field(0.2, ge=0.0, description="... its gain (a fraction of the error per step)")
     probe_rad: float = Field(0.05, gt=0, description="the approach's exploratory move per joint [rad] (0.02 moved "
                                                      "the thumb tip by a pixel or less: columns in the noise)")
     orient_joints: list[str] = Field(default_factory=lambda: ["arm_5", "arm_6"],
@@ -175,6 +182,8 @@ class GrasperConfig(ActorConfig):
                                                     "its way down, to this fraction of it (-1: 10 cm over the touch; "
                                                     "None: the lift primitive, whose elbow flexion turns the hand "
                                                     "23 deg and rolls a pinched ball out)")
+    lift_lead_rad: float = Field(0.1, ge=0.0, description="the two-point lift steps from its last command, at most "
+                                                           "this far ahead of the measured joints [rad]")
     shapes: dict[GraspType, GraspShape] = Field(default_factory=lambda: dict(SHAPES),
                                           description="per grasp type: how the hand is shaped, placed and closed")
     open_hand: dict[str, float] = Field(default_factory=lambda: {"m_thumb_rot": 0.0, "m_index": 0.0,
@@ -355,6 +364,8 @@ class GrasperState(ActorState):
     """With an approach point other than the marker: how far down the way from above to the touch (0 .. 1, and
     from ``descend_from`` below 0 to ``descend_beyond`` above 1)."""
     lift_y0: list[float] | None = None
+    lift_q: list[float] | None = None
+    """The two-point lift's last command to :meth:`Grasper._approach_joints` [rad] (where its next starts from)."""
     """The two-point lift: both points' features when it began [px] (6,)."""
     probe_k: int = -1
     """The joint the approach's exploratory move is at (-1: none yet; ``len(joints)``: done)."""
@@ -723,9 +734,11 @@ class Grasper(Actor):
         st.servo = servo.to_dict()
         return self._move(q + servo.command) if servo.outcome == "running" else None
 
-    def _orient_to(self, q: np.ndarray, y: np.ndarray | None, y_star: np.ndarray) -> tuple[str, Message] | None:
+    def _orient_to(self, q: np.ndarray, y: np.ndarray | None, y_star: np.ndarray,
+                   base: np.ndarray | None = None) -> tuple[str, Message] | None:
         """One step of the two prioritised tasks (:func:`skills.orienting.orienting_step`) with the two points'
-        Jacobian, Broyden-updated first with the last step's effect (Table 3.1 step 4)."""
+        Jacobian, Broyden-updated first with the last step's effect (Table 3.1 step 4); the command is ``base``
+        (default: ``q``, the measured joints) plus the step."""
         st, c = self.state, self.config
         if y is None or st.point_region is None:
             st.point_last = None
@@ -737,13 +750,15 @@ class Grasper(Actor):
             region = lj.update_region(region, q - last_q, y - last_y, params)
         st.point_region = region.to_dict()
         w = None if c.orient_weights is None else np.asarray(c.orient_weights, dtype=float)
+        rest = np.array([c.orient_rest.get(j, np.nan) for j in self._approach_joints()])
         dq = orienting_step(region.J, y, y_star, 3, c.step_rad, free=~self._blocked(self._approach_joints()),
-                            weights=w)
+                            weights=w, posture_error=(q - rest) if c.orient_rest else None,
+                            posture_gain=c.orient_rest_gain)
         if not np.linalg.norm(dq) >= params.min_motion:
             st.point_last = None
             return None
         st.point_last = [q.tolist(), y.tolist()]
-        return self._move_approach(q + dq)
+        return self._move_approach((q if base is None else base) + dq)
 
     def _point_target(self, y_obj: np.ndarray, descent: float | None = None) -> np.ndarray:
         """Both points' targets ``(6,)`` [px], the grip point's then the marker's: ``descent`` (default: the
@@ -875,7 +890,7 @@ class Grasper(Actor):
             if st.close_k < c.close_ticks + self._shape().close_ramp_ticks:
                 return self._close_step(touching, None)
             st.step, st.iterations, st.tick_closed, st.lift_from = Step.LIFT, 0, tick, q.tolist()
-            st.lift_y0, st.point_last = None, None
+            st.lift_y0, st.lift_q, st.point_last = None, None, None
         # LIFT, then hold: raise the hand, recording what the eyes and the touch sense each tick.
         st.lift.append({"touch": touching, "object": self._per_eye(frame.blobs, st.object or ""),
                         "hand": self._per_eye(frame.blobs, c.hand_colour)})
@@ -915,7 +930,14 @@ class Grasper(Actor):
         # (the descent stays where the hand closed)
         a = st.descent + (c.lift_to - st.descent) * min(1.0, st.iterations / c.lift_iterations)
         y0 = np.asarray(st.lift_y0)
-        return self._orient_to(qx, both, y0 + self._point_target(y_obj, a) - self._point_target(y_obj))
+        # from the last command, not the measured joints: holding the object the arm lags its command (gravity),
+        # and steps from where it is stalled the lift halfway (3-5 cm, the sphere judged not risen)
+        base = qx if st.lift_q is None else np.clip(st.lift_q, qx - c.lift_lead_rad, qx + c.lift_lead_rad)
+        move = self._orient_to(qx, both, y0 + self._point_target(y_obj, a) - self._point_target(y_obj), base)
+        if move is not None:
+            named = dict(zip(move[1].names, move[1].values, strict=True))  # type: ignore[attr-defined]
+            st.lift_q = [named[j] for j in self._approach_joints()]
+        return move
 
     def _close_step(self, touching: list[str], arm: np.ndarray | None) -> Outputs:
         """One tick of the closing: the hand motors ``close_k / close_ramp_ticks`` of the way from the pre-shape to

@@ -39,13 +39,21 @@ def orienting_step(
     free: np.ndarray | None = None,
     rel: float = PINV_REL,
     weights: np.ndarray | None = None,
+    posture_error: np.ndarray | None = None,
+    posture_gain: float = 0.2,
+    seen_dof: int = 5,
 ) -> np.ndarray:
     """The joint step ``(n,)`` [rad] of the two tasks: rows ``:n_primary`` of ``J`` (``(m, n)``), ``y``,
     ``y_star`` (``(m,)`` [px]) are the approach, the rest the orientation, in the approach's null space; the full
     Gauss-Newton step, shortened to ``K`` [rad] when longer (as Table 3.1's clipped step). ``free``: ``(n,)``
     bool, the joints that may move (a joint at its limit sits out); ``rel``: the pseudo-inverse truncation;
     ``weights``: ``(m,)`` per feature row, scaling ``J`` and the error alike (as Table 3.1's weighted inversion: a
-    weak disparity row is otherwise truncated away, and the depth never converges)."""
+    weak disparity row is otherwise truncated away, and the depth never converges); ``posture_error``: ``(n,)``
+    [rad] ``q - q_rest`` per joint (NaN: no rest), a third task, ``posture_gain`` of it per step (shortened to
+    ``K`` on its own), along the directions the features leave unseen: the ``n_free - seen_dof`` weakest of ``J``
+    (two points of a rigid hand fix five of its six degrees of freedom, ``seen_dof`` = 5: the turn about the line
+    through them is left to drift, and with it where the fingers are; this keeps it near the rest posture's. The
+    measured Jacobian, Broyden-updated, shows that direction only as its weakest, not as a zero)."""
     J = np.asarray(J, dtype=float)
     y, y_star = np.asarray(y, dtype=float), np.asarray(y_star, dtype=float)
     if J.shape[0] != y.size or y.size != y_star.size or not 0 < n_primary <= y.size:
@@ -67,4 +75,14 @@ def orienting_step(
         tasks.append(Task("orient", e=e[n_primary:], J=Jf[n_primary:]))
     dtheta[free_] = stack_law(tasks, rel=rel).theta_dot  # e_dot = -e: one full step
     norm = float(np.linalg.norm(dtheta))
-    return dtheta * (K / norm) if norm > K else dtheta
+    dtheta = dtheta * (K / norm) if norm > K else dtheta
+    if posture_error is not None:
+        pe = np.asarray(posture_error, dtype=float).reshape(-1)
+        if pe.size != J.shape[1]:
+            raise ValueError("posture_error must be (n,)")
+        _, _, Vt = np.linalg.svd(Jf)
+        N = Vt[seen_dof:].T @ Vt[seen_dof:]  # (no rows when the free joints are no more than seen_dof)
+        d_rest = -posture_gain * N @ np.nan_to_num(pe[free_], nan=0.0)
+        norm = float(np.linalg.norm(d_rest))  # (shortened on its own: it must not slow the points)
+        dtheta[free_] += d_rest * (K / norm) if norm > K else d_rest
+    return dtheta

@@ -422,10 +422,19 @@ def test_the_two_point_lift_takes_both_points_back_up_the_way_down(monkeypatch) 
     """After a two-point approach closed the hand at ``descent``, the lift servoes both points by the way
     down's feature-space line, back up to ``lift_to``, relative to where they were at the close (the closed thumb
     tip is not the open one's); the primitive (the elbow flexing) is not used."""
+    error, way_up, commanded = _two_point_lift(monkeypatch, sag=0.0, lead=0.1)
+    assert {"arm_5", "arm_6"} <= commanded  # the wrist keeps the hand's turn
+    assert way_up[1] < -3.0 and way_up[4] < -3.0  # up in the image, both points
+    assert error < 0.5
+
+def _two_point_lift(monkeypatch, sag: float, lead: float) -> tuple[float, np.ndarray, set[str]]:
+    """The two-point lift in a linear world whose arm stops ``sag`` [rad] short of each command (on every joint,
+    as a held load pulls it down): the distance [px] of both points from their lift targets at the end, the way
+    up in feature space (6,) [px] and the joints commanded."""
     rng = np.random.default_rng(7)
     A = rng.normal(0.0, 60.0, size=(6, 6))  # [px/rad]
     names = [*JOINTS, "arm_5", "arm_6"]
-    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True))
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], lift_lead_rad=lead))
     obj, _ = ready(actor)
     st = actor.state
     st.object, st.step, st.iterations, st.lift = obj.id, Step.LIFT, 0, []
@@ -437,6 +446,7 @@ def test_the_two_point_lift_takes_both_points_back_up_the_way_down(monkeypatch) 
     st.descent = 1.0
     y_start = rng.normal(150.0, 10.0, size=6)
     seen = {"q": q.copy()}
+    commanded: set[str] = set()
     monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: (y_start + A @ (seen["q"] - q))[:3])
     for t in range(1, actor.config.lift_iterations + 2):
         marker = (y_start + A @ (seen["q"] - q))[3:]
@@ -445,9 +455,16 @@ def test_the_two_point_lift_takes_both_points_back_up_the_way_down(monkeypatch) 
         for key, msg in actor._grasp_step(t, seen["q"][:4], frame) or []:
             if key == COMMAND_KEY:
                 named = dict(zip(msg.names, msg.values, strict=True))
-                assert {"arm_5", "arm_6"} <= set(named)
-                seen["q"] = np.array([named.get(j, seen["q"][i]) for i, j in enumerate(names)])
+                commanded |= set(named)
+                cmd = np.array([named.get(j, seen["q"][i]) for i, j in enumerate(names)])
+                seen["q"] = cmd - sag * np.sign(cmd - seen["q"])  # short of where it was sent
     y_obj = np.array(st.object_y)
     way_up = actor._point_target(y_obj, actor.config.lift_to) - actor._point_target(y_obj, 1.0)
-    assert way_up[1] < -3.0 and way_up[4] < -3.0  # up in the image, both points
-    np.testing.assert_allclose(y_start + A @ (seen["q"] - q), y_start + way_up, atol=0.5)
+    return float(np.linalg.norm(A @ (seen["q"] - q) - way_up)), way_up, commanded
+
+
+def test_the_two_point_lift_steps_from_its_last_command_so_a_lagging_arm_still_gets_there(monkeypatch) -> None:
+    """Holding the object, the arm stops short of each position command: steps from the measured joints then
+    stall short of the lift's targets; steps from the last command (at most ``lift_lead_rad`` ahead) reach them."""
+    assert _two_point_lift(monkeypatch, sag=0.008, lead=0.1)[0] < 0.5
+    assert _two_point_lift(monkeypatch, sag=0.008, lead=0.0)[0] > 3.0

@@ -65,3 +65,27 @@ def test_weights_keep_a_weak_disparity_row_from_being_truncated() -> None:
     np.testing.assert_allclose(J @ weighted, y_star - y, atol=1e-6)
     with pytest.raises(ValueError):
         orienting_step(J, y, y_star, 3, K=1.0, weights=np.ones(5))
+
+
+def test_the_rest_posture_moves_only_in_what_both_points_leave_unseen() -> None:
+    """Two points of a rigid body: the 6 x 6 Jacobian has rank 5 (the turn about the line through them moves
+    neither). The posture task pulls the joints towards rest only along that direction: the features do not move,
+    and the posture error shrinks; measured (the direction only the weakest), the same; with five free joints
+    nothing is left to it."""
+    rng = np.random.default_rng(3)
+    U, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    J = U @ np.diag([200.0, 150.0, 90.0, 60.0, 40.0, 0.0]) @ V.T  # [px/rad]; V[:, 5] unseen
+    y = rng.normal(150.0, 5.0, size=6)
+    q_err = np.array([np.nan, np.nan, np.nan, np.nan, 0.4, -0.3])  # the wrist 0.4 and -0.3 rad from rest
+    dq = orienting_step(J, y, y, 3, 0.5, posture_error=q_err)
+    assert np.linalg.norm(J @ dq) < 1e-9  # the points stay where they are
+    assert np.linalg.norm(dq) > 1e-3 and abs(np.dot(dq, V[:, 5])) == pytest.approx(np.linalg.norm(dq))
+    err = np.nan_to_num(q_err)
+    assert np.linalg.norm(np.where(np.isnan(q_err), 0.0, err + dq)) < np.linalg.norm(err)
+    noisy = U @ np.diag([200.0, 150.0, 90.0, 60.0, 40.0, 5.0]) @ V.T  # measured: the unseen turn is the weakest
+    dq_noisy = orienting_step(noisy, y, y, 3, 0.5, posture_error=q_err)
+    assert abs(np.dot(dq_noisy, V[:, 5])) == pytest.approx(np.linalg.norm(dq_noisy)) and np.linalg.norm(dq_noisy) > 1e-3
+    five = np.ones(6, dtype=bool)
+    five[0] = False  # one joint blocked: five left for five degrees of freedom, none for the posture
+    assert np.allclose(orienting_step(J, y, y, 3, 0.5, free=five, posture_error=q_err), 0.0)
