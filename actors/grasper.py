@@ -143,11 +143,12 @@ class GrasperConfig(ActorConfig):
                                                            "and the approach stalled in depth, 3 lifted; [1, 1, 3] "
                                                            "for both points, 1; [1, 1, 2] for both, 2; this, 4)")
     orient_rest: dict[str, float] = Field(default_factory=lambda: {"arm_5": -0.813, "arm_6": 0.067},
-                                          description="the two-point approach's third task, in the null space of "
-                                                      "both points' (skills.orienting.orienting_step's posture): "
-                                                      "these joints towards these [rad] (the wrist's home, where "
-                                                      "the point offsets were measured; two points leave the turn "
-                                                      "about the line through them free); empty: none")
+                                          description="the two-point approach's third task, along the turn both "
+                                                      "points leave unseen (skills.orienting.orienting_step's "
+                                                      "posture_error): these joints towards these [rad] (the "
+                                                      "wrist's home, where the point offsets were measured; left "
+                                                      "free, the turn drifted and the pinch ended 0.6-1.5 cm off); "
+                                                      "empty: none")
     orient_rest_gain: float = Field(0.2, ge=0.0, description="... its gain (a fraction of the error per step)")
     probe_rad: float = Field(0.05, gt=0, description="the approach's exploratory move per joint [rad] (0.02 moved "
                                                      "the thumb tip by a pixel or less: columns in the noise)")
@@ -364,9 +365,9 @@ class GrasperState(ActorState):
     """With an approach point other than the marker: how far down the way from above to the touch (0 .. 1, and
     from ``descend_from`` below 0 to ``descend_beyond`` above 1)."""
     lift_y0: list[float] | None = None
+    """The two-point lift: both points' features when it began [px] (6,)."""
     lift_q: list[float] | None = None
     """The two-point lift's last command to :meth:`Grasper._approach_joints` [rad] (where its next starts from)."""
-    """The two-point lift: both points' features when it began [px] (6,)."""
     probe_k: int = -1
     """The joint the approach's exploratory move is at (-1: none yet; ``len(joints)``: done)."""
     probe_y: list[float] | None = None

@@ -9,6 +9,9 @@ joints, the approach takes three and the orientation gets what is left: it runs 
 (:func:`skills.servo.stack_law`, eqs. 2.21-2.23), so the grip point goes where it must even when the orientation
 cannot be met.
 
+Two points of a rigid hand fix five of its six degrees of freedom: the turn about the line through them moves
+neither. A third task, lowest, keeps chosen joints (the wrist) near a rest posture along that direction only.
+
 The Jacobian ``J`` (``(m, n)`` [px/rad], both points' features stacked) is measured by one small exploratory move
 per joint (:func:`probe_column`) and kept up to date by Table 3.1's Broyden rule
 (:func:`skills.local_jacobians.update_region`). Pure numpy.
