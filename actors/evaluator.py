@@ -186,7 +186,10 @@ class ReachEvaluator(Actor):
 
     def on_object_reach(self, msg: ReachToObject) -> Outputs:
         """The open-loop error of a reach for an object (section 3.1.2, "about 8 cm"): how far the hand marker
-        moved between the end of the open-loop reach and the converged servo [cm]."""
+        moved between the end of the open-loop reach and the converged servo [cm]. A trial's report keeps its first
+        attempt's reach (a trial tried again reaches from rest once more)."""
+        if msg.attempt > 0 and msg.trial in self.state.reaches:
+            return None
         if msg.outcome != "converged":
             self.state.reaches = {**self.state.reaches, msg.trial: grasp_reports.reach_fields(msg, None)}
             return [self._fig_3_2()]
@@ -203,7 +206,7 @@ class ReachEvaluator(Actor):
 
     def _fig_3_2(self) -> tuple[str, Message]:
         st, c = self.state, self.config
-        data = grasp_reports.fig_3_2(st.reaches, {g.trial: g for g in st.grasps}, c.affords, c.object_colours)
+        data = grasp_reports.fig_3_2(st.reaches, st.grasps, c.affords, c.object_colours)
         return (report_key("fig-3.2"), ExperimentReport(name="fig-3.2", data_json=json.dumps(data)))
 
     def on_affordances(self, msg: Affordances) -> Outputs:
@@ -227,12 +230,14 @@ class ReachEvaluator(Actor):
             ticks = st.ticks[-len(z):] if len(z) else st.ticks[:0]
             lift, held = _lift_and_hold(ticks, z, msg.tick_closed, msg.tick_end, c.lift_m, c.tick_s)
         ev = GraspEvaluation(trial=msg.trial, object=name, grasp=msg.grasp, sensed=msg.success, lift_m=lift,
-                             held_s=held, confirmed=bool(lift >= c.lift_m and held >= c.hold_s - 1e-9))
+                             held_s=held, confirmed=bool(lift >= c.lift_m and held >= c.hold_s - 1e-9),
+                             attempt=msg.attempt)
         st.grasps = [*st.grasps, ev]
-        scored = [g for g in st.grasps if g.grasp in c.affords.get(g.object, [])]
+        final = grasp_reports.final_attempts(st.grasps)
+        scored = [g for g in final.values() if g.grasp in c.affords.get(g.object, [])]
         out: list[tuple[str, Message]] = [
             (GRASP_EVAL_KEY, ev),
-            (metric_key(self.name, "grasp_trials"), Metric(name="grasp_trials", value=len(st.grasps))),
+            (metric_key(self.name, "grasp_trials"), Metric(name="grasp_trials", value=len(final))),
             (metric_key(self.name, "grasp_agreement"), Metric(
                 name="grasp_agreement", value=float(np.mean([g.sensed == g.confirmed for g in st.grasps])))),
         ]

@@ -3,7 +3,8 @@
 * ``fig-3.2`` (thesis Fig. 3.2, sections 3.1.2-3.1.3): per reach for an object, the open-loop error [cm] (how far
   the servo then moved the hand), the servo iterations and the image-error curve, and the grasp as the evaluator
   confirmed it from the simulator's poses (lifted >= 5 cm and held 1 s). ``grasp_success`` is over the trials
-  whose grasp the object affords.
+  whose grasp the object affords, each judged by its last attempt (a grasp the robot sensed had failed may be tried
+  again: ``GrasperConfig.attempts``); ``first_try_success`` by its first.
 * ``affordances`` (sections 3.1.4, 3.2.1): the robot's own ``p(G | O)`` (the affordance learner's table, objects named
   by the scene, not by colour) with the tries behind it, the confirmed successes, and the thesis' expectation.
 
@@ -20,16 +21,29 @@ from schemas.grasp import Affordances, GraspEvaluation, ReachToObject
 from skills.affordances import GRASPS
 
 
-def fig_3_2(reaches: dict[int, dict[str, Any]], grasps: dict[int, GraspEvaluation], affords: dict[str, list[str]],
+def final_attempts(grasps: list[GraspEvaluation]) -> dict[int, GraspEvaluation]:
+    """Per trial, the evaluation of its last attempt so far (``grasps`` in the order they came)."""
+    out: dict[int, GraspEvaluation] = {}
+    for g in grasps:
+        if g.trial not in out or g.attempt >= out[g.trial].attempt:
+            out[g.trial] = g
+    return out
+
+
+def fig_3_2(reaches: dict[int, dict[str, Any]], grasps: list[GraspEvaluation], affords: dict[str, list[str]],
             names: dict[str, str], within_cm: float = 8.0) -> dict[str, Any]:
-    """``reaches``: trial -> the reach's fields and ``open_loop_error_cm`` (None when it did not converge);
-    ``grasps``: trial -> its evaluation; ``affords``: the expected grasps per scene object; ``names``: colour ->
-    scene object."""
+    """``reaches``: trial -> its first attempt's reach fields and ``open_loop_error_cm`` (None when it did not
+    converge); ``grasps``: every attempt's evaluation; ``affords``: the expected grasps per scene object; ``names``:
+    colour -> scene object."""
+    final = final_attempts(grasps)
+    first = {g.trial: g for g in grasps if g.attempt == 0}
     per_trial = []
     for trial in sorted(reaches):
-        r, g = reaches[trial], grasps.get(trial)
+        r, g, g0 = reaches[trial], final.get(trial), first.get(trial)
         per_trial.append({"trial": trial, "object": names.get(r["object"], r["object"]),
                           "grasp": None if g is None else g.grasp, "outcome": r["outcome"],
+                          "attempts": 0 if g is None else g.attempt + 1,
+                          "first_confirmed": None if g0 is None else g0.confirmed,
                           "open_loop_error_cm": r.get("open_loop_error_cm"),
                           "open_loop_error_px": r["open_loop_error_px"], "servo_iterations": r["servo_iterations"],
                           "error_px": r["error_px"], "sensed": None if g is None else g.sensed,
@@ -41,6 +55,7 @@ def fig_3_2(reaches: dict[int, dict[str, Any]], grasps: dict[int, GraspEvaluatio
     return {
         "trials": len(per_trial), "open_loop_error_cm": errors, "servo_iterations": iterations,
         "grasp_success": float(np.mean([bool(t["confirmed"]) for t in scored])) if scored else None,
+        "first_try_success": float(np.mean([bool(t["first_confirmed"]) for t in scored])) if scored else None,
         "sensed_success": float(np.mean([bool(t["sensed"]) for t in scored])) if scored else None,
         "agreement": float(np.mean([t["sensed"] == t["confirmed"] for t in judged])) if judged else None,
         "grasp_trials": len(scored), "converged": len(iterations),

@@ -178,6 +178,9 @@ class GrasperConfig(ActorConfig):
     lift_rad: dict[str, float] = Field(default_factory=lambda: {"arm_4": -0.4},
                                        description="the lift: these joints move this much [rad] (the elbow flexes: "
                                                    "the hand rises 9-13 cm over the table)")
+    grasp_lift_rad: dict[str, float] | None = Field(None, description="the lift after a grasp, where it is not "
+                                                    "lift_rad (None: lift_rad, which also raises the via posture "
+                                                    "and the retreat)")
     lift_iterations: int = Field(30, ge=1, description="ticks over which the lift goes there, in equal joint steps")
     lift_to: float | None = Field(-1.0, description="the two-point approach lifts by servoing both hand points back up "
                                                     "its way down, to this fraction of it (-1: 10 cm over the touch; "
@@ -190,6 +193,10 @@ class GrasperConfig(ActorConfig):
     open_hand: dict[str, float] = Field(default_factory=lambda: {"m_thumb_rot": 0.0, "m_index": 0.0,
                                                                   "m_thumb_close": 0.0, "m_fingers": 0.0})
     hold_ticks: int = Field(30, ge=0, description="after the lift the hand holds still this long (1 s), sensing")
+    attempts: int = Field(1, ge=1, description="attempts per trial: a grasp the robot senses has failed (touch not "
+                                               "held, the object not risen in both eyes) or a reach that did not "
+                                               "converge is tried again, from rest and a fresh near-space map (the "
+                                               "object may have been pushed), up to this many times")
     place_each_trial: bool = Field(False, description="after each trial the caregiver places the objects anew "
                                                       "(world/place; fig-3.2's random placement per trial)")
     place_seed: int = Field(1000, ge=0, description="trial i's placement: seed place_seed + i")
@@ -347,6 +354,8 @@ class GrasperState(ActorState):
     rested: bool = False
     wait: int = 0
     trial: int = 0
+    attempt: int = 0
+    """The attempt at this trial (0: the first; see ``attempts``)."""
     object: str | None = None
     models: dict[str, ModelMessage] = {}
     near_space: NearSpaceMap | None = None
@@ -645,7 +654,7 @@ class Grasper(Actor):
         trial = ReachToObject(trial=st.trial, object=st.object or "", tick_open_loop=st.tick_open_loop,
                               tick_servoed=tick, open_loop_error_px=st.open_loop_error,
                               servo_iterations=servo.iteration, outcome=servo.outcome,  # type: ignore[arg-type]
-                              error_px=list(st.errors), regions=len(servo.regions))
+                              error_px=list(st.errors), regions=len(servo.regions), attempt=st.attempt)
         log.info("grasper: trial %d (%s): %s after %d iterations; open-loop error %s px, then %s", st.trial,
                  st.object, servo.outcome, servo.iteration, st.open_loop_error,
                  [round(e, 1) for e in st.errors[::10]])
@@ -660,16 +669,28 @@ class Grasper(Actor):
         if self.config.grasp:  # no grasp without the hand at the object: a failed trial, not a failed grasp
             trial = GraspTrial(trial=st.trial, object=st.object or "", grasp=self._grasp_type(), success=False,
                                touch_fraction=0.0, rise_px=(None, None), reason=f"reach {servo.outcome}",
-                               reached=False)
+                               reached=False, attempt=st.attempt)
             out.append((TRIAL_KEY, trial))
             if servo.outcome == "lost":
                 out += self._remap("lost while reaching")
+        return out + self._next(not self.config.grasp)  # a reach alone is not tried again
+
+    def _next(self, success: bool) -> list[tuple[str, Message]]:
+        """After an attempt: the next trial, or, where it failed with ``attempts`` left, this trial again, from rest
+        and a fresh near-space map (a failed grasp may have pushed the object: the map is made anew)."""
+        st, c = self.state, self.config
+        out: list[tuple[str, Message]] = []
+        if success or st.attempt + 1 >= c.attempts:
+            st.trial, st.attempt = st.trial + 1, 0
+        else:
+            st.attempt += 1
+            if st.near_space is not None:  # (not yet asked for)
+                out += self._remap(f"attempt {st.attempt} failed, trying again")
         return out + self._end_trial()
 
     def _end_trial(self) -> list[tuple[str, Message]]:
         """The hand opens and the arm retreats upwards (the lift primitive from where it is), then goes to rest."""
         st, c = self.state, self.config
-        st.trial += 1
         out: list[tuple[str, Message]] = [(GAZE_GOAL_KEY, GazeGoal(hold=False)),
                                           (metric_key(self.name, "trials"), Metric(name="trials", value=st.trial))]
         q = np.asarray(st.q_last) if st.q_last is not None else None
@@ -680,7 +701,9 @@ class Grasper(Actor):
 
     def _to_rest(self) -> Outputs:
         st, c = self.state, self.config
-        st.step, st.wait = (Step.PLACED if c.place_each_trial and st.trial < c.trials else Step.WAIT), c.settle_ticks
+        # (a trial tried again keeps its placement)
+        placed = c.place_each_trial and st.trial < c.trials and st.attempt == 0
+        st.step, st.wait = (Step.PLACED if placed else Step.WAIT), c.settle_ticks
         return [self._move(None, c.rest)]
 
     def _place(self) -> Outputs:
@@ -863,7 +886,7 @@ class Grasper(Actor):
             patience = c.oriented_occluded_iterations if shape.two_point else c.occluded_iterations
             if obj is None and (st.unseen > patience or st.object_y is None):
                 # knocked over or rolled out of view: the map is made anew
-                return [*self._judged(tick, "object lost while approaching"), *self._remap("lost while approaching")]
+                return [*self._remap("lost while approaching"), *self._judged(tick, "object lost while approaching")]
             if st.iterations > (c.oriented_iterations if shape.two_point else c.approach_iterations):
                 return self._judged(tick, "no touch while approaching")
             st.q_prev = q.tolist()
@@ -964,8 +987,9 @@ class Grasper(Actor):
         steps (the elbow flexes). Image servoing up at a fixed disparity stalls: at the table's far side the
         shoulder is at its flexion limit (45 deg) and the hand can rise only by coming back; the arm-head posture
         for a point above is clamped there too. A slow motion keeps the grip."""
-        q0 = np.asarray(self.state.lift_from)
-        return q0 + fraction * (self._raised(q0) - q0)
+        c, q0 = self.config, np.asarray(self.state.lift_from)
+        lift = c.lift_rad if c.grasp_lift_rad is None else c.grasp_lift_rad
+        return q0 + fraction * np.array([lift.get(j, 0.0) for j in c.joints])
 
     def _keep_view(self, frame: GrasperFrame) -> None:
         """The left eye's view of the hand (segmented around its marker), with the hand motors' positions."""
@@ -1005,11 +1029,11 @@ class Grasper(Actor):
             trial = GraspTrial(trial=st.trial, object=st.object or "", grasp=grasp, success=outcome.success,
                                touch_fraction=outcome.touch_fraction,
                                rise_px=(rise.get("left"), rise.get("right")), reason="; ".join(outcome.reasons),
-                               tick_closed=st.tick_closed, tick_end=tick)
+                               tick_closed=st.tick_closed, tick_end=tick, attempt=st.attempt)
         else:
             trial = GraspTrial(trial=st.trial, object=st.object or "", grasp=grasp, success=False,
-                               touch_fraction=0.0, rise_px=(None, None), reason=failed)
-        log.info("grasper: trial %d: %s grasp of %s %s%s", st.trial, grasp, st.object,
+                               touch_fraction=0.0, rise_px=(None, None), reason=failed, attempt=st.attempt)
+        log.info("grasper: trial %d (attempt %d): %s grasp of %s %s%s", st.trial, st.attempt, grasp, st.object,
                  "succeeded" if trial.success else "failed", f" ({trial.reason})" if trial.reason else "")
         out: list[tuple[str, Message]] = [(TRIAL_KEY, trial)]
         if st.views.size:
@@ -1018,4 +1042,4 @@ class Grasper(Actor):
                 size=self.config.view_size, motors=list(self.config.hand_motors),
                 views=NDArray.from_numpy(st.views), q=NDArray.from_numpy(st.views_q))))
         st.views, st.views_q = np.zeros((0, 0), dtype=np.float16), np.zeros((0, 4), dtype=np.float32)
-        return out + self._end_trial()
+        return out + self._next(trial.success)

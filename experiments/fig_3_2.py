@@ -5,9 +5,11 @@ One run of the ``grasping`` config: the robot learns its arm maps (stage "learn"
 the open-loop reach with the arm-head map to the object's memorised gaze, then the closed-loop servo of Table 3.1
 (local Jacobians, model-quality-switched Broyden rates) to a point above the object, the approach until touch, the
 grasp (the one the object affords: precision for the small sphere, power for the large sphere and the box), the
-lift and a 1 s hold. The evaluator reports the open-loop error [cm] (how far the servo then moved the hand; thesis
+lift and a 1 s hold; a grasp the robot senses has failed is tried once more (``ATTEMPTS``), from rest and a fresh
+map of the object. The evaluator reports the open-loop error [cm] (how far the servo then moved the hand; thesis
 "about 8 cm"), the servo iterations, the image-error curves (the thesis shows linear convergence) and the grasps
-confirmed from ground truth (lifted >= 5 cm and held 1 s).
+confirmed from ground truth (lifted >= 5 cm and held 1 s): ``grasp_success`` by each trial's last attempt,
+``first_try_success`` by its first.
 
 Targets (issue 10): 99 % of open-loop errors within 8 cm, median servo iterations <= 30, grasp success >= 90 %.
 """
@@ -23,12 +25,17 @@ from experiments.base import Experiment, Report, Series, fmt, pct, register
 TARGETS = {"within_8cm": 0.99, "median_iterations": 30, "grasp_success": 0.9}
 PRESENT = ("small_sphere", "large_sphere", "box")
 """The caregiver presents one object per trial, these in turn (no neighbour in the arm's way)."""
+ATTEMPTS = 2
+"""Attempts per trial: the robot judges each grasp from touch and its eyes, and tries a failed one again (the
+object left where the failed attempt put it)."""
 
 
 class GraspTrialResult(Report):
     trial: int
     object: str  #: scene object
     grasp: str | None  #: precision / power; None when the reach did not get to the object
+    attempts: int = 1  #: attempts made (a grasp the robot sensed had failed is tried again, up to ``attempts``)
+    first_confirmed: bool | None = None  #: ground truth's verdict on the first attempt
     outcome: str  #: the servo's: converged, unreachable, lost, singular
     open_loop_error_cm: float | None  #: None unless converged
     open_loop_error_px: float | None
@@ -43,7 +50,8 @@ class Fig32Report(Report):
     trials: int
     open_loop_error_cm: list[float]  #: per converged reach [cm]
     servo_iterations: list[int]  #: per converged reach
-    grasp_success: float | None  #: confirmed fraction over the trials whose grasp the object affords
+    grasp_success: float | None  #: confirmed fraction over the trials whose grasp the object affords (last attempt)
+    first_try_success: float | None = None  #: ... judged by each trial's first attempt
     sensed_success: float | None  #: the robot's own verdicts over the same trials
     agreement: float | None  #: sensed == confirmed over every grasp judged
     grasp_trials: int  #: trials scored for grasp_success
@@ -62,11 +70,11 @@ class Fig32(Experiment[Fig32Report]):
     config = "grasping"
     all_stages = True
     default_trials = 50
-    seconds_per_trial = 40.0
+    seconds_per_trial = 55.0  # (about 40 s a trial alone, and the second attempts)
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
         return {"learner": {"stop": "learned"},
-                "grasper": {"trials": trials, "place_each_trial": True, "present": list(PRESENT),
+                "grasper": {"trials": trials, "place_each_trial": True, "present": list(PRESENT), "attempts": ATTEMPTS,
                             "grasp_for": {"red": "precision", "yellow": "power", "blue": "power"}}}
 
     def finished(self, report: Fig32Report, trials: int) -> bool:
@@ -100,7 +108,8 @@ class Fig32(Experiment[Fig32Report]):
                 "(thesis ~8 cm; target 99 %)",
                 f"  servo iterations median {fmt(report.median_iterations)} (target <= 30)",
                 f"  grasp success {pct(report.grasp_success)} of {report.grasp_trials} (target >= 90 %; the robot's "
-                f"own verdict {pct(report.sensed_success)}, agreeing with ground truth on {pct(report.agreement)})"]
+                f"own verdict {pct(report.sensed_success)}, agreeing with ground truth on {pct(report.agreement)}); "
+                f"at the first attempt {pct(report.first_try_success)}"]
 
     def series(self, report: Fig32Report) -> Series:
         """Per trial: the servo iterations, the image error at the end [px] and the open-loop error [cm] (NaN

@@ -35,6 +35,8 @@ class GraspTrial(Message):
                                             "before any grasp; the affordance learner does not count it)")
     tick_closed: int | None = Field(None, ge=0, description="when the hand had closed (the lift starts)")
     tick_end: int | None = Field(None, ge=0, description="the end of the lift and hold window")
+    attempt: int = Field(0, ge=0, description="the attempt at this trial (0: the first; a failed one may be tried "
+                                              "again)")
 
 
 class GraspEvaluation(Message):
@@ -49,6 +51,7 @@ class GraspEvaluation(Message):
     lift_m: float
     held_s: float = Field(ge=0)
     confirmed: bool = Field(description="lifted and held by ground truth")
+    attempt: int = Field(0, ge=0, description="GraspTrial.attempt")
 
 
 class HandViews(Message):
@@ -81,6 +84,7 @@ class ReachToObject(Message):
     outcome: Literal["converged", "unreachable", "lost", "singular"]
     error_px: list[float] = Field(description="|y* - y| per servo iteration (the thesis' linear convergence)")
     regions: int = Field(ge=0, description="local Jacobian regions so far")
+    attempt: int = Field(0, ge=0, description="the attempt at this trial (GraspTrial.attempt)")
 
 
 class GraspCount(Frozen):

@@ -368,7 +368,7 @@ def test_grasp_success_counts_only_the_afforded_grasps_and_a_trial_waits_for_its
     _object_poses(ev, [0.77] * 60)
     out = ev.on_grasp(_grasp(False, grasp="power"))  # power on the small sphere: expected to fail
     assert "grasp_success" not in metrics(out) and metrics(out)["grasp_agreement"] == 1.0
-    late = _grasp(False, t1=200)
+    late = _grasp(False, t1=200).model_copy(update={"trial": 1})
     assert ev.on_grasp(late) is None and ev.state.grasp_waiting == [late]
     out = None
     for k in range(160, 201):
@@ -379,6 +379,37 @@ def test_grasp_success_counts_only_the_afforded_grasps_and_a_trial_waits_for_its
         if metrics(out).get("grasp_trials") == 2:
             break
     assert metrics(out)["grasp_success"] == 0.0 and ev.state.grasp_waiting == []
+
+
+def test_a_trial_tried_again_is_scored_by_its_last_attempt_and_keeps_its_first_reach() -> None:
+    """Attempt 0 of trial 0 leaves the ball on the table, attempt 1 lifts it: the trial counts as a success
+    (``grasp_success``), its first attempt as a failure (``first_try_success``); the report keeps the first
+    attempt's reach."""
+    from schemas.grasp import ReachToObject
+
+    ev = ReachEvaluator()
+    for tick, x in ((10, 0.40), (20, 0.43), (30, 0.43), (40, 0.47)):
+        pos, quat = np.array([[x, -0.2, 0.85]]), np.array([[1.0, 0, 0, 0]])
+        ev.on_clock(tick, EvaluatorFrame(tick=tick, poses=Poses(tick=tick, names=["hand_marker"],
+                                                                position=NDArray.from_numpy(pos),
+                                                                quaternion=NDArray.from_numpy(quat))))
+    reach = ReachToObject(trial=0, object="red", tick_open_loop=10, tick_servoed=20, open_loop_error_px=9.0,
+                          servo_iterations=5, outcome="converged", error_px=[9.0, 2.0], regions=1)
+    ev.on_object_reach(reach)
+    again = reach.model_copy(update={"attempt": 1, "tick_open_loop": 30, "tick_servoed": 40, "servo_iterations": 7})
+    assert ev.on_object_reach(again) is None
+    rise = [0.77 + 0.004 * k for k in range(15)]
+    _object_poses(ev, [0.77] * 51 + rise + [rise[-1]] * 36)
+    out = ev.on_grasp(_grasp(False, t0=100, t1=150))
+    assert metrics(out)["grasp_success"] == 0.0
+    out = ev.on_grasp(_grasp(True, t0=151, t1=201).model_copy(update={"attempt": 1}))
+    assert metrics(out)["grasp_success"] == 1.0 and metrics(out)["grasp_trials"] == 1
+    (rep,) = [m for _, m in out if isinstance(m, ExperimentReport)]
+    data = json.loads(rep.data_json)
+    assert rep.name == "fig-3.2" and data["grasp_success"] == 1.0 and data["first_try_success"] == 0.0
+    (t,) = data["per_trial"]
+    assert t["attempts"] == 2 and t["first_confirmed"] is False and t["confirmed"] is True
+    assert data["servo_iterations"] == [5] and data["open_loop_error_cm"] == [pytest.approx(3.0)]
 
 
 def test_the_affordances_report_names_the_scene_objects_and_compares_with_the_thesis() -> None:

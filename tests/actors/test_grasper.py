@@ -468,3 +468,63 @@ def test_the_two_point_lift_steps_from_its_last_command_so_a_lagging_arm_still_g
     stall short of the lift's targets; steps from the last command (at most ``lift_lead_rad`` ahead) reach them."""
     assert _two_point_lift(monkeypatch, sag=0.008, lead=0.1)[0] < 0.5
     assert _two_point_lift(monkeypatch, sag=0.008, lead=0.0)[0] > 3.0
+
+
+@pytest.mark.parametrize("attempts", [1, 2])
+def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_placement(attempts: int) -> None:
+    """The toy hand's first grasp slips (the object stays on the table: touch lost, no rise in the eyes). With
+    ``attempts`` 2 the grasper asks for the map anew, waits for it, reaches again and grasps the same object in the
+    same trial (the caregiver does not place it anew); with 1, the trial fails and the run is done."""
+    from actors.grasper import SHAPES
+    from schemas.body import Touch
+    from schemas.grasp import TRIAL_KEY
+    from schemas.world import PLACE_KEY, REMAP_KEY
+
+    sensors = ["thumb", "index", "middle", "ring", "little", "palm"]
+    toy_power = SHAPES["power"].model_copy(update={"offset_px": (0.0, 0.0, 0.0)})
+    actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
+                                  grasp_types=["power"], close_ticks=3, lift_iterations=12, attempts=attempts,
+                                  place_each_trial=True, lift_rad={"arm_4": 0.25},
+                                  shapes={"power": toy_power, "precision": SHAPES["precision"]}))
+    obj, obj_gaze = ready(actor)
+    q = np.array([-0.617, -0.488, -0.84, -1.523])
+    obj_y = features(obj_gaze, obj_gaze)
+    closed, grasped_offset, trials, remaps, placed, reaches = False, None, [], [], [], []
+    for tick in range(1200):
+        hand = features(gaze_of(q), obj_gaze)
+        if grasped_offset is not None:
+            obj_y = hand + grasped_offset
+        near = hand[1] >= obj_y[1] - 12.0
+        touching = near and (not closed or actor.state.attempt == 1 or actor.state.step != Step.LIFT)
+        if closed and near and grasped_offset is None and actor.state.attempt == 1:
+            grasped_offset = obj_y - hand  # the second attempt holds; the first slips
+        if not closed:
+            grasped_offset = None
+        contact = [touching and (closed or s == "palm") for s in sensors]
+        touch = Touch(tick=tick, sensors=sensors, force=NDArray.from_numpy(np.array(contact, dtype=float)),
+                      contact=contact, threshold_n=0.05)
+        js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+        frame = GrasperFrame(tick=tick, joints=js, blobs=blobs(tick, hand, obj_y), touch=touch)
+        for key, msg in actor.on_clock(tick, frame) or []:
+            if key == COMMAND_KEY:
+                named = dict(zip(msg.names, msg.values, strict=True))
+                if "m_fingers" in named:
+                    closed = named["m_fingers"] > 0.5
+                q = np.array([named.get(j, q[i]) for i, j in enumerate(JOINTS)])
+            elif key == TRIAL_KEY:
+                trials.append(msg)
+            elif key == REACH_KEY:
+                reaches.append(msg)
+            elif key == REMAP_KEY:
+                remaps.append(msg)
+                actor.on_near_space(NearSpaceMap(tick=tick, objects=[obj], complete=True,
+                                                 generation=actor.state.map_generation))
+            elif key == PLACE_KEY:
+                placed.append(msg)
+        if actor.state.step == Step.DONE:
+            break
+    assert actor.state.step == Step.DONE
+    assert [(t.trial, t.attempt, t.success) for t in trials] == [(0, 0, False), (0, 1, True)][:attempts]
+    assert [(r.trial, r.attempt) for r in reaches] == [(0, 0), (0, 1)][:attempts]
+    assert len(remaps) == attempts - 1 and not placed  # the retry kept the object where it was
+    assert "risen" in trials[0].reason or "moved" in trials[0].reason
