@@ -135,7 +135,7 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges(first
     toy_power = SHAPES["power"].model_copy(update={"offset_px": (0.0, 0.0, 0.0)})  # the toy hand grasps at its marker
     actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
                                   grasp_types=["power"], close_ticks=3, lift_iterations=12,
-                                  lift_rad={"arm_4": 0.25},  # what raises the toy world's hand
+                                  lift_rad={"arm_4": 0.25}, grasp_lift_rad=None,  # what raises the toy hand
                                   shapes={"power": toy_power, "precision": SHAPES["precision"]}))
     obj, obj_gaze = ready(actor)
     q = np.array([-0.617, -0.488, -0.84, -1.523])
@@ -484,7 +484,7 @@ def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_
     toy_power = SHAPES["power"].model_copy(update={"offset_px": (0.0, 0.0, 0.0)})
     actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
                                   grasp_types=["power"], close_ticks=3, lift_iterations=12, attempts=attempts,
-                                  place_each_trial=True, lift_rad={"arm_4": 0.25},
+                                  place_each_trial=True, lift_rad={"arm_4": 0.25}, grasp_lift_rad=None,
                                   shapes={"power": toy_power, "precision": SHAPES["precision"]}))
     obj, obj_gaze = ready(actor)
     q = np.array([-0.617, -0.488, -0.84, -1.523])
@@ -528,3 +528,15 @@ def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_
     assert [(r.trial, r.attempt) for r in reaches] == [(0, 0), (0, 1)][:attempts]
     assert len(remaps) == attempts - 1 and not placed  # the retry kept the object where it was
     assert "risen" in trials[0].reason or "moved" in trials[0].reason
+
+
+def test_the_lift_after_a_grasp_flexes_the_shoulder_too_while_the_via_and_retreat_use_the_elbow_alone() -> None:
+    actor = Grasper(GrasperConfig(grasp=True))
+    q0 = np.array([-0.6, -0.6, -0.7, -1.45])
+    actor.state.lift_from = q0.tolist()
+    np.testing.assert_allclose(actor._raised(q0) - q0, [0.0, 0.0, 0.0, -0.4])
+    np.testing.assert_allclose(actor._lift_posture(0.5) - q0, [-0.075, 0.0, 0.0, -0.2])
+    np.testing.assert_allclose(actor._lift_posture(1.0) - q0, [-0.15, 0.0, 0.0, -0.4])
+    alone = Grasper(GrasperConfig(grasp=True, grasp_lift_rad=None))
+    alone.state.lift_from = q0.tolist()
+    np.testing.assert_allclose(alone._lift_posture(1.0) - q0, [0.0, 0.0, 0.0, -0.4])
