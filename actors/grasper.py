@@ -197,6 +197,10 @@ class GrasperConfig(ActorConfig):
     open_hand: dict[str, float] = Field(default_factory=lambda: {"m_thumb_rot": 0.0, "m_index": 0.0,
                                                                   "m_thumb_close": 0.0, "m_fingers": 0.0})
     hold_ticks: int = Field(30, ge=0, description="after the lift the hand holds still this long (1 s), sensing")
+    empty_map_retries: int = Field(2, ge=0, description="a complete near-space map with no object within reach "
+                                                        "while trials remain (an object the eyes did not fixate "
+                                                        "twice is left out) is asked for anew this many times "
+                                                        "before the grasper stops")
     attempts: int = Field(1, ge=1, description="attempts per trial: a grasp the robot senses has failed (touch not "
                                                "held, the object not risen in both eyes) or a reach that did not "
                                                "converge is tried again, from rest and a fresh near-space map (the "
@@ -415,6 +419,8 @@ class GrasperState(ActorState):
     """The hand views kept in this trial's lift and hold (N x D), labelled by ``views_q`` (N x 4) [rad]."""
     views_q: Array = np.zeros((0, 4), dtype=np.float32)
     map_generation: int = 0
+    empty_maps: int = 0
+    """Complete maps in a row with no object within reach (see ``empty_map_retries``)."""
     """The near-space map generation the next trial needs (a newer one after the objects were placed anew)."""
     """The lift's senses per tick: touch, the object's and the hand's blob per eye (for skills.grasp_outcome)."""
 
@@ -505,6 +511,11 @@ class Grasper(Actor):
             ready = {"arm_head", "head_arm"} <= set(st.models) and st.near_space is not None
             if not ready:
                 return None
+            if st.trial < c.trials and not self._objects() and st.empty_maps < c.empty_map_retries:
+                st.empty_maps += 1
+                log.warning("grasper: trial %d: no object within reach in the near-space map; it is made anew",
+                            st.trial)
+                return self._remap("no object within reach in the map")
             if st.trial >= c.trials or not self._objects():
                 st.step = Step.DONE
                 return [(metric_key(self.name, "done"), Metric(name="done", value=1.0))]
@@ -544,7 +555,7 @@ class Grasper(Actor):
     def _rest(self) -> Outputs:
         st, c = self.state, self.config
         objects = self._objects()
-        st.object = objects[st.trial % len(objects)]
+        st.object, st.empty_maps = objects[st.trial % len(objects)], 0
         st.step, st.wait = Step.REST, c.settle_ticks
         return [self._move(None, c.rest)]
 

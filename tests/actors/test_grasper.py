@@ -540,3 +540,31 @@ def test_the_lift_after_a_grasp_flexes_the_shoulder_too_while_the_via_and_retrea
     alone = Grasper(GrasperConfig(grasp=True, grasp_lift_rad=None))
     alone.state.lift_from = q0.tolist()
     np.testing.assert_allclose(alone._lift_posture(1.0) - q0, [0.0, 0.0, 0.0, -0.4])
+
+
+def test_a_map_with_no_object_in_reach_is_asked_for_anew_before_the_grasper_stops() -> None:
+    """An object the eyes did not fixate is left out of the map: with trials left, the grasper asks for the map
+    anew (``empty_map_retries`` times), and an object found then is reached for; only then does an empty map
+    end the trials (rather than waiting for ever, or stopping at once)."""
+    from schemas.world import REMAP_KEY
+
+    def run(found_on: int | None) -> tuple[int, Step]:
+        actor = Grasper(GrasperConfig(trials=3, settle_ticks=2, grasp=True))
+        obj, _ = ready(actor)
+        actor.on_near_space(NearSpaceMap(tick=0, objects=[], complete=True))
+        remaps = 0
+        q = np.array([-0.6, -0.4, -0.8, -1.1])
+        js = JointState(tick=0, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+        for tick in range(40):
+            for key, _msg in actor.on_clock(tick, GrasperFrame(tick=tick, joints=js)) or []:
+                if key == REMAP_KEY:
+                    remaps += 1
+                    objects = [obj] if remaps == found_on else []
+                    actor.on_near_space(NearSpaceMap(tick=tick, objects=objects, complete=True,
+                                                     generation=actor.state.map_generation))
+            if actor.state.step in (Step.DONE, Step.REST):
+                break
+        return remaps, actor.state.step
+
+    assert run(None) == (GrasperConfig().empty_map_retries, Step.DONE)
+    assert run(2) == (2, Step.REST)
