@@ -419,9 +419,9 @@ class GrasperState(ActorState):
     """The hand views kept in this trial's lift and hold (N x D), labelled by ``views_q`` (N x 4) [rad]."""
     views_q: Array = np.zeros((0, 4), dtype=np.float32)
     map_generation: int = 0
+    """The near-space map generation the next trial needs (a newer one after the objects were placed anew)."""
     empty_maps: int = 0
     """Complete maps in a row with no object within reach (see ``empty_map_retries``)."""
-    """The near-space map generation the next trial needs (a newer one after the objects were placed anew)."""
     """The lift's senses per tick: touch, the object's and the hand's blob per eye (for skills.grasp_outcome)."""
 
 
@@ -998,8 +998,8 @@ class Grasper(Actor):
         return {m: start.get(m, 0.0) + a * (v - start.get(m, 0.0)) for m, v in shape.close.items()}
 
     def _lift_posture(self, fraction: float) -> np.ndarray:
-        """The lift, a motor primitive: from the posture where the hand closed, the ``lift_rad`` joints move in equal
-        steps (the elbow flexes). Image servoing up at a fixed disparity stalls: at the table's far side the
+        """The lift, a motor primitive: from the posture where the hand closed, the ``grasp_lift_rad`` joints (else
+        ``lift_rad``'s) move in equal steps (the elbow and the shoulder flex). Image servoing up at a fixed disparity stalls: at the table's far side the
         shoulder is at its flexion limit (45 deg) and the hand can rise only by coming back; the arm-head posture
         for a point above is clamped there too. A slow motion keeps the grip."""
         c, q0 = self.config, np.asarray(self.state.lift_from)

@@ -39,7 +39,7 @@ class AffordancesExperiment(Experiment[AffordancesReport]):
     config = "grasping"
     all_stages = True
     default_trials = 10
-    seconds_per_trial = 6 * 40.0  # a "trial" is one try of each object and grasp
+    seconds_per_trial = 6 * 50.0  # a "trial" is one try of each object and grasp (about 40 s each alone)
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
         return {"learner": {"stop": "learned"}, "affordances": {"min_tries": trials},
