@@ -999,9 +999,10 @@ class Grasper(Actor):
 
     def _lift_posture(self, fraction: float) -> np.ndarray:
         """The lift, a motor primitive: from the posture where the hand closed, the ``grasp_lift_rad`` joints (else
-        ``lift_rad``'s) move in equal steps (the elbow and the shoulder flex). Image servoing up at a fixed disparity stalls: at the table's far side the
-        shoulder is at its flexion limit (45 deg) and the hand can rise only by coming back; the arm-head posture
-        for a point above is clamped there too. A slow motion keeps the grip."""
+        ``lift_rad``'s) move in equal steps (the elbow and the shoulder flex). Image servoing up at a fixed
+        disparity stalls: at the table's far side the shoulder is near its flexion limit (45 deg) and the hand can
+        rise only by coming back; the arm-head posture for a point above is clamped there too. A slow motion keeps
+        the grip."""
         c, q0 = self.config, np.asarray(self.state.lift_from)
         lift = c.lift_rad if c.grasp_lift_rad is None else c.grasp_lift_rad
         return q0 + fraction * np.array([lift.get(j, 0.0) for j in c.joints])
