@@ -511,6 +511,13 @@ class Grasper(Actor):
             ready = {"arm_head", "head_arm"} <= set(st.models) and st.near_space is not None
             if not ready:
                 return None
+            if st.trial < c.trials and not self._objects() and st.attempt > 0:
+                # the failed attempt put the object out of sight (off the table): the trial ends there
+                log.warning("grasper: trial %d: the object is gone after attempt %d; the trial ends", st.trial,
+                            st.attempt)
+                st.trial, st.attempt = st.trial + 1, 0
+                if c.place_each_trial and st.trial < c.trials:
+                    return self._place()
             if st.trial < c.trials and not self._objects() and st.empty_maps < c.empty_map_retries:
                 st.empty_maps += 1
                 log.warning("grasper: trial %d: no object within reach in the near-space map; it is made anew",

@@ -89,6 +89,9 @@ class NearSpaceConfig(ActorConfig):
     search_gaze: tuple[float, float, float] | None = Field(
         (0.502, -0.953, 0.063), description="(pan, tilt, vergence) [rad] the eyes hold at the start of each pass, "
                                             "where the robot's workspace (the table) is: its HOME gaze; None: none")
+    empty_after_ticks: int = Field(300, ge=1, description="nothing in view this long after the search gaze: the "
+                                                          "map is complete with no object (one knocked off the "
+                                                          "table; its readers go on rather than wait for ever)")
     search_ticks: int = Field(15, ge=1, description="ticks the search gaze is held before looking for objects")
 
 
@@ -116,6 +119,8 @@ class NearSpaceState(ActorState):
     ends the pass: they are not to be found)."""
     skipped: list[str] = []
     """Objects not fixated in time in this pass (tried once more from the search gaze)."""
+    idle: int = 0
+    """Ticks in this pass with nothing in view and nothing visited yet (see ``empty_after_ticks``)."""
 
 
 class NearSpaceFrame(TickFrame):
@@ -170,7 +175,7 @@ class NearSpace(Actor):
         st.step = Step.SEARCH if self.config.search_gaze is not None else Step.FIND
         st.attending, st.waited, st.fixating_for = None, 0, 0
         st.visited, st.passes, st.objects = [], 0, {}
-        st.seen, st.searched_for, st.skipped = [], [], []
+        st.seen, st.searched_for, st.skipped, st.idle = [], [], [], 0
         st.generation += 1
         return None
 
@@ -247,7 +252,12 @@ class NearSpace(Actor):
             st.step, st.attending, st.waited, st.fixating_for = Step.FOVEATE, candidates[0], 0, 0
             return [(ATTEND_KEY, AttendGoal(colour=candidates[0]))]
         if not st.visited:
-            return None  # nothing in view yet
+            st.idle += 1
+            if st.idle <= self.config.empty_after_ticks:
+                return None  # nothing in view yet
+            log.warning("near_space: no object in view within %d ticks; the map is complete without any",
+                        self.config.empty_after_ticks)
+        st.idle = 0
         st.passes += 1
         st.visited, st.seen, st.searched_for, st.skipped = [], [], [], []
         out: list[tuple[str, Message]] = []

@@ -568,3 +568,24 @@ def test_a_map_with_no_object_in_reach_is_asked_for_anew_before_the_grasper_stop
 
     assert run(None) == (GrasperConfig().empty_map_retries, Step.DONE)
     assert run(2) == (2, Step.REST)
+
+
+def test_an_object_gone_after_a_failed_attempt_ends_the_trial_and_the_caregiver_places_it_anew() -> None:
+    from schemas.world import PLACE_KEY, REMAP_KEY
+
+    actor = Grasper(GrasperConfig(trials=3, settle_ticks=2, grasp=True, attempts=2, place_each_trial=True))
+    ready(actor)
+    actor.state.attempt = 1  # the first attempt failed and knocked the ball off the table: the new map is empty
+    actor.on_near_space(NearSpaceMap(tick=0, objects=[], complete=True))
+    q = np.array([-0.6, -0.4, -0.8, -1.1])
+    js = JointState(tick=0, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+    keys, placed = [], []
+    for tick in range(10):
+        for key, msg in actor.on_clock(tick, GrasperFrame(tick=tick, joints=js)) or []:
+            keys.append(key)
+            if key == PLACE_KEY:
+                placed.append(msg)
+        if placed:
+            break
+    assert [p.seed for p in placed] == [actor.config.place_seed + 1] and REMAP_KEY not in keys
+    assert (actor.state.trial, actor.state.attempt, actor.state.step) == (1, 0, Step.WAIT)

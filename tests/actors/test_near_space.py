@@ -79,10 +79,19 @@ def test_an_object_never_fixated_is_skipped() -> None:
     assert final.complete and final.objects == []
 
 
-def test_nothing_in_view_waits() -> None:
-    actor = NearSpace(NearSpaceConfig(search_gaze=None))
-    assert actor.on_clock(0, frame(0, "green", seen=("green",))) is None
-    assert actor.state.step == Step.FIND
+def test_nothing_in_view_waits_then_completes_an_empty_map() -> None:
+    """Nothing in view (an object knocked off the table): the map waits ``empty_after_ticks``, then is complete
+    with no object, so that its readers go on; an object in view in time is mapped as usual."""
+    actor = NearSpace(NearSpaceConfig(search_gaze=None, empty_after_ticks=10))
+    outs = run(actor, 11, lambda a: "green", seen=("green",))
+    assert all(o == [] for o in outs) and actor.state.step == Step.FIND
+    outs = run(actor, 1, lambda a: "green", start=11, seen=("green",))
+    (final,) = messages(outs[0], NEAR_SPACE_KEY)
+    assert final.complete and final.objects == [] and actor.state.step == Step.DONE
+    late = NearSpace(NearSpaceConfig(search_gaze=None, settle_ticks=3, empty_after_ticks=10))
+    run(late, 8, lambda a: "green", seen=("green",))
+    run(late, 20, lambda a: a.state.attending or "green", start=8, seen=("red", "green"))
+    assert late.state.step == Step.DONE and list(late.state.objects) == ["red"]
 
 
 def test_objects_placed_anew_or_a_remap_request_forget_the_map_and_make_it_again() -> None:
