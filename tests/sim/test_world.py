@@ -182,8 +182,9 @@ def test_placement_non_overlapping_on_table_in_region(name: str) -> None:
 
 
 def test_an_object_placed_alone_is_uniform_over_its_region() -> None:
-    """``only``: laid out alone, the small sphere covers its region evenly; laid out after the larger objects
-    (which are then put away) it was crowded to the region's far edge."""
+    """``only``: laid out alone, the small sphere covers its region evenly (the spread in y of a uniform draw over
+    the region shrunk by its footprint); laid out after the larger objects (which are then put away) it is crowded
+    to one side."""
     cfg = load_scene("grasp")
     t = cfg.table
     reg = next(r for r in cfg.regions if r.name == next(o.region for o in cfg.objects if o.name == "small_sphere"))
@@ -192,9 +193,10 @@ def test_an_object_placed_alone_is_uniform_over_its_region() -> None:
     crowded = np.array([t.to_local(place_objects(cfg, s)["small_sphere"].position)[:2] for s in range(300)])
     assert list(place_objects(cfg, 3, ["small_sphere"])) == ["small_sphere"]
     assert np.abs(alone.mean(0) - np.asarray(reg.center)).max() < 0.015
-    half = reg.size[1] / 2
-    edge = lambda p: np.mean(np.abs(p[:, 1] - reg.center[1]) > 0.8 * half)  # noqa: E731
-    assert edge(alone) < 0.3 < edge(crowded)
+    r = next(o.footprint_radius for o in cfg.objects if o.name == "small_sphere")
+    uniform_std = (reg.size[1] - 2 * r) / np.sqrt(12)
+    assert abs(alone[:, 1].std() / uniform_std - 1) < 0.15
+    assert abs(crowded[:, 1].mean() - reg.center[1]) > 0.03
 
 
 def test_pinned_objects_and_no_room() -> None:
