@@ -183,7 +183,7 @@ class GrasperConfig(ActorConfig):
         description="the lift after a grasp, where it is not lift_rad (None: lift_rad, which also raises the via "
                     "posture and the retreat): the elbow as lift_rad and the shoulder flexed (at the table's far "
                     "side the elbow is near its 90 deg limit and lift_rad alone raised a large sphere 4.5-6 cm, "
-                    "under ground truth's 5 cm; dev harness, 4 large spheres there: held at 5.4-8.1 cm, with the "
+                    "under the evaluator's 5 cm; dev harness, 4 large spheres there: held at 5.4-8.1 cm, with the "
                     "shoulder 9.8-13.3 cm)")
     lift_iterations: int = Field(30, ge=1, description="ticks over which the lift goes there, in equal joint steps")
     lift_to: float | None = Field(-1.0, description="the two-point approach lifts by servoing both hand points back up "

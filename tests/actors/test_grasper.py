@@ -72,6 +72,16 @@ def blobs(tick: int, hand: np.ndarray | None, obj: np.ndarray) -> BlobFeatures:
     return BlobFeatures(tick=tick, left=left, right=right, lost=[])
 
 
+def toy_frame(tick: int, q: np.ndarray, hand: np.ndarray, obj_y: np.ndarray, contact: dict[str, bool]) -> GrasperFrame:
+    """The toy world's tick: the arm at ``q``, the hand and the object at these stereo features, these touches."""
+    from schemas.body import Touch
+
+    touch = Touch(tick=tick, sensors=list(contact), force=NDArray.from_numpy(np.array(list(contact.values()), float)),
+                  contact=list(contact.values()), threshold_n=0.05)
+    js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+    return GrasperFrame(tick=tick, joints=js, blobs=blobs(tick, hand, obj_y), touch=touch)
+
+
 def ready(actor: Grasper) -> tuple[NearSpaceObject, np.ndarray]:
     """Give ``actor`` the learned maps and a map with one red object; returns the object and its gaze."""
     for m in learned_maps():
@@ -126,7 +136,6 @@ def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
 def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges(first: str) -> None:
     """A power grasp closes when the palm touches; a finger touching first lets the approach go on
     ``touch_patience`` iterations, then it closes anyway."""
-    from schemas.body import Touch
     from schemas.grasp import TRIAL_KEY
 
     sensors = ["thumb", "index", "middle", "ring", "little", "palm"]
@@ -151,10 +160,7 @@ def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges(first
             grasped_offset = obj_y - hand
         contact = [touching and closed or (touching and s == first) for s in sensors]
         touching_approach += touching and actor.state.step == Step.APPROACH
-        touch = Touch(tick=tick, sensors=sensors, force=NDArray.from_numpy(np.array(contact, dtype=float)),
-                      contact=contact, threshold_n=0.05)
-        js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
-        frame = GrasperFrame(tick=tick, joints=js, blobs=blobs(tick, hand, obj_y), touch=touch)
+        frame = toy_frame(tick, q, hand, obj_y, dict(zip(sensors, contact, strict=True)))
         for key, msg in actor.on_clock(tick, frame) or []:
             if key == COMMAND_KEY:
                 named = dict(zip(msg.names, msg.values, strict=True))
@@ -476,7 +482,6 @@ def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_
     ``attempts`` 2 the grasper asks for the map anew, waits for it, reaches again and grasps the same object in the
     same trial (the caregiver does not place it anew); with 1, the trial fails and the run is done."""
     from actors.grasper import SHAPES
-    from schemas.body import Touch
     from schemas.grasp import TRIAL_KEY
     from schemas.world import PLACE_KEY, REMAP_KEY
 
@@ -501,10 +506,7 @@ def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_
         if not closed:
             grasped_offset = None
         contact = [touching and (closed or s == "palm") for s in sensors]
-        touch = Touch(tick=tick, sensors=sensors, force=NDArray.from_numpy(np.array(contact, dtype=float)),
-                      contact=contact, threshold_n=0.05)
-        js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
-        frame = GrasperFrame(tick=tick, joints=js, blobs=blobs(tick, hand, obj_y), touch=touch)
+        frame = toy_frame(tick, q, hand, obj_y, dict(zip(sensors, contact, strict=True)))
         for key, msg in actor.on_clock(tick, frame) or []:
             if key == COMMAND_KEY:
                 named = dict(zip(msg.names, msg.values, strict=True))
