@@ -511,18 +511,10 @@ class Grasper(Actor):
             ready = {"arm_head", "head_arm"} <= set(st.models) and st.near_space is not None
             if not ready:
                 return None
-            if st.trial < c.trials and not self._objects() and st.attempt > 0:
-                # the failed attempt put the object out of sight (off the table): the trial ends there
-                log.warning("grasper: trial %d: the object is gone after attempt %d; the trial ends", st.trial,
-                            st.attempt)
-                st.trial, st.attempt = st.trial + 1, 0
-                if c.place_each_trial and st.trial < c.trials:
-                    return self._place()
-            if st.trial < c.trials and not self._objects() and st.empty_maps < c.empty_map_retries:
-                st.empty_maps += 1
-                log.warning("grasper: trial %d: no object within reach in the near-space map; it is made anew",
-                            st.trial)
-                return self._remap("no object within reach in the map")
+            if st.trial < c.trials and not self._objects():
+                out = self._empty_map()
+                if out is not None:
+                    return out
             if st.trial >= c.trials or not self._objects():
                 st.step = Step.DONE
                 return [(metric_key(self.name, "done"), Metric(name="done", value=1.0))]
@@ -543,6 +535,24 @@ class Grasper(Actor):
         if st.step == Step.SERVO:
             return self._servo_step(tick, q, frame.blobs)
         return self._grasp_step(tick, q, frame)
+
+    def _empty_map(self) -> Outputs:
+        """A complete map with no object within reach while trials remain: after a failed attempt the object is
+        gone (off the table) and the trial ends, the caregiver placing anew; else the map is asked for anew,
+        ``empty_map_retries`` times. None: neither (the grasper stops, or goes on if the trial ended)."""
+        st, c = self.state, self.config
+        if st.attempt > 0:
+            log.warning("grasper: trial %d: the object is gone after attempt %d; the trial ends", st.trial,
+                        st.attempt)
+            st.trial, st.attempt = st.trial + 1, 0
+            if c.place_each_trial and st.trial < c.trials:
+                return self._place()
+        if st.trial < c.trials and st.empty_maps < c.empty_map_retries:
+            st.empty_maps += 1
+            log.warning("grasper: trial %d: no object within reach in the near-space map; it is made anew",
+                        st.trial)
+            return self._remap("no object within reach in the map")
+        return None
 
     def _objects(self) -> list[str]:
         m = self.state.near_space
