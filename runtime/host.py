@@ -250,8 +250,11 @@ class ActorHost:
         framed = self.frames is not None and self.frames.takes(key)
         if self.barrier is not None and framed:
             # The clock: a replayed copy of a command it already stepped with has a sequence number at or below
-            # the cut; a late command from a lagging participant has a new one and acts on the next step.
-            if h.seq <= self.clock_cut.get(key, {}).get(h.source, 0):
+            # the cut, and a tick it has stepped; a late command from a lagging participant has a new one and acts
+            # on the next step. A participant started afresh (no checkpoint: its numbering starts again at 1)
+            # sends for the tick not yet stepped, and is heard.
+            if h.seq <= self.clock_cut.get(key, {}).get(h.source, 0) and (h.tick is None
+                                                                          or h.tick < max(self.last_tick, 0)):
                 self.duplicates += 1
                 return
         elif h.tick is not None and not isinstance(msg, Tick | TickAck) and not framed:

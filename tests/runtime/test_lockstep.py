@@ -297,3 +297,25 @@ def test_the_clock_steps_when_participants_ack_and_hands_each_step_the_previous_
     clock.t = 2.5  # p silent past the ack timeout: the clock goes on and stops waiting for it
     host.drain()
     assert host.last_tick == 2 and "p" in host.barrier.lagging
+
+
+def test_the_clock_hears_a_participant_started_afresh_but_not_a_replay_of_what_it_stepped_with():
+    from schemas.supervisor import CURRENT_KEY, StageInfo
+
+    bus = MemoryBus()
+    host = ActorHost(ClockActor(), bus.transport(), clock=Clock())
+    host.start()
+    send(bus, CURRENT_KEY, StageInfo(stage="s", participants=["p"]), 0, source="supervisor")
+    note_key = MANY_KEY.replace("*", "p")
+    for k in range(3):  # p's first life: seq 50-52
+        host.drain()
+        send(bus, note_key, Note(text=f"old-{k}"), k, source="p", seq=50 + k)
+        send(bus, ack_key("p"), TickAck(tick=k), k, source="p")
+    host.drain()
+    assert host.last_tick == 3 and host.actor.seen[-1] == (3, ["old-2"])
+    send(bus, note_key, Note(text="old-2"), 2, source="p", seq=52)  # a replayed copy: stepped with already
+    send(bus, note_key, Note(text="new-3"), 3, source="p", seq=1)  # p afresh, numbering from 1 again
+    send(bus, ack_key("p"), TickAck(tick=3), 3, source="p")
+    host.drain()
+    assert host.last_tick == 4 and host.actor.seen[-1] == (4, ["new-3"])
+    assert host.duplicates == 1
