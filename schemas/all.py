@@ -1,3 +1,16 @@
 """Import every domain module so that all keys are declared in :data:`schemas.registry.KEYS`."""
 
-from schemas import body, demo, grasp, learning, metrics, runtime, servo, supervisor, truth, vision, world  # noqa: F401
+from schemas import (  # noqa: F401
+    body,
+    demo,
+    grasp,
+    learning,
+    metrics,
+    recognition,
+    runtime,
+    servo,
+    supervisor,
+    truth,
+    vision,
+    world,
+)

@@ -37,6 +37,14 @@ from schemas.learning import (
     ReachTrial,
 )
 from schemas.metrics import Metric
+from schemas.recognition import (
+    CueEvent,
+    DemonstrationCue,
+    DemonstrationRequest,
+    DemoPhase,
+    GraspPosterior,
+    GraspRecognised,
+)
 from schemas.registry import KEYS
 from schemas.runtime import Ack, ActorStatus, Counters, HandlerFailed, Handover, Rejected, Tick, TickAck
 from schemas.servo import Outcome, ServoEpisode, ServoLaw, ServoPhase, ServoStatus
@@ -112,6 +120,13 @@ EXAMPLES: list[Message] = [
                                                     counts={"precision": GraspCount(tries=1, successes=1),
                                                             "power": GraspCount(tries=1, successes=0)},
                                                     afforded=[])]),
+    DemonstrationRequest(sequence=4, object="box", grasp="power", azimuth_deg=150.0, place_seed=7, variation_seed=9),
+    DemonstrationCue(sequence=4, event=CueEvent.START, phase=DemoPhase.TRAIN, view=1, grasp="power"),
+    DemonstrationCue(sequence=5, event=CueEvent.END, phase=DemoPhase.TEST, view=2, last=True),
+    GraspPosterior(sequence=5, tick=900, object="blue", features="motor",
+                   posterior={"precision": 0.2, "power": 0.8}, frames_fused=5),
+    GraspRecognised(sequence=5, object="blue", grasp="power", posterior={"precision": 0.1, "power": 0.9}, frames=30),
+    GraspRecognised(sequence=6, object=None, grasp=None, posterior={}, frames=0),
     AttendGoal(colour="red"),
     PlaceObjects(seed=12),
     RemapRequest(reason="red not where it was mapped"),
