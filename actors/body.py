@@ -55,6 +55,7 @@ from schemas.body import (
     MotorState,
     Touch,
 )
+from schemas.recognition import DEMONSTRATE_KEY, DemonstrationRequest
 from schemas.supervisor import CURRENT_KEY, StageInfo
 from schemas.truth import GEOMETRY_KEY, POSES_KEY, Poses, SceneGeometry
 from schemas.world import PLACE_KEY, PlaceObjects
@@ -189,6 +190,7 @@ class BodyState(ActorState):
 class BodyFrame(TickFrame):
     commands: tuple[MotorCommand, ...] = port(COMMAND_KEY, many=True)
     places: tuple[PlaceObjects, ...] = port(PLACE_KEY, many=True)
+    demos: tuple[DemonstrationRequest, ...] = port(DEMONSTRATE_KEY, many=True)
 
 
 @register
@@ -306,6 +308,8 @@ class Body(Actor):
                 sim.place_objects(place.seed, place.only)
             except KeyError as e:
                 log.warning("body rejected a placement from %s: %s", place.header.source if place.header else "?", e)
+        for demo in frame.demos:  # the teacher's: the demonstrator across the table grasps (issue 11)
+            self._demonstrate(demo, tick)
         if rejected:
             out.append((COMMAND_REJECTED_KEY, CommandRejected(reason="; ".join(r for _, r in rejected),
                                                               command_source=",".join(s for s, _ in rejected))))
@@ -320,6 +324,22 @@ class Body(Actor):
         out += self._sense()
         self.state.sim = sim.snapshot()
         return out
+
+    def _demonstrate(self, demo: DemonstrationRequest, tick: int) -> None:
+        from sim.demonstrator.grasp_demos import GraspDemoSpec
+
+        sim = self.sim
+        assert sim is not None
+        src = demo.header.source if demo.header else "?"
+        try:
+            spec = GraspDemoSpec(object=demo.object, grasp=demo.grasp, azimuth_deg=demo.azimuth_deg,
+                                 place_seed=demo.place_seed, variation_seed=demo.variation_seed)
+            sim.demonstrate(spec)
+        except (KeyError, ValueError) as e:  # no demonstrator, an object the scene lacks, a reach out of range
+            log.warning("body rejected demonstration %d from %s: %s", demo.sequence, src, e)
+            return
+        log.info("body: demonstration %d (%s %s at %.0f deg) from tick %d", demo.sequence, demo.grasp, demo.object,
+                 demo.azimuth_deg, tick)
 
     def _sense(self) -> Outputs:
         sim = self.sim

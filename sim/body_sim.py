@@ -41,10 +41,16 @@ a freshly built BodySim of the same config and re-simulates the logged commands 
 requires every recorded state array to be bit-identical (else :class:`SnapshotMismatch`). Writing the
 state back into PhysX instead is not exact (its contact and articulation caches cannot be set; see
 :mod:`sim.command_log`), and replay is cheap: 1.0-1.3 s per 1000 ticks here (physics only, grasp
-scene with the demonstrator, 2 shared cores). Only :meth:`BodySim.apply_command` and
-:meth:`BodySim.step_control` are logged: changing the scene any other way (``world.reset``,
-``demonstrator.play`` ...) makes a later restore fail its check. There is no random number generator
-after the build (placement draws from ``seed`` once).
+scene with the demonstrator, 2 shared cores). Only :meth:`BodySim.apply_command`, :meth:`BodySim.place_objects`,
+:meth:`BodySim.demonstrate` and :meth:`BodySim.step_control` are logged: changing the scene any other way
+(``world.reset``, ``demonstrator.play`` ...) makes a later restore fail its check. There is no random number
+generator after the build (placement draws from ``seed`` once, a placement anew or a demonstration from its own
+seeds).
+
+Grasp demonstrations (thesis section 3.2.4, :mod:`sim.demonstrator.grasp_demos`): :meth:`BodySim.demonstrate`
+puts the demonstrated object alone on the table, moves the demonstrator to the spec's azimuth and plays the
+spec's script from the current sim time; :attr:`BodySim.demo_playing`, :meth:`BodySim.demo_time` and
+:meth:`BodySim.demo_hand_joints` follow it (the latter two ground truth, for evaluation).
 """
 
 from __future__ import annotations
@@ -67,6 +73,8 @@ from sim.params import DEFAULT, RobotParams
 if TYPE_CHECKING:
     import sapien
 
+    from sim.demonstrator.grasp_demos import GraspDemoSpec
+    from sim.demonstrator.script import DemoScript
     from sim.scene_config import SceneConfig
 
 SHADERS_DIR = Path(__file__).resolve().parent / "shaders"
@@ -281,6 +289,10 @@ class BodySim:
         self.sim_time = 0.0
         self._steps = 0
         self._log = CommandLog(len(self.motor_names))
+        self.demo_spec: GraspDemoSpec | None = None
+        """The last grasp demonstration started (:meth:`demonstrate`), None before any."""
+        self.demo_start: float | None = None
+        """Sim time [s] it started at."""
         if self.demonstrator is not None:
             self.demonstrator.step(0.0)
 
@@ -329,6 +341,63 @@ class BodySim:
         mask = -1.0 if only is None else float(sum(1 << names.index(n) for n in only))
         self._log.append(self.tick, "place", [0, 1], np.array([float(seed), mask]))
         self.world.reset(int(seed), None if only is None else [n for n in names if n in only])
+
+    def demonstrate(self, spec: GraspDemoSpec) -> DemoScript:
+        """Start a grasp demonstration (:mod:`sim.demonstrator.grasp_demos`): the demonstrator lets go of what it
+        holds and takes its rest posture, the spec's object is put alone on the table (the others put away) where
+        ``spec.place_seed`` puts it (:func:`~sim.demonstrator.grasp_demos.demo_placement`), the demonstrator moves
+        to ``spec.azimuth_deg`` and plays :func:`~sim.demonstrator.grasp_demos.grasp_demo_script` from the current
+        sim time (its first motion in the physics steps of the next tick). Logged (the spec as five numbers), so a
+        restore replays it. Returns the script. Raises ValueError without a demonstrator, KeyError for an object
+        the scene lacks (nothing done, nothing logged)."""
+        from sim.demonstrator.grasp_demos import encode_spec, grasp_demo_script
+
+        if self.demonstrator is None:
+            raise ValueError("no demonstrator in this BodySim (config demonstrator=False or the scene disables it)")
+        if spec.object not in self.world.objects:
+            raise KeyError(f"no object '{spec.object}' in the scene (objects: {', '.join(self.world.objects)})")
+        script = grasp_demo_script(spec, self.scene_config)
+        values = encode_spec(spec)
+        self._log.append(self.tick, "demo", range(len(values)), values)
+        self._start_demo(spec, script)
+        return script
+
+    def _start_demo(self, spec: GraspDemoSpec, script: DemoScript) -> None:
+        from sim.demonstrator.grasp_demos import demo_placement
+
+        demo = self.demonstrator
+        assert demo is not None
+        demo.reset()
+        pose = demo_placement(spec, self.scene_config)
+        self.world.reset(spec.place_seed, only=[spec.object])  # the others put away
+        self.world.release(spec.object, pose.position, pose.quaternion)  # dynamic, at rest, at the demo place
+        self.world.placement[spec.object] = pose
+        demo.set_azimuth(spec.azimuth_deg)
+        demo.play(script, start_time=self.sim_time)
+        self.demo_spec, self.demo_start = spec, self.sim_time
+
+    @property
+    def demo_playing(self) -> bool:
+        """The demonstrator is playing a script that has not finished."""
+        d = self.demonstrator
+        return d is not None and d.playback is not None and not d.finished
+
+    def demo_time(self) -> float | None:
+        """Seconds since the last grasp demonstration started (None before any): compare with
+        :func:`sim.demonstrator.grasp_demos.closed_phase`."""
+        return None if self.demo_start is None else self.sim_time - self.demo_start
+
+    def demo_hand_joints(self, side: str | None = None) -> dict[str, float]:
+        """The demonstrator's hand joints [rad] by hand joint name (``thumb_rot``, ``index_1``, ...; the robot's
+        finger structure) of ``side`` (right/left; default: the hand of the last demonstration, else the right).
+        Ground truth for evaluation (:func:`sim.demonstrator.grasp_demos.robot_hand_motors`). Raises ValueError
+        without a demonstrator."""
+        d = self.demonstrator
+        if d is None:
+            raise ValueError("no demonstrator in this BodySim")
+        s = (side or (self.demo_spec.arm if self.demo_spec is not None else "right"))[0]
+        q = d.joint_positions()
+        return {j: q[f"{s}_{j}"] for j in rb.HAND_JOINTS}
 
     # ------------------------------------------------------------------ stepping
 
@@ -493,6 +562,10 @@ class BodySim:
                     mask = int(vals[1]) if len(vals) > 1 else -1
                     self.place_objects(int(vals[0]), None if mask < 0 else
                                        [n for i, n in enumerate(names) if mask >> i & 1])
+                elif mode == "demo":
+                    from sim.demonstrator.grasp_demos import decode_spec
+
+                    self.demonstrate(decode_spec(vals))
                 else:
                     self.apply_command(mode, [self.motor_names[j] for j in idx], vals)  # type: ignore[arg-type]
                 i += 1
@@ -514,8 +587,11 @@ class BodySim:
         """The state a restore must reproduce: robot ``qpos``/``qvel`` (float32 as PhysX has them, SAPIEN order),
         motor ``target``/``velocity`` and ``joint_target`` [rad, rad/s], the hand controller's ``held`` angles
         (NaN: free) and ``link_force`` [N], ``touch`` [N], ``object_pose`` (N x 7: position, quaternion w x y z,
-        world) and ``object_velocity`` (N x 6: linear [m/s], angular [rad/s]) of the world's objects, and the
-        demonstrator's ``demo_q`` (its joint vector [rad]) and ``demo_held`` (per object: 1 held, 0 not)."""
+        world) and ``object_velocity`` (N x 6: linear [m/s], angular [rad/s]) of the world's objects, the
+        demonstrator's ``demo_q`` (its joint vector [rad]) and ``demo_held`` (per object: 1 held, 0 not) and, once
+        a grasp demonstration was started (:meth:`demonstrate`; absent before, so that snapshots without one
+        keep their keys), ``demo_root`` (the demonstrator's 4 x 4 world pose) and ``demo_play`` (the spec's five
+        numbers and its start time [s])."""
         objects = list(self.world.objects)
         pose = np.zeros((len(objects), 7))
         vel = np.zeros((len(objects), 6))
@@ -526,13 +602,19 @@ class BodySim:
             vel[r, :3], vel[r, 3:] = body.get_linear_velocity(), body.get_angular_velocity()
         demo = self.demonstrator
         held = set() if demo is None else {h.name for h in demo.held.values()}
-        return {"qpos": self.robot.get_qpos().copy(), "qvel": self.robot.get_qvel().copy(),
-                "target": self.target.copy(), "velocity": self._velocity.copy(),
-                "joint_target": self.joint_target.copy(), "held": self._held.copy(),
-                "link_force": self._link_force.copy(), "touch": self._touch.copy(),
-                "object_pose": pose, "object_velocity": vel,
-                "demo_q": np.zeros(0) if demo is None else demo.q.copy(),
-                "demo_held": np.array([name in held for name in objects], dtype=np.int8)}
+        out = {"qpos": self.robot.get_qpos().copy(), "qvel": self.robot.get_qvel().copy(),
+               "target": self.target.copy(), "velocity": self._velocity.copy(),
+               "joint_target": self.joint_target.copy(), "held": self._held.copy(),
+               "link_force": self._link_force.copy(), "touch": self._touch.copy(),
+               "object_pose": pose, "object_velocity": vel,
+               "demo_q": np.zeros(0) if demo is None else demo.q.copy(),
+               "demo_held": np.array([name in held for name in objects], dtype=np.int8)}
+        if demo is not None and self.demo_spec is not None:
+            from sim.demonstrator.grasp_demos import encode_spec
+
+            out["demo_root"] = demo.root.copy()
+            out["demo_play"] = np.append(encode_spec(self.demo_spec), float(self.demo_start or 0.0))
+        return out
 
     def _params_digest(self) -> str:
         return hashlib.sha256(repr(self.params).encode()).hexdigest()

@@ -20,9 +20,11 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-MODES: tuple[str, ...] = ("position", "velocity", "place")
+MODES: tuple[str, ...] = ("position", "velocity", "place", "demo")
 """Mode codes: the index into this tuple. ``place`` is not a motor command: the world's objects put back on the
-table at the placement of a seed (:meth:`sim.body_sim.BodySim.place_objects`), the seed in the first value."""
+table at the placement of a seed (:meth:`sim.body_sim.BodySim.place_objects`), the seed in the first value.
+``demo`` neither: a grasp demonstration started (:meth:`sim.body_sim.BodySim.demonstrate`), its spec in the first
+five values (:func:`sim.demonstrator.grasp_demos.encode_spec`)."""
 
 
 class CommandLog:

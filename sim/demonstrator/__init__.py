@@ -36,6 +36,8 @@ Modules, one concern each (everything public is re-exported here): :mod:`.joints
 (links, joints, shapes as data), :mod:`.kinematics` (numpy forward kinematics, placement at the table),
 :mod:`.player` (keyframe playback), :mod:`.reach` (keyframe resolution and inverse kinematics),
 :mod:`.grasp` (grasp and release), :mod:`.puppet` (the SAPIEN articulation, :class:`Demonstrator`).
+:mod:`.grasp_demos` (the grasp demonstrations of thesis section 3.2.4: specs, scripts, the data set) is imported
+on its own, not re-exported here (it needs :mod:`sim.world`, which imports this package).
 """
 
 from sim.demonstrator.body import JointSpec, LinkSpec, build_links

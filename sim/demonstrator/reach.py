@@ -76,7 +76,10 @@ class ReachMixin:
     def _table_point(self, xy: tuple[float, float]) -> np.ndarray:
         return self.scene_config.table.to_world((xy[0], xy[1], 0.0))
 
-    def _palm_normal(self, palm: str) -> np.ndarray | None:
+    def _palm_normal(self, palm: str, local: tuple[float, float, float] | None = None) -> np.ndarray | None:
+        if local is not None:
+            n = self.root[:3, :3] @ np.asarray(local, dtype=float)
+            return n / np.linalg.norm(n)
         if palm == "down":
             return np.array([0.0, 0.0, -1.0])
         if palm == "up":
@@ -87,7 +90,12 @@ class ReachMixin:
 
     def _solve_keyframe(self, kf: Keyframe, q: np.ndarray) -> np.ndarray:
         side = kf.side
-        n_des = self._palm_normal(kf.palm)
+        n_des = self._palm_normal(kf.palm, kf.palm_local)
+        f_des = None
+        if kf.fingers_local is not None and n_des is not None:
+            f = self.root[:3, :3] @ np.asarray(kf.fingers_local, dtype=float)
+            f = f - (f @ n_des) * n_des
+            f_des = f / np.linalg.norm(f)
         held = self.held.get(side)
         held_name = held.name if held is not None else None
         pinch = kf.grip == "pinch" or (
@@ -141,7 +149,7 @@ class ReachMixin:
             assert kf.reach_local is not None
             p = self.root[:3, :3] @ np.asarray(kf.reach_local, dtype=float) + self.root[:3, 3]
             what = f"reach_local {kf.reach_local}"
-        return self._ik(q, side, p + offset, n_des, g_local, what=what)
+        return self._ik(q, side, p + offset, n_des, g_local, what=what, f_des=f_des)
 
     def _held_support(self, name: str) -> float:
         assert self.world is not None
@@ -156,23 +164,32 @@ class ReachMixin:
         g_local: np.ndarray,
         what: str = "",
         axis: int = 2,
+        f_des: np.ndarray | None = None,
     ) -> np.ndarray:
         """Inverse kinematics of the arm of ``side`` plus the waist: put the palm point ``g_local`` (palm
         frame) at ``goal`` with the palm's ``axis`` (2: the palm normal, 0: the finger direction) along
-        ``n_des`` (None: free). Seeds: the current posture (kept if it gets there, for smooth motion), then
-        the library's ``reach_seed``; the better result wins. Deterministic."""
+        ``n_des`` (None: free) and, when ``f_des`` is given (with ``axis`` 2), the fingers (palm x) along
+        it (an orientation the arm cannot take there, the point missed by over 5 mm, gives way to the palm
+        normal alone). Seeds: the current posture (kept if it gets there, for smooth motion), then the
+        library's ``reach_seed``; the better result wins. Deterministic."""
         seeds = [q0.copy()]
         alt = q0.copy()
         self._apply_named(alt, "reach_seed", (side,), None)
         seeds.append(alt)
-        best, best_cost, best_pos = q0, math.inf, math.inf
-        for i, seed in enumerate(seeds):
-            q, pos_err, n_err = self._dls(seed, side, goal, n_des, g_local, axis)
-            cost = pos_err + 0.02 * n_err
-            if cost < best_cost - 1e-9:
-                best, best_cost, best_pos = q, cost, pos_err
-            if i == 0 and pos_err < 2e-3 and n_err < 0.1:
-                break  # the current posture leads there: keep that branch (smooth motion between keyframes)
+        best, best_pos = q0, math.inf
+        for r, f in enumerate((f_des, None) if f_des is not None else (None,)):
+            if r == 1 and best_pos <= 5e-3:
+                break
+            cand, cand_cost, cand_pos = q0, math.inf, math.inf
+            for i, seed in enumerate(seeds):
+                q, pos_err, n_err = self._dls(seed, side, goal, n_des, g_local, axis, f_des=f)
+                cost = pos_err + 0.02 * n_err
+                if cost < cand_cost - 1e-9:
+                    cand, cand_cost, cand_pos = q, cost, pos_err
+                if i == 0 and pos_err < 2e-3 and n_err < 0.1:
+                    break  # the current posture leads there: keep that branch (smooth motion between keyframes)
+            if r == 0 or cand_pos < best_pos:
+                best, best_pos = cand, cand_pos
         if best_pos > 0.01:
             log.warning("demonstrator (%s arm) cannot %s: off by %.1f cm", side, what, best_pos * 100)
         return best
@@ -186,9 +203,12 @@ class ReachMixin:
         g_local: np.ndarray,
         axis: int = 2,
         iters: int = 150,
+        f_des: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float, float]:
-        """Damped least squares for the palm point and one palm axis; in the null space of that task the
-        joints drift toward mid-range and the waist toward upright (it leans only when the arm needs it)."""
+        """Damped least squares for the palm point and one palm axis (and, with ``f_des``, the palm's x axis
+        too: the whole orientation; the orientation error returned is then the sum of both axes'); in the
+        null space of that task the joints drift toward mid-range and the waist toward upright (it leans
+        only when the arm needs it)."""
         q = q.copy()
         names = ["waist_pitch"] + [f"{side}_{j}" for j in ARM_JOINTS]
         idx = [JOINT_INDEX[n] for n in names]
@@ -213,6 +233,11 @@ class ReachMixin:
             else:
                 n_err = 0.0
                 e = e_pos
+            if f_des is not None:
+                fx = palm[:3, 0]
+                e_f = f_des - fx
+                n_err += float(np.linalg.norm(e_f))
+                e = np.concatenate([e, w_n * e_f])
             if pos_err < 2e-4 and n_err < 2e-3:
                 break
             J = np.zeros((e.shape[0], len(idx)))
@@ -221,6 +246,8 @@ class ReachMixin:
                 J[:3, c] = np.cross(a, g - o)
                 if n_des is not None:
                     J[3:6, c] = w_n * np.cross(a, n)
+                if f_des is not None:
+                    J[-3:, c] = w_n * np.cross(a, fx)
             J_pinv = J.T @ np.linalg.inv(J @ J.T + lam * lam * np.eye(J.shape[0]))
             dq = J_pinv @ e + (np.eye(len(idx)) - J_pinv @ J) @ (-k_null * (q[idx] - pref))
             norm = float(np.linalg.norm(dq))

@@ -13,6 +13,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from sim.demonstrator.joints import ARM_JOINTS, HAND_JOINTS, JOINT_NAMES, SIDES, joint_limits
@@ -53,6 +54,10 @@ class Keyframe(_Model):
     * ``point``: an object/target name or table ``[x, y]``: the arm aims at it, hand pose unchanged (use
       ``hand = "point"``).
     * ``offset``: world-frame vector added to any reach target (e.g. hover above).
+    * ``palm_local``: the palm normal (out of the palm) as a direction in the demonstrator frame (x forward,
+      y left, z up); it replaces ``palm``. ``fingers_local``: the direction the fingers point (the palm's x
+      axis), demonstrator frame, made perpendicular to the palm normal: with a palm normal it fixes the
+      hand's whole orientation (the rotation about the normal is otherwise left to the IK).
     * ``grip``: which point of the empty hand goes to the target: ``palm`` (the palm surface touches the
       object's near side: power grasp) or ``pinch`` (the point between thumb and index tips of the
       ``precision`` hand pose goes to the object's centre). ``auto``: pinch for a small sphere (it allows
@@ -72,6 +77,8 @@ class Keyframe(_Model):
     point: str | tuple[float, float] | None = None
     offset: Vec3 = (0.0, 0.0, 0.0)
     palm: Literal["down", "forward", "up", "any"] = "down"
+    palm_local: Vec3 | None = None
+    fingers_local: Vec3 | None = None
     grip: Literal["auto", "palm", "pinch"] = "auto"
     event: str | None = None
 
@@ -80,6 +87,17 @@ class Keyframe(_Model):
         kinds = [k for k in ("reach", "reach_point", "reach_local", "point") if getattr(self, k) is not None]
         if len(kinds) > 1:
             raise ValueError(f"at most one of reach, reach_point, reach_local, point (got {kinds})")
+        for name in ("palm_local", "fingers_local"):
+            v = getattr(self, name)
+            if v is not None and not (all(math.isfinite(c) for c in v) and math.hypot(*v) > 1e-6):
+                raise ValueError(f"{name} must be a finite non-zero direction (got {list(v)})")
+        if self.fingers_local is not None and self.palm == "any" and self.palm_local is None:
+            raise ValueError("fingers_local needs a palm normal (palm 'down', 'up', 'forward' or palm_local)")
+        if self.palm_local is not None and self.fingers_local is not None:
+            n = np.asarray(self.palm_local, dtype=float)
+            f = np.asarray(self.fingers_local, dtype=float)
+            if np.linalg.norm(np.cross(n, f)) < 1e-3 * np.linalg.norm(n) * np.linalg.norm(f):
+                raise ValueError("fingers_local must not be parallel to palm_local")
         if (kinds or self.event) and self.arm == "both":
             raise ValueError("a reach, point or event needs arm = 'right' or 'left'")
         if self.event is not None:
