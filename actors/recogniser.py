@@ -44,7 +44,7 @@ from runtime.state import ActorState, Array
 from schemas.base import Frozen, Message
 from schemas.body import EYE_KEYS, EyeImage
 from schemas.grasp import AFFORDANCES_KEY, Affordances, GraspType
-from schemas.learning import MODEL_KEY, REPORT_KEY, ExperimentReport, ModelMessage, report_key
+from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, REPORT_KEY, ExperimentReport, GazeGoal, ModelMessage, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.recognition import (
     CUE_KEY,
@@ -82,6 +82,13 @@ class RecogniserConfig(ActorConfig):
     min_hand_area: int = Field(30, ge=1, description="smallest skin component taken for a hand [px]")
     keep_every: int = Field(2, ge=1, description="keep every this many hand frames of a demonstration")
     object_colours: list[str] = Field(default_factory=lambda: ["red", "yellow", "blue"])
+    look_at: tuple[float, float, float] = Field((0.0, -1.0, 0.055), description="the gaze (pan, tilt, vergence "
+                                                "[rad]) held when a demonstration starts, until an object is in "
+                                                "view: the table in front of the robot, where the caregiver shows")
+    occluded_frames: int = Field(45, ge=0, description="frames the object may stay unseen (the hand covers it) "
+                                                       "before its last place stops counting")
+    prior_floor: float = Field(0.0, ge=0, description="epsilon of skills.grasp_bayes.prior (0: a grasp the robot "
+                                                      "never achieved on an object is not recognised on it)")
     table: bool = Field(False, description="keep every demonstration and report table-3.2 after the last")
     seed: int = Field(0, ge=0)
 
@@ -105,6 +112,10 @@ class RecogniserState(ActorState):
     current: SequenceInfo | None = None
     seen: int = 0
     """Hand frames of the current demonstration (kept or not)."""
+    last_object: tuple[float, float, float] | None = None
+    """(u, v, radius) [px] of the watched object when last seen in the left eye."""
+    unseen: int = 0
+    """Frames since then."""
     model: dict[str, Any] | None = None
     """The fitted recogniser (:meth:`GraspRecogniser.to_dict`), None until a test demonstration needs it."""
     pca: dict[str, Any] | None = None
@@ -126,7 +137,7 @@ class Recogniser(Actor):
     Frame = RecogniserFrame
     State = RecogniserState
     state: RecogniserState
-    outputs = (ATTEND_KEY, POSTERIOR_KEY, RECOGNISED_KEY, METRIC_KEY, REPORT_KEY)
+    outputs = (ATTEND_KEY, GAZE_GOAL_KEY, POSTERIOR_KEY, RECOGNISED_KEY, METRIC_KEY, REPORT_KEY)
     Config = RecogniserConfig
     checkpoint_on = "clock"
 
@@ -161,11 +172,12 @@ class Recogniser(Actor):
         st = self.state
         if msg.event == CueEvent.START:
             st.current = SequenceInfo(sequence=msg.sequence, phase=msg.phase, view=msg.view, grasp=msg.grasp)
-            st.seen = 0
+            st.seen, st.last_object, st.unseen = 0, None, 0
             if self._recogniser_ready(msg.phase):
                 assert self._rec is not None
                 self._rec.reset()
-            return None
+            pan, tilt, verge = self.config.look_at  # look at the table until the object is in view
+            return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=verge))]
         cur = st.current
         if cur is None or cur.sequence != msg.sequence:
             return None
@@ -191,10 +203,15 @@ class Recogniser(Actor):
             return None
         out: list[tuple[str, Message]] = []
         obj = self._object_blob(frame.blobs)
-        if cur.object is None and obj is not None:
+        if cur.object is None and obj is not None:  # found it: fixate it
             st.current = cur = cur.model_copy(update={"object": obj[0]})
-            out.append((ATTEND_KEY, AttendGoal(colour=obj[0])))
-        if obj is None or obj[0] != cur.object:
+            out += [(GAZE_GOAL_KEY, GazeGoal(hold=False)), (ATTEND_KEY, AttendGoal(colour=obj[0]))]
+        if obj is not None and obj[0] == cur.object:
+            st.last_object, st.unseen = (obj[1][0], obj[1][1], obj[2]), 0
+        elif st.last_object is not None and st.unseen < c.occluded_frames:
+            st.unseen += 1  # hidden by the hand that grasps it: where it was
+            obj = (cur.object or "", (st.last_object[0], st.last_object[1]), st.last_object[2])
+        else:
             return out
         rgb = frame.left.rgb.to_numpy()
         if st.skin is None:
@@ -273,7 +290,8 @@ class Recogniser(Actor):
             st.pca = HandPCA.fit(crops, c.components).to_dict()
         labels = [seqs[int(k)] for k in st.crop_seq[keep]]
         rec = grasp_bayes.GraspRecogniser(table=st.prior, use_prior=c.use_prior, window=c.window,
-                                          prior_per_frame=False, seed=c.seed, gmm_params={"k_max": c.k_max})
+                                          prior_per_frame=False, seed=c.seed, epsilon=c.prior_floor,
+                                          gmm_params={"k_max": c.k_max})
         rec.fit(self._features(crops), [s.grasp or "" for s in labels], [s.object or "" for s in labels])
         if st.prior is not None:
             rec.table = grasp_bayes.affordance_table(st.prior)
@@ -326,7 +344,8 @@ def table_3_2(seqs: list[grasp_protocols.DemoSequence], vmm: HandMap | None,
     train_four, test_four = grasp_protocols.split_by_view(box, FOUR_VIEWS, (2 * len(four)) // 3, c.seed)
     test_four_one = [s for s in four if s not in train_one]
     vis = grasp_protocols.visual_features(c.components)
-    kw = {"prior": prior, "use_prior": c.use_prior, "window": c.window, "k_max": c.k_max, "seed": c.seed}
+    kw = {"prior": prior, "use_prior": c.use_prior, "window": c.window, "k_max": c.k_max, "seed": c.seed,
+          "epsilon": c.prior_floor}
     columns: dict[str, tuple[list, list, Any, str, int]] = {
         "I": (train_one, test_one, vis, "visual", c.components),
         "II": (train_one, test_four_one, vis, "visual", c.components),

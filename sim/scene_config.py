@@ -250,7 +250,7 @@ class DemonstratorBody(_Model):
     hand_scale: Annotated[float, Field(ge=0.5, le=2.0)] = 1.0
     head_radius: PosFloat = 0.10
     skin: Color = (0.87, 0.66, 0.53)
-    shirt: Color = (0.16, 0.20, 0.42)
+    shirt: Color = (0.28, 0.30, 0.40)  # a grey-blue denim: not saturated enough for the eyes' blue (the box's)
     trousers: Color = (0.22, 0.22, 0.25)
     hair: Color = (0.15, 0.10, 0.07)
     seat: Color = (0.40, 0.40, 0.42)

@@ -78,12 +78,14 @@ def run_protocol(
     window: int = 60,
     k_max: int = 8,
     seed: int = 0,
+    epsilon: float = 0.0,
 ) -> ProtocolResult:
     """Fit on ``train``'s frames, classify every sequence of ``train`` and ``test``.
 
     ``prior``: ``p(G | O)`` by object (the robot's affordances); None: the training set's relative frequencies.
     The prior enters the fused posterior once (``prior_per_frame=False``), so a mildly unequal prior (the box's
-    0.41 / 0.59) cannot outvote ``window`` frames of evidence.
+    0.41 / 0.59) cannot outvote ``window`` frames of evidence; ``epsilon`` is its floor (0: a grasp never seen on
+    an object is never recognised on it, the thesis' relative frequencies).
     """
     used = [s for s in train if len(s.crops)]
     if not used:
@@ -93,7 +95,7 @@ def run_protocol(
     grasps = [s.grasp for s in used for _ in range(len(s.crops))]
     objects = [s.object for s in used for _ in range(len(s.crops))]
     rec = GraspRecogniser(table=prior, use_prior=use_prior, window=window, prior_per_frame=False, seed=seed,
-                          gmm_params={"k_max": k_max})
+                          epsilon=epsilon, gmm_params={"k_max": k_max})
     rec.fit(F, grasps, objects)
 
     def decide(s: DemoSequence) -> str | None:
