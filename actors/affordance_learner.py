@@ -21,6 +21,7 @@ from runtime.state import ActorState
 from schemas.base import Message
 from schemas.grasp import AFFORDANCES_KEY, TRIAL_KEY, Affordances, GraspCount, GraspTrial, ObjectAffordance
 from schemas.metrics import METRIC_KEY, Metric, metric_key
+from schemas.supervisor import CURRENT_KEY, StageInfo
 from skills import affordances as aff
 
 
@@ -38,7 +39,7 @@ class AffordanceLearnerState(ActorState):
 @register
 class AffordanceLearner(Actor):
     name = "affordances"
-    inputs = {TRIAL_KEY: "on_trial"}
+    inputs = {TRIAL_KEY: "on_trial", CURRENT_KEY: "on_stage"}
     State = AffordanceLearnerState
     state: AffordanceLearnerState
     outputs = (AFFORDANCES_KEY, METRIC_KEY)
@@ -49,20 +50,12 @@ class AffordanceLearner(Actor):
         self.config: AffordanceConfig
 
     def on_trial(self, msg: GraspTrial) -> Outputs:
-        st, c = self.state, self.config
+        st = self.state
         counts = aff.AffordanceState.from_dict(st.counts)
         if msg.reached:  # else the hand never got to the object: nothing learned about grasping it
             counts = aff.update(counts, msg.object, msg.grasp, msg.success)
         st.counts, st.trials = counts.to_dict(), st.trials + 1
-        objects = []
-        for obj in counts.objects:
-            p = aff.p_grasp_given_object(counts, obj, c.smoothing)
-            per = {g: aff.counts(counts, obj, g) for g in aff.GRASPS}
-            objects.append(ObjectAffordance(
-                object=obj, p_grasp=p, counts={g: GraspCount(tries=n.tries, successes=n.successes)
-                                               for g, n in per.items()},
-                afforded=list(aff.afforded_grasps(counts, obj, c.threshold, c.min_tries))))
-        out: list[tuple[str, Message]] = [(AFFORDANCES_KEY, Affordances(trials=st.trials, objects=objects))]
+        out: list[tuple[str, Message]] = [(AFFORDANCES_KEY, self._table(counts))]
         if not counts.objects:
             return out
         n = aff.counts(counts, msg.object, msg.grasp).tries
@@ -71,3 +64,21 @@ class AffordanceLearner(Actor):
         least = min(aff.counts(counts, o, g).tries for o in counts.objects for g in aff.GRASPS)
         out.append((metric_key(self.name, "tries_min"), Metric(name="tries_min", value=least)))
         return out
+
+    def on_stage(self, msg: StageInfo) -> Outputs:
+        """The supervisor announces the stage whenever an actor comes alive: a newcomer (the recogniser, whose prior
+        this is) gets the table."""
+        counts = aff.AffordanceState.from_dict(self.state.counts)
+        return [(AFFORDANCES_KEY, self._table(counts))] if counts.objects else None
+
+    def _table(self, counts: aff.AffordanceState) -> Affordances:
+        c = self.config
+        objects = []
+        for obj in counts.objects:
+            p = aff.p_grasp_given_object(counts, obj, c.smoothing)
+            per = {g: aff.counts(counts, obj, g) for g in aff.GRASPS}
+            objects.append(ObjectAffordance(
+                object=obj, p_grasp=p, counts={g: GraspCount(tries=n.tries, successes=n.successes)
+                                               for g, n in per.items()},
+                afforded=list(aff.afforded_grasps(counts, obj, c.threshold, c.min_tries))))
+        return Affordances(trials=self.state.trials, objects=objects)

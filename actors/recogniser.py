@@ -116,6 +116,9 @@ class RecogniserState(ActorState):
     """(u, v, radius) [px] of the watched object when last seen in the left eye."""
     unseen: int = 0
     """Frames since then."""
+    start_tick: int = -1
+    """The tick of the current demonstration's start cue: the body applies the demonstration in the next tick's
+    step, so frames up to this one still show the world before it (the previous object)."""
     model: dict[str, Any] | None = None
     """The fitted recogniser (:meth:`GraspRecogniser.to_dict`), None until a test demonstration needs it."""
     pca: dict[str, Any] | None = None
@@ -173,6 +176,7 @@ class Recogniser(Actor):
         if msg.event == CueEvent.START:
             st.current = SequenceInfo(sequence=msg.sequence, phase=msg.phase, view=msg.view, grasp=msg.grasp)
             st.seen, st.last_object, st.unseen = 0, None, 0
+            st.start_tick = msg.header.tick if msg.header is not None and msg.header.tick is not None else -1
             if self._recogniser_ready(msg.phase):
                 assert self._rec is not None
                 self._rec.reset()
@@ -199,7 +203,7 @@ class Recogniser(Actor):
         assert isinstance(frame, RecogniserFrame)
         st, c = self.state, self.config
         cur = st.current
-        if cur is None or frame.left is None:
+        if cur is None or frame.left is None or tick <= st.start_tick:
             return None
         out: list[tuple[str, Message]] = []
         obj = self._object_blob(frame.blobs)

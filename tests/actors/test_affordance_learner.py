@@ -70,3 +70,15 @@ def test_a_trial_whose_reach_never_got_to_the_object_counts_as_a_trial_but_teach
     out = actor.on_trial(trial(1, "red", "power", True))
     table = next(m for k, m in out if k == AFFORDANCES_KEY)
     assert table.trials == 2 and table.objects[0].counts["power"].tries == 1
+
+
+def test_a_newcomer_gets_the_table_when_the_stage_is_announced() -> None:
+    from schemas.supervisor import StageInfo
+
+    actor = AffordanceLearner()
+    assert actor.on_stage(StageInfo(stage="stage-2", participants=[])) is None  # nothing learned yet
+    feed(actor, scripted()[:6])
+    ((key, table),) = actor.on_stage(StageInfo(stage="recognition", participants=["recogniser"]))
+    assert key == AFFORDANCES_KEY and table.trials == 6
+    (small,) = table.objects
+    assert small.object == "small_sphere" and small.counts["precision"].tries == 3

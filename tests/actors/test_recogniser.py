@@ -140,3 +140,22 @@ def test_table_mode_keeps_every_demonstration_and_reports_after_the_last() -> No
     assert data["sequences"] == 8 and data["frames"] == 48 and data["ambiguous_object"] == "blue"
     assert set(data["experiments"]) == {"I", "II", "III"}  # no visuo-motor map: no Exp. IV
     assert data["experiments"]["I"]["train_sequences"] + data["experiments"]["I"]["test_sequences"] == 8
+
+
+def test_frames_from_before_the_demonstration_are_not_watched() -> None:
+    """The body applies a demonstration in the tick after the teacher's cue: that tick's image still shows the last
+    demonstration's object, which must not be taken for this one's."""
+    from schemas.base import Header
+
+    actor = Recogniser(RecogniserConfig(features=FeatureSpace.VISUAL, keep_every=1))
+    cue = DemonstrationCue(sequence=0, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power")
+    out = actor.on_cue(cue.stamped(Header(sim_time=1.0, seq=1, source="teacher", tick=50)))
+    assert [k for k, _ in out] == ["eyes/goal"]  # look at the table until the object is in view
+    stale = frame(50, image("power", np.random.default_rng(0)))
+    red = BlobObservation(name="red", u=60.0, v=150.0, area=300.0, theta=0.0, at_border=False)
+    stale = stale.model_copy(update={"blobs": BlobFeatures(tick=50, left=[red], right=[])})
+    assert not actor.on_clock(50, stale)
+    got = actor.on_clock(51, frame(51, image("power", np.random.default_rng(0))))
+    assert ("eyes/attend", "blue") in [(k, getattr(m, "colour", None)) for k, m in got]
+    assert actor.state.current is not None and actor.state.current.object == "blue"
+    assert len(actor.state.crops) == 1
