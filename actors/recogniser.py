@@ -41,7 +41,7 @@ from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState, Array
-from schemas.base import Frozen, Message
+from schemas.base import Frozen, Message, NDArray
 from schemas.body import EYE_KEYS, EyeImage
 from schemas.grasp import AFFORDANCES_KEY, Affordances, GraspType
 from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, REPORT_KEY, ExperimentReport, GazeGoal, ModelMessage, report_key
@@ -234,9 +234,12 @@ class Recogniser(Actor):
         if cur.phase == DemoPhase.TEST and not c.table and self._recogniser_ready(cur.phase):
             assert self._rec is not None
             post = self._rec.observe(self._features(det.vector[None])[0], cur.object)
+            v = det.vector.reshape(c.crop_size[1], c.crop_size[0])
+            crop = np.round(255 * (v - v.min()) / max(float(np.ptp(v)), 1e-9)).astype(np.uint8)
             out.append((POSTERIOR_KEY, GraspPosterior(sequence=cur.sequence, tick=tick, object=cur.object,
                                                       features=c.features.value, posterior=post,
-                                                      frames_fused=self._rec.fusion.n_frames)))
+                                                      frames_fused=self._rec.fusion.n_frames,
+                                                      crop=NDArray.from_numpy(crop))))
         return out
 
     def _object_blob(self, blobs: BlobFeatures | None) -> tuple[str, tuple[float, float], float] | None:

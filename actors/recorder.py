@@ -162,6 +162,9 @@ def scalars_and_arrays(msg: Message) -> tuple[dict[str, float], dict[str, NDArra
             scalars[name] = float(value)
         elif isinstance(value, NDArray):
             arrays[name] = value
+        elif isinstance(value, dict) and value and all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in value.values()):
+            scalars.update({f"{name}/{k}": float(v) for k, v in value.items()})  # e.g. a posterior per grasp
     return scalars, arrays
 
 

@@ -142,11 +142,15 @@ class Message(Frozen):
         return self.model_copy(update={"header": header})
 
     def scalars(self) -> dict[str, float]:
-        """Numeric fields for time-series logging (the recorder plots these)."""
+        """Numeric fields for time-series logging (the recorder plots these); a dict of numbers (a posterior per
+        grasp) gives one series per key, ``name/key``."""
         out: dict[str, Any] = {}
         for name, value in self:
             if isinstance(value, bool):
                 out[name] = float(value)
             elif isinstance(value, int | float) and name != "header":
                 out[name] = float(value)
+            elif isinstance(value, dict) and value and all(
+                    isinstance(v, int | float) and not isinstance(v, bool) for v in value.values()):
+                out.update({f"{name}/{k}": float(v) for k, v in value.items()})
         return out

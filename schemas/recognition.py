@@ -18,7 +18,7 @@ from enum import StrEnum
 
 from pydantic import Field
 
-from schemas.base import Message
+from schemas.base import Message, NDArray
 from schemas.grasp import GraspType
 from schemas.registry import KEYS
 
@@ -75,6 +75,8 @@ class GraspPosterior(Message):
     features: str
     posterior: dict[GraspType, float]
     frames_fused: int = Field(ge=1)
+    crop: NDArray | None = Field(None, description="the segmented, scale-normalised hand crop (H x W uint8) that "
+                                                   "gave this frame's features, for the recording")
 
 
 class GraspRecognised(Message):

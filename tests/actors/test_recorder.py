@@ -531,3 +531,15 @@ def test_held_rows_are_plain_numbers_until_written(tmp_path):
     assert chunks["/s/b"].to_record_batch().column("Scalars:scalars").to_pylist() == [[2.0], [4.0], [6.0]]
     assert chunks["/w/b"].to_record_batch().column("Transform3D:quaternion").to_pylist() == [[[0.0, 0.0, 1.0, 0.0]]]
     assert chunks["/t"].to_record_batch().column("TextLog:level").to_pylist() == [["WARN"]]
+
+
+def test_a_posterior_per_grasp_is_one_series_per_grasp_and_its_crop_an_image() -> None:
+    from actors.recorder import scalars_and_arrays
+    from schemas.recognition import GraspPosterior
+
+    msg = GraspPosterior(sequence=3, tick=90, object="blue", features="motor", posterior={"precision": 0.25,
+                         "power": 0.75}, frames_fused=4, crop=NDArray.from_numpy(np.zeros((16, 16), np.uint8)))
+    scalars, arrays = scalars_and_arrays(msg)
+    assert scalars["posterior/precision"] == 0.25 and scalars["posterior/power"] == 0.75
+    assert scalars["frames_fused"] == 4 and list(arrays) == ["crop"]
+    assert scalars == msg.scalars()
