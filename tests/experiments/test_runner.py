@@ -52,6 +52,17 @@ def test_the_grasping_experiments_keep_both_stages_and_the_learning_gate(tmp_pat
     assert bool(cfg.actors["grasper"].config.get("grasp_for")) is (name == "fig-3.2")
 
 
+def test_table_3_2_learns_then_watches_every_demonstration_labelled(tmp_path):
+    recognition = load_config(Path("recognition"))
+    cfg = experiment_config(recognition, lookup("table-3.2"), seed=2, samples=100, trials=4, out=tmp_path)
+    assert [s.name for s in cfg.stages] == ["learn", "watch"] and cfg.stages[0].advance == recognition.stages[0].advance
+    assert cfg.actors["learner"].config["body_maps"] is True  # the visuo-motor map, for Exp. IV
+    teacher = cfg.actors["teacher"].config
+    assert teacher["all_labelled"] and teacher["train_views"] == [1, 2, 3, 4] and teacher["train_per_view"] == 4
+    assert cfg.actors["recogniser"].config["table"] is True
+    assert {"teacher", "recogniser"} <= set(cfg.stages[1].participants)
+
+
 def test_an_override_of_an_actor_the_config_lacks_is_an_error(base, tmp_path):
     exp = lookup("reach")
     no_reacher = base.model_copy(update={"actors": {k: v for k, v in base.actors.items() if k != "reacher"}})

@@ -203,7 +203,8 @@ def test_stage1_is_the_default_run_and_gates_on_the_thesis_thresholds() -> None:
 
 def test_the_default_run_goes_on_into_stage2_and_ends_after_its_gate() -> None:
     cfg = load_config(CONFIG_DIR / "stage1.toml")
-    assert [s.name for s in cfg.stages] == ["stage-1", "stage-2", "stage-3"] and cfg.run.stop_at_stage == "stage-3"
+    assert [s.name for s in cfg.stages] == ["stage-1", "stage-2", "stage-2-recognition", "stage-3"]
+    assert cfg.run.stop_at_stage == "stage-3"
     two = cfg.stages[1]
     assert {c.metric: (c.op, c.threshold) for c in two.advance} == {
         "metrics/evaluator/grasp_success": (">=", 0.9), "metrics/evaluator/near_space_error_max": ("<=", 0.03),
@@ -213,6 +214,12 @@ def test_the_default_run_goes_on_into_stage2_and_ends_after_its_gate() -> None:
     assert cfg.actors["grasper"].config["trials"] >= 60  # 10 tries per object and grasp type at least
     resumed = load_config(CONFIG_DIR / "stage2.toml")
     assert resumed.stages[0].advance == two.advance and resumed.stages[0].done_when == two.done_when
+    watch = cfg.stages[2]
+    assert {c.metric: (c.op, c.threshold) for c in watch.advance} == {
+        "metrics/teacher/recognition_rate": (">=", 0.95), "metrics/teacher/tested": (">=", 32)}
+    assert {"teacher", "recogniser"} <= set(watch.participants) and "affordances" in watch.actors
+    assert cfg.actors["recogniser"].config["features"] == "motor"
+    assert resumed.stages[1].advance == watch.advance
 
 
 def test_done_when_conditions_parse(tmp_path: Path) -> None:
