@@ -58,6 +58,8 @@ class TeacherConfig(ActorConfig):
     test_views: list[int] = Field(default_factory=lambda: [1, 2, 3, 4], description="126, 162, 198, 234 deg")
     train_per_view: int = Field(4, ge=0, description="training demonstrations per (object, grasp) pair and view")
     test_per_view: int = Field(2, ge=0, description="test demonstrations per (object, grasp) pair and view")
+    per_object: dict[str, int] = Field(default_factory=dict, description="training demonstrations per pair and "
+                                       "view for these objects instead of train_per_view (table-3.2: more of the box)")
     all_labelled: bool = Field(False, description="every demonstration is a labelled one (a data set for the "
                                                   "table-3.2 experiment, which splits it by view itself)")
     seed: int = Field(0, ge=0)
@@ -88,7 +90,8 @@ def schedule(c: TeacherConfig) -> list[Lesson]:
     out: list[Lesson] = []
     for phase, views, per in ((DemoPhase.TRAIN, c.train_views, c.train_per_view),
                               (DemoPhase.TEST, c.test_views, c.test_per_view)):
-        todo = [(o, g, v) for o, g in pairs for v in views for _ in range(per)]
+        todo = [(o, g, v) for o, g in pairs for v in views
+                for _ in range(c.per_object.get(o, per) if phase == DemoPhase.TRAIN else per)]
         for k in rng.permutation(len(todo)):
             o, g, v = todo[int(k)]
             spec = GraspDemoSpec(object=o, grasp=g, azimuth_deg=AZIMUTHS[v],

@@ -2,10 +2,10 @@
 
 One run of the ``recognition`` config: the robot learns its arm maps and, by self-observation, its hand's visuo-motor
 map (stage "learn"); then the teacher has the demonstrator grasp the three objects of the ``grasp`` scene at four
-places around the table (126, 162, 198 and 234 deg; ``--trials`` demonstrations per object, grasp and place), and
-the robot watches with its own eyes: skin by colour clustering in Y-Cr-Cb, the hand's box from the projections, the
-scale-normalised crop. After the last demonstration the recogniser runs Table 3.2's columns on the box (the
-ambiguous object):
+places around the table (126, 162, 198 and 234 deg; ``--trials`` box demonstrations per grasp and place, a third as
+many of each sphere), and the robot watches with its own eyes: skin by colour clustering in Y-Cr-Cb, the hand's box
+from the projections, the scale-normalised crop. After the last demonstration the recogniser runs Table 3.2's
+columns on the box (the ambiguous object):
 
 * Exp. I: visual features (PCA, 5), trained and tested on one view (162 deg), different demonstrations;
 * Exp. II: visual, trained on that view, tested on the four;
@@ -71,13 +71,14 @@ class Table32(Experiment[Table32Report]):
     report = Table32Report
     config = "recognition"
     all_stages = True
-    default_trials = 3
-    seconds_per_trial = 4 * 4 * 40.0  # a "trial": one demonstration of each (object, grasp) pair at each of 4 places
+    default_trials = 6
+    seconds_per_trial = 4 * 2 * 45.0  # a "trial": a box demonstration of each grasp at each of the 4 places (and a
+    # third as many of each sphere)
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
         return {"learner": {"stop": "learned", "body_maps": True},
                 "teacher": {"all_labelled": True, "train_views": [1, 2, 3, 4], "test_views": [],
-                            "train_per_view": trials},
+                            "train_per_view": max(1, trials // 3), "per_object": {"box": trials}},
                 "recogniser": {"table": True}}
 
     def plot(self, fig: Any, report: Table32Report) -> None:

@@ -93,6 +93,15 @@ def test_scores_test_recognitions_once_and_ignores_training_ones() -> None:
                                                posterior={}, frames=9)) is None  # scored once
 
 
+def test_more_demonstrations_of_one_object_on_request() -> None:
+    lessons = schedule(TeacherConfig(train_views=[1, 2], test_views=[3], train_per_view=1, test_per_view=1,
+                                     per_object={"box": 3}))
+    train = [x for x in lessons if x.phase == DemoPhase.TRAIN]
+    assert sum(x.spec.object == "box" for x in train) == 2 * 2 * 3  # two grasps, two views, three each
+    assert sum(x.spec.object == "small_sphere" for x in train) == 2
+    assert sum(x.spec.object == "box" for x in lessons if x.phase == DemoPhase.TEST) == 2
+
+
 def test_a_data_set_has_every_demonstration_labelled() -> None:
     lessons = schedule(TeacherConfig(all_labelled=True, train_views=[1, 2], test_views=[], train_per_view=1))
     assert lessons and all(x.phase == DemoPhase.TRAIN for x in lessons)

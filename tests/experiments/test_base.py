@@ -27,7 +27,8 @@ def test_every_experiment_is_registered_with_its_reporter_and_config():
                                                       "table-3.2": "recognition"}
     assert all(lookup(n).variants(0) for n in SERVO + STAGE2)
     assert not any(lookup(n).variants(0) for n in STAGE1 + GRASPING)
-    assert all(lookup(n).all_stages for n in GRASPING + RECOGNITION) and not any(lookup(n).all_stages for n in STAGE1 + SERVO)
+    assert all(lookup(n).all_stages for n in GRASPING + RECOGNITION)
+    assert not any(lookup(n).all_stages for n in STAGE1 + SERVO)
     assert [label for label, _ in lookup("near-space").variants(3, seed=7)] == ["7", "8", "9"]
     for n in names():
         exp = lookup(n)

@@ -58,7 +58,8 @@ def test_table_3_2_learns_then_watches_every_demonstration_labelled(tmp_path):
     assert [s.name for s in cfg.stages] == ["learn", "watch"] and cfg.stages[0].advance == recognition.stages[0].advance
     assert cfg.actors["learner"].config["body_maps"] is True  # the visuo-motor map, for Exp. IV
     teacher = cfg.actors["teacher"].config
-    assert teacher["all_labelled"] and teacher["train_views"] == [1, 2, 3, 4] and teacher["train_per_view"] == 4
+    assert teacher["all_labelled"] and teacher["train_views"] == [1, 2, 3, 4] and teacher["train_per_view"] == 1
+    assert teacher["per_object"] == {"box": 4}
     assert cfg.actors["recogniser"].config["table"] is True
     assert {"teacher", "recogniser"} <= set(cfg.stages[1].participants)
 
