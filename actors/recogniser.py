@@ -76,7 +76,9 @@ class RecogniserConfig(ActorConfig):
                                                              "visuo-motor map's input size)")
     window: int = Field(60, ge=1, description="frames fused (the thesis' N + 1; 60: 2 s at 30 Hz)")
     use_prior: bool = Field(True, description="the affordances as the prior (False: uniform)")
-    k_max: int = Field(8, ge=1, description="most mixture kernels per grasp and object")
+    k_max: int = Field(6, ge=1, description="most mixture kernels per grasp and object")
+    fit_frames: int = Field(150, ge=2, description="most training frames per grasp and object the mixtures are "
+                                                   "fitted on")
     near_px: float = Field(12.0, ge=0, description="a hand counts as at the object when its nearest pixel is within "
                                                    "the object's blob radius plus this [px]")
     min_hand_area: int = Field(30, ge=1, description="smallest skin component taken for a hand [px]")
@@ -191,6 +193,8 @@ class Recogniser(Actor):
                                            Metric(name="demonstrations", value=len(st.sequences)))]
         if cur.phase == DemoPhase.TEST and not self.config.table:
             out.append((RECOGNISED_KEY, self._recognised(cur)))
+        if cur.phase == DemoPhase.TRAIN and not self.config.table:
+            self._fit()  # now, between demonstrations, not when the next one starts
         if msg.last and self.config.table and not st.reported:
             st.reported = True
             out.append((report_key("table-3.2"), ExperimentReport(name="table-3.2",
@@ -274,25 +278,36 @@ class Recogniser(Actor):
         return [s for s in self.state.sequences if s.phase == DemoPhase.TRAIN and s.grasp is not None and s.object]
 
     def _recogniser_ready(self, phase: DemoPhase) -> bool:
-        """Fit (or refit, after more training demonstrations) the recogniser for a test demonstration."""
+        """A recogniser fitted on every training demonstration so far, for a test demonstration (fitted now if the
+        last refit did not happen, e.g. the visuo-motor map came late)."""
         st, c = self.state, self.config
         if phase != DemoPhase.TEST or c.table:
             return False
-        train = self._training()
-        if not train:
-            return False
-        if self._rec is not None and st.fitted_on == len(train):
+        n = len(self._training())
+        if n and self._rec is not None and st.fitted_on == n:
             return True
-        if st.model is not None and st.fitted_on == len(train) and self._rec is None:
+        if n and st.model is not None and st.fitted_on == n:
             self._rec = grasp_bayes.GraspRecogniser.from_dict(st.model)
             return True
-        if c.features == FeatureSpace.MOTOR and self._vmm_map() is None:
+        return self._fit()
+
+    def _fit(self) -> bool:
+        """Fit p(F | G, O) on the training demonstrations' frames, at most ``fit_frames`` per grasp and object
+        (evenly spread: the frames of one demonstration are much alike, and the adaptive EM's cost grows with
+        them; a fit happens after every training demonstration, within one lockstep tick)."""
+        st, c = self.state, self.config
+        train = self._training()
+        if not train or (c.features == FeatureSpace.MOTOR and self._vmm_map() is None):
             return False
         seqs = {s.sequence: s for s in train}
-        keep = np.isin(st.crop_seq, list(seqs))
-        crops = st.crops[keep].astype(np.float64)
-        if len(crops) < 2:
+        rows = np.flatnonzero(np.isin(st.crop_seq, list(seqs)))
+        pair = np.array([f"{seqs[int(k)].grasp}/{seqs[int(k)].object}" for k in st.crop_seq[rows]], dtype=object)
+        keep = np.concatenate([rows[pair == p][np.linspace(0, (pair == p).sum() - 1,
+                                                            min(c.fit_frames, int((pair == p).sum()))).astype(int)]
+                               for p in sorted(set(pair))]) if len(rows) else rows
+        if len(keep) < 2:
             return False
+        crops = st.crops[keep].astype(np.float64)
         if c.features == FeatureSpace.VISUAL:
             st.pca = HandPCA.fit(crops, c.components).to_dict()
         labels = [seqs[int(k)] for k in st.crop_seq[keep]]

@@ -79,6 +79,7 @@ def run_protocol(
     k_max: int = 8,
     seed: int = 0,
     epsilon: float = 0.0,
+    fit_frames: int | None = 150,
 ) -> ProtocolResult:
     """Fit on ``train``'s frames, classify every sequence of ``train`` and ``test``.
 
@@ -94,6 +95,11 @@ def run_protocol(
     F = np.concatenate([f(s.crops) for s in used])
     grasps = [s.grasp for s in used for _ in range(len(s.crops))]
     objects = [s.object for s in used for _ in range(len(s.crops))]
+    if fit_frames is not None:
+        pair = np.array([f"{g}/{o}" for g, o in zip(grasps, objects, strict=True)], dtype=object)
+        keep = np.concatenate([np.flatnonzero(pair == p)[np.linspace(0, (pair == p).sum() - 1, min(
+            fit_frames, int((pair == p).sum()))).astype(int)] for p in sorted(set(pair))])
+        F, grasps, objects = F[keep], [grasps[i] for i in keep], [objects[i] for i in keep]
     rec = GraspRecogniser(table=prior, use_prior=use_prior, window=window, prior_per_frame=False, seed=seed,
                           epsilon=epsilon, gmm_params={"k_max": k_max})
     rec.fit(F, grasps, objects)
