@@ -76,8 +76,8 @@ class RecogniserConfig(ActorConfig):
                                                              "visuo-motor map's input size)")
     window: int = Field(60, ge=1, description="frames fused (the thesis' N + 1; 60: 2 s at 30 Hz)")
     use_prior: bool = Field(True, description="the affordances as the prior (False: uniform)")
-    k_max: int = Field(6, ge=1, description="most mixture kernels per grasp and object")
-    fit_frames: int = Field(150, ge=2, description="most training frames per grasp and object the mixtures are "
+    k_max: int = Field(4, ge=1, description="most mixture kernels per grasp and object")
+    fit_frames: int = Field(60, ge=2, description="most training frames per grasp and object the mixtures are "
                                                    "fitted on")
     near_px: float = Field(12.0, ge=0, description="a hand counts as at the object when its nearest pixel is within "
                                                    "the object's blob radius plus this [px]")

@@ -79,7 +79,7 @@ class Table32(Experiment[Table32Report]):
         return {"learner": {"stop": "learned", "body_maps": True},
                 "teacher": {"all_labelled": True, "train_views": [1, 2, 3, 4], "test_views": [],
                             "train_per_view": max(1, trials // 3), "per_object": {"box": trials}},
-                "recogniser": {"table": True}}
+                "recogniser": {"table": True, "k_max": 6}}  # the table's fits come after the last demonstration
 
     def plot(self, fig: Any, report: Table32Report) -> None:
         ax = fig.subplots()
