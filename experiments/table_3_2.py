@@ -108,8 +108,8 @@ class Table32(Experiment[Table32Report]):
                 lines.append(f"  Exp. {c} ({e.features}, {e.feature_dim}): train {fmt(e.train_rate)} "
                              f"({e.train_sequences}), test {fmt(e.test_rate)} ({e.test_sequences}), modes "
                              f"{e.modes}; thesis train {t['train_rate']}, test {t['test_rate']}, modes {t['modes']}")
-        for k in ("prior_on", "prior_off"):
-            if k in report.full_set:
-                lines.append(f"  full set, {k.replace('_', ' ')}: test {fmt(report.full_set[k]['test_rate'])} "
-                             f"({report.full_set[k]['test_sequences']})")
+        full = [f"{k.replace('_', ' ')} {fmt(report.full_set[k]['test_rate'])} ({report.full_set[k]['test_sequences']})"
+                for k in ("prior_on", "prior_off") if k in report.full_set]
+        if full:
+            lines.append(f"  full set, test: {', '.join(full)}")
         return lines
