@@ -301,10 +301,9 @@ class Recogniser(Actor):
             return False
         seqs = {s.sequence: s for s in train}
         rows = np.flatnonzero(np.isin(st.crop_seq, list(seqs)))
-        pair = np.array([f"{seqs[int(k)].grasp}/{seqs[int(k)].object}" for k in st.crop_seq[rows]], dtype=object)
-        keep = np.concatenate([rows[pair == p][np.linspace(0, (pair == p).sum() - 1,
-                                                            min(c.fit_frames, int((pair == p).sum()))).astype(int)]
-                               for p in sorted(set(pair))]) if len(rows) else rows
+        of = [seqs[int(k)] for k in st.crop_seq[rows]]
+        keep = rows[grasp_protocols.spread_per_pair([s.grasp or "" for s in of], [s.object or "" for s in of],
+                                                    c.fit_frames)]
         if len(keep) < 2:
             return False
         crops = st.crops[keep].astype(np.float64)

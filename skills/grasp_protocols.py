@@ -96,9 +96,7 @@ def run_protocol(
     grasps = [s.grasp for s in used for _ in range(len(s.crops))]
     objects = [s.object for s in used for _ in range(len(s.crops))]
     if fit_frames is not None:
-        pair = np.array([f"{g}/{o}" for g, o in zip(grasps, objects, strict=True)], dtype=object)
-        keep = np.concatenate([np.flatnonzero(pair == p)[np.linspace(0, (pair == p).sum() - 1, min(
-            fit_frames, int((pair == p).sum()))).astype(int)] for p in sorted(set(pair))])
+        keep = spread_per_pair(grasps, objects, fit_frames)
         F, grasps, objects = F[keep], [grasps[i] for i in keep], [objects[i] for i in keep]
     rec = GraspRecogniser(table=prior, use_prior=use_prior, window=window, prior_per_frame=False, seed=seed,
                           epsilon=epsilon, gmm_params={"k_max": k_max})
@@ -116,6 +114,20 @@ def run_protocol(
     modes = {g: rec.modes(None, g) for g in GRASPS if g in set(grasps)}
     return ProtocolResult(train_rate=rate(train, train_dec), test_rate=rate(test, test_dec), train_sequences=len(train),
                           test_sequences=len(test), modes=modes, test_decisions=test_dec)
+
+
+def spread_per_pair(grasps: Sequence[str], objects: Sequence[str], cap: int) -> np.ndarray:
+    """Indices of at most ``cap`` frames per (grasp, object) pair, evenly spread over each pair's frames (in their
+    order), pairs in sorted order: what the mixtures are fitted on (the adaptive EM's cost grows with the frames, and
+    the frames of one demonstration are much alike)."""
+    pair = np.array([f"{g}/{o}" for g, o in zip(grasps, objects, strict=True)], dtype=object)
+    if not len(pair):
+        return np.zeros(0, dtype=int)
+    picks = []
+    for p in sorted(set(pair)):
+        rows = np.flatnonzero(pair == p)
+        picks.append(rows[np.linspace(0, len(rows) - 1, min(cap, len(rows))).astype(int)])
+    return np.concatenate(picks)
 
 
 def split_by_view(seqs: Sequence[DemoSequence], views: Sequence[int], n_train: int, seed: int = 0
