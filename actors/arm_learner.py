@@ -284,7 +284,11 @@ class ArmLearner(Actor):
     def on_start(self) -> Outputs:
         # A late subscriber (or a replacement actor) gets the latest published maps.
         out = [(model_key(m.name), self._model_message(m)) for m in self.maps.values() if m.version > 0]
-        return out + [(model_key(n), self._body_model_message(n, m)) for n, m in self.state.body.models.items()]
+        out += [(model_key(n), self._body_model_message(n, m)) for n, m in self.state.body.models.items()]
+        hand = self.state.body.results.get("hand-map")
+        if hand is not None:  # the map's held-out figures travel with it (the recogniser's table-3.2 reports them)
+            out.append((report_key("hand-map"), ExperimentReport(name="hand-map", data_json=json.dumps(hand))))
+        return out
 
     # ------------------------------------------------------------------------------------------ samples
 

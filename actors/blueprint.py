@@ -10,6 +10,9 @@ given), each the same layout around that stage's gate:
   ``/metrics/<actor>/<name>``; all of ``/metrics`` for a stage without conditions), the learner's learning
   curves (``/metrics/learner``) and the supervisor's text events (``/supervisor``: stage transitions,
   crashes).
+* far right, in a stage with an actor that has views of its own (:data:`ACTOR_VIEWS`): those views. The
+  recogniser's: its mixture kernels in feature space (``/recogniser/likelihood``), the per-frame grasp posterior
+  (``/recogniser/posterior``) and the hand crop it came from.
 
 The time panel starts on the ``sim_time`` timeline. Pure construction: nothing is sent here; the recorder
 sends it with :meth:`rerun.RecordingStream.send_blueprint` when it starts.
@@ -37,6 +40,18 @@ class StageLayout(Frozen):
 
     name: str
     metrics: tuple[str, ...] = ()
+    actors: tuple[str, ...] = ()
+    """The stage's actors: those in :data:`ACTOR_VIEWS` add their views to the tab."""
+
+
+def _recogniser_views() -> list[rrb.View]:
+    return [rrb.Spatial3DView(name="grasp likelihood (feature space)", origin="/recogniser/likelihood"),
+            rrb.TimeSeriesView(name="grasp posterior", origin="/recogniser/posterior/posterior"),
+            rrb.Spatial2DView(name="hand crop", origin="/recogniser/posterior/crop")]
+
+
+ACTOR_VIEWS = {"recogniser": _recogniser_views}
+"""Actor name -> the views of what it logs, added to the tab of a stage it is in."""
 
 
 def metric_path(key: str) -> str:
@@ -63,6 +78,9 @@ def stage_tab(stage: StageLayout) -> rrb.Horizontal:
         rrb.TextLogView(name="events", origin=EVENTS),
         row_shares=[2, 2, 1],
     )
+    extra = [v for a in stage.actors if a in ACTOR_VIEWS for v in ACTOR_VIEWS[a]()]
+    if extra:
+        return rrb.Horizontal(scene, plots, rrb.Vertical(*extra), column_shares=[2, 1, 1], name=stage.name)
     return rrb.Horizontal(scene, plots, column_shares=[2, 1], name=stage.name)
 
 

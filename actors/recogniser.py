@@ -48,13 +48,16 @@ from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, REPORT_KEY, ExperimentRep
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.recognition import (
     CUE_KEY,
+    LIKELIHOOD_KEY,
     POSTERIOR_KEY,
     RECOGNISED_KEY,
     CueEvent,
     DemonstrationCue,
     DemoPhase,
+    GraspLikelihoodModel,
     GraspPosterior,
     GraspRecognised,
+    MixtureKernel,
 )
 from schemas.vision import BLOBS_KEY, BlobFeatures
 from schemas.world import ATTEND_KEY, AttendGoal
@@ -107,6 +110,8 @@ class RecogniserState(ActorState):
     skin: dict[str, Any] | None = None
     prior: dict[str, dict[str, float]] | None = None
     vmm: dict[str, Any] | None = None
+    vmm_motors: list[str] = []
+    """The map's outputs (the hand motors), which name the motor features."""
     vmm_rmse_rad: dict[str, float] = {}
     crops: Array = np.zeros((0, 256), dtype=np.float16)
     crop_seq: Array = np.zeros(0, dtype=np.int32)
@@ -142,7 +147,7 @@ class Recogniser(Actor):
     Frame = RecogniserFrame
     State = RecogniserState
     state: RecogniserState
-    outputs = (ATTEND_KEY, GAZE_GOAL_KEY, POSTERIOR_KEY, RECOGNISED_KEY, METRIC_KEY, REPORT_KEY)
+    outputs = (ATTEND_KEY, GAZE_GOAL_KEY, POSTERIOR_KEY, RECOGNISED_KEY, LIKELIHOOD_KEY, METRIC_KEY, REPORT_KEY)
     Config = RecogniserConfig
     checkpoint_on = "clock"
 
@@ -165,6 +170,7 @@ class Recogniser(Actor):
     def on_model(self, msg: ModelMessage) -> Outputs:
         if msg.map == "hand_map" and msg.kind == "hand_map":
             self.state.vmm = json.loads(msg.params_json)
+            self.state.vmm_motors = list(msg.outputs)
             self._vmm = None
         return None
 
@@ -193,8 +199,9 @@ class Recogniser(Actor):
                                            Metric(name="demonstrations", value=len(st.sequences)))]
         if cur.phase == DemoPhase.TEST and not self.config.table:
             out.append((RECOGNISED_KEY, self._recognised(cur)))
-        if cur.phase == DemoPhase.TRAIN and not self.config.table:
-            self._fit()  # now, between demonstrations, not when the next one starts
+        if cur.phase == DemoPhase.TRAIN and not self.config.table and self._fit():
+            # now, between demonstrations, not when the next one starts
+            out.append((LIKELIHOOD_KEY, self._likelihood_message()))
         if msg.last and self.config.table and not st.reported:
             st.reported = True
             out.append((report_key("table-3.2"), ExperimentReport(name="table-3.2",
@@ -237,12 +244,14 @@ class Recogniser(Actor):
             st.crop_seq = np.concatenate([st.crop_seq, np.array([cur.sequence], dtype=np.int32)])
         if cur.phase == DemoPhase.TEST and not c.table and self._recogniser_ready(cur.phase):
             assert self._rec is not None
-            post = self._rec.observe(self._features(det.vector[None])[0], cur.object)
+            f = self._features(det.vector[None])[0]
+            post = self._rec.observe(f, cur.object)
             v = det.vector.reshape(c.crop_size[1], c.crop_size[0])
             crop = np.round(255 * (v - v.min()) / max(float(np.ptp(v)), 1e-9)).astype(np.uint8)
             out.append((POSTERIOR_KEY, GraspPosterior(sequence=cur.sequence, tick=tick, object=cur.object,
                                                       features=c.features.value, posterior=post,
                                                       frames_fused=self._rec.fusion.n_frames,
+                                                      feature=NDArray.from_numpy(np.asarray(f, np.float64)),
                                                       crop=NDArray.from_numpy(crop))))
         return out
 
@@ -320,6 +329,24 @@ class Recogniser(Actor):
         log.info("recogniser: fitted on %d demonstrations (%d frames), modes %s", len(train), len(crops),
                  {g: rec.modes(None, g) for g in grasp_bayes.GRASPS})
         return True
+
+    def _likelihood_message(self) -> GraspLikelihoodModel:
+        """The fitted mixtures' kernels (per grasp and object, and per grasp pooled: object None)."""
+        assert self._rec is not None and self._rec.likelihood is not None
+        lik, c = self._rec.likelihood, self.config
+        kernels = []
+        models = [((g, o), m) for (g, o), m in lik.pairs.items()] + [((g, None), m) for g, m in lik.pooled.items()]
+        for (grasp, obj), m in models:
+            for w, mu, cov in zip(m.weights, m.means, m.covariances, strict=True):
+                kernels.append(MixtureKernel(object=obj, grasp=grasp, weight=float(min(max(w, 1e-12), 1.0)),
+                                             mean=NDArray.from_numpy(np.asarray(mu, np.float64)),
+                                             covariance=NDArray.from_numpy(np.asarray(cov, np.float64))))
+        if c.features == FeatureSpace.MOTOR and len(self.state.vmm_motors) == lik.dim:
+            names = list(self.state.vmm_motors)
+        else:
+            names = [f"pc{i + 1}" if c.features == FeatureSpace.VISUAL else f"motor{i + 1}" for i in range(lik.dim)]
+        return GraspLikelihoodModel(features=c.features.value, feature_names=names, trained_on=self.state.fitted_on,
+                                    kernels=kernels)
 
     def _recognised(self, cur: SequenceInfo) -> GraspRecognised:
         rec = self._rec

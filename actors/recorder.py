@@ -106,6 +106,7 @@ from schemas.base import Message, NDArray
 from schemas.body import CommandRejected, EyeImage, JointState, MotorState, Touch
 from schemas.learning import ModelMessage
 from schemas.metrics import Metric
+from schemas.recognition import GraspLikelihoodModel
 from schemas.registry import key_matches
 from schemas.runtime import HandlerFailed, Rejected
 from schemas.supervisor import LifecycleEvent, StageTransition
@@ -433,6 +434,50 @@ def model_entries(key: str, msg: ModelMessage) -> list[Entry]:
     return [(entity_path(key), rr.TextLog(text)), *entries]
 
 
+GRASP_COLOURS: dict[str, tuple[int, int, int]] = {"precision": (230, 120, 30), "power": (40, 140, 230)}
+"""The kernels' colours by grasp in the recording."""
+
+
+def likelihood_entries(key: str, msg: GraspLikelihoodModel) -> list[Entry]:
+    """The recogniser's mixture kernels in feature space (thesis 3.2.3): one ellipsoid per kernel, its one-sigma
+    axes, in the three feature dimensions where the kernel means spread most (named in the line beside it), coloured
+    by grasp and labelled ``grasp/object weight``; the per-object kernels, the pooled ones apart."""
+    from scipy.spatial.transform import Rotation
+
+    means = np.array([k.mean.to_numpy() for k in msg.kernels], dtype=np.float64)
+    d = means.shape[1]
+    dims = sorted(np.argsort(-means.std(axis=0), kind="stable")[: min(3, d)].tolist())
+    names = [msg.feature_names[i] if i < len(msg.feature_names) else f"f{i}" for i in dims]
+    centres, half, quats, colours, labels = [], [], [], [], []
+    for k, mu in zip(msg.kernels, means, strict=True):
+        cov = k.covariance.to_numpy().astype(np.float64)[np.ix_(dims, dims)]
+        val, vec = np.linalg.eigh(0.5 * (cov + cov.T))
+        if np.linalg.det(vec) < 0:  # a rotation, not a reflection
+            vec[:, 0] = -vec[:, 0]
+        pad = 3 - len(dims)  # fewer than three features: flat along the missing axes
+        c3 = np.concatenate([mu[dims], np.zeros(pad)])
+        h3 = np.concatenate([np.sqrt(np.maximum(val, 0.0)), np.zeros(pad)])
+        r3 = np.eye(3)
+        r3[: len(dims), : len(dims)] = vec
+        centres.append(c3)
+        half.append(h3)
+        quats.append(rr.Quaternion(xyzw=Rotation.from_matrix(r3).as_quat()))
+        colours.append(GRASP_COLOURS.get(k.grasp, (200, 200, 200)))
+        labels.append(f"{k.grasp}/{k.object or 'any'} {k.weight:.2f}")
+    base = entity_path(key)
+    text = (f"p(F | G, O) on {msg.trained_on} demonstrations: {len(msg.kernels)} kernels in {msg.features} space, "
+            f"drawn in {', '.join(names)}")
+    entries: list[Entry] = [(base, rr.TextLog(text))]
+    for pooled in (False, True):
+        sel = [i for i, k in enumerate(msg.kernels) if (k.object is None) == pooled]
+        if sel:
+            entries.append((f"{base}/{'pooled' if pooled else 'kernels'}", rr.Ellipsoids3D(
+                centers=[centres[i] for i in sel], half_sizes=[half[i] for i in sel],
+                quaternions=[quats[i] for i in sel], colors=[colours[i] for i in sel],
+                labels=[labels[i] for i in sel])))
+    return entries
+
+
 def to_entries(key: str, msg: Message, groups: Mapping[str, str] | None = None) -> list[Entry]:
     """Everything the recorder logs on the timelines for one message received on ``key``.
 
@@ -451,6 +496,8 @@ def to_entries(key: str, msg: Message, groups: Mapping[str, str] | None = None) 
         return pose_entries(msg, groups or {})
     if isinstance(msg, ModelMessage):
         return model_entries(key, msg)
+    if isinstance(msg, GraspLikelihoodModel):
+        return likelihood_entries(key, msg)
     if isinstance(msg, SceneGeometry):
         shapes = sum(len(b.shapes) for b in msg.bodies)
         text = f"scene geometry: {len(msg.bodies)} bodies, {shapes} shapes"

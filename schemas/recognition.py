@@ -9,6 +9,8 @@
 * ``recogniser/posterior`` (:class:`GraspPosterior`): ``p(G | F_t..F_t-N, O)`` (eq. 3.1 with the naive temporal
   fusion) for every frame in which the demonstrator's hand was found; none when it was not (no guessing).
 * ``recogniser/recognised`` (:class:`GraspRecognised`): the MAP grasp at the end of a demonstration.
+* ``recogniser/likelihood`` (:class:`GraspLikelihoodModel`): the fitted ``p(F | G, O)``, its Gaussian kernels in
+  feature space, after every fit (the recording draws them).
 * ``recogniser/table`` is the experiment report (``experiment/report/table-3.2``), not declared here.
 """
 
@@ -18,7 +20,7 @@ from enum import StrEnum
 
 from pydantic import Field
 
-from schemas.base import Message, NDArray
+from schemas.base import Frozen, Message, NDArray
 from schemas.grasp import GraspType
 from schemas.registry import KEYS
 
@@ -75,6 +77,8 @@ class GraspPosterior(Message):
     features: str
     posterior: dict[GraspType, float]
     frames_fused: int = Field(ge=1)
+    feature: NDArray | None = Field(None, description="the frame's feature vector (D,) float64: what the likelihood "
+                                                      "was evaluated at")
     crop: NDArray | None = Field(None, description="the segmented, scale-normalised hand crop (H x W uint8) that "
                                                    "gave this frame's features, for the recording")
 
@@ -89,7 +93,30 @@ class GraspRecognised(Message):
     frames: int = Field(ge=0, description="frames with the hand found at the object")
 
 
+class MixtureKernel(Frozen):
+    """One Gaussian kernel of ``p(F | grasp, object)`` (``object`` None: the grasp's mixture pooled over objects):
+    ``weight`` in (0, 1], ``mean`` (D,) and ``covariance`` (D, D) float64, in the units of the features."""
+
+    object: str | None
+    grasp: GraspType
+    weight: float = Field(gt=0, le=1)
+    mean: NDArray
+    covariance: NDArray
+
+
+class GraspLikelihoodModel(Message):
+    """The likelihood ``p(F | G, O)`` (thesis 3.2.3) as fitted on ``trained_on`` labelled demonstrations: every
+    kernel of every (grasp, object) mixture. ``features``: ``visual`` or ``motor``; ``feature_names`` name the D
+    dimensions (the hand motors [rad], or the PCA components)."""
+
+    features: str
+    feature_names: list[str] = Field(min_length=1)
+    trained_on: int = Field(ge=1)
+    kernels: list[MixtureKernel] = Field(min_length=1)
+
+
 DEMONSTRATE_KEY = KEYS.declare("world/demonstrate", DemonstrationRequest)
 CUE_KEY = KEYS.declare("teacher/cue", DemonstrationCue)
 POSTERIOR_KEY = KEYS.declare("recogniser/posterior", GraspPosterior)
 RECOGNISED_KEY = KEYS.declare("recogniser/recognised", GraspRecognised)
+LIKELIHOOD_KEY = KEYS.declare("recogniser/likelihood", GraspLikelihoodModel)

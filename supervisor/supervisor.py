@@ -158,7 +158,7 @@ class Supervisor:
             cfg = {**self.config.run.recorder, "run_id": self.run_id, "out_dir": str(self.out_dir),
                    "serve": self.options.serve, "grpc_port": self.config.run.grpc_port,
                    # the recording's blueprint: a tab per stage with its gate's metrics
-                   "stages": [{"name": s.name, "metrics": [c.metric for c in s.advance]}
+                   "stages": [{"name": s.name, "metrics": [c.metric for c in s.advance], "actors": s.actors}
                               for s in self.config.stages]}
             impl = "default"
         else:

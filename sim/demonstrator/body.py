@@ -183,7 +183,9 @@ def build_links(body: DemonstratorBody | None = None) -> list[LinkSpec]:
             _joint(j("elbow"), pose((0.0, 0.0, -b.upper_arm)), (0, -1, 0)),
             [
                 _capsule_down(0.85 * b.forearm, 0.038, shirt),
-                _capsule_down(0.2 * b.forearm, 0.028, skin, 0.8 * b.forearm),
+                # the sleeve's cuff to the wrist: the only skin at the object is the hand, as the robot's own hand
+                # is the only hand-coloured part of its arm (the hand map is learned on the hand alone)
+                _capsule_down(0.2 * b.forearm, 0.028, shirt, 0.8 * b.forearm),
             ],
         )
         add(

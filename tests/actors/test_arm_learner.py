@@ -478,3 +478,16 @@ def test_partition_validation():
         LearnerConfig(stop="whenever")
     LearnerConfig(non_redundant=["arm_1", "arm_2", "arm_3"], redundant=["arm_4"], arm_head_free=["arm_4"],
                   min_order={"width": [0.1], "threshold": 1.0})
+
+
+def test_stage_announcement_resends_the_hand_map_report() -> None:
+    """A newcomer (the recogniser, whose table-3.2 reports the map's held-out error) gets the hand map's report."""
+    from schemas.learning import ExperimentReport
+
+    learner = ArmLearner(learner_config())
+    report = {"samples": 40, "rmse_rad": {"m_index": 0.12, "m_fingers": 0.2}}
+    learner.state.body.results = {"hand-map": report}
+    out = learner.on_stage(StageInfo(stage="stage-2", participants=["recogniser"]))
+    sent = [(k, m) for k, m in out if isinstance(m, ExperimentReport)]
+    assert [k for k, _ in sent] == ["experiment/report/hand-map"]
+    assert json.loads(sent[0][1].data_json) == report

@@ -129,3 +129,12 @@ def test_view_adds_the_default_blueprint_only_to_recordings_without_one(tmp_path
     assert view.open_viewer(old, tmp_path) == 0 and view.open_viewer(recorder.path, tmp_path) == 0
     assert calls[0][1] == str(old) and calls[0][2].endswith("baltazar.rbl") and len(calls[0]) == 3
     assert calls[1][1:] == [str(recorder.path)]
+
+
+def test_a_stage_with_the_recogniser_shows_its_feature_space_and_posterior(tmp_path):
+    stages = (*STAGES, StageLayout(name="stage-2-recognition", actors=("body", "teacher", "recogniser")))
+    fields = blueprint_fields(send(tmp_path, recording_blueprint(stages)))
+    origins = fields["ViewBlueprint:space_origin"]
+    assert origins.count("/recogniser/likelihood") == 1  # only in the stage the recogniser is in
+    assert "/recogniser/posterior/posterior" in origins and "/recogniser/posterior/crop" in origins
+    assert "grasp likelihood (feature space)" in fields["ViewBlueprint:display_name"]

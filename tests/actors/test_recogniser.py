@@ -13,6 +13,7 @@ from schemas.base import NDArray
 from schemas.body import EyeImage
 from schemas.grasp import Affordances, GraspCount, ObjectAffordance
 from schemas.recognition import (
+    LIKELIHOOD_KEY,
     POSTERIOR_KEY,
     RECOGNISED_KEY,
     CueEvent,
@@ -84,12 +85,24 @@ def test_learns_from_labelled_demonstrations_and_recognises_new_ones_frame_by_fr
     attends = [m for k, m in out if k == ATTEND_KEY]
     assert attends and all(m.colour == "blue" for m in attends)
     assert not [m for k, m in out if k in (POSTERIOR_KEY, RECOGNISED_KEY)]  # training: nothing to recognise
+    # after every labelled demonstration the fitted kernels (for the recording), in the 4 PCA components
+    models = [m for k, m in out if k == LIKELIHOOD_KEY]
+    assert [m.trained_on for m in models] == [1, 2, 3, 4, 5, 6]
+    last = models[-1]
+    assert last.features == "visual" and last.feature_names == ["pc1", "pc2", "pc3", "pc4"]
+    pairs = {(k.grasp, k.object) for k in last.kernels}
+    assert pairs == {("precision", "blue"), ("power", "blue"), ("precision", None), ("power", None)}
+    for grasp in ("precision", "power"):
+        w = [k.weight for k in last.kernels if k.grasp == grasp and k.object == "blue"]
+        assert abs(sum(w) - 1) < 1e-6
+    assert all(k.mean.to_numpy().shape == (4,) and k.covariance.to_numpy().shape == (4, 4) for k in last.kernels)
     results = {}
     for seq, g in enumerate(["power", "precision", "precision", "power"], start=10):
         got = demonstrate(actor, seq, g, DemoPhase.TEST, rng, 100 * seq)
         posts = [m for k, m in got if k == POSTERIOR_KEY]
         assert len(posts) == 12 and posts[-1].frames_fused == 6  # one per frame, the last 6 fused
         assert all(abs(sum(p.posterior.values()) - 1) < 1e-9 for p in posts)
+        assert all(p.feature is not None and p.feature.to_numpy().shape == (4,) for p in posts)
         (rec,) = [m for k, m in got if k == RECOGNISED_KEY]
         assert isinstance(rec, GraspRecognised) and rec.object == "blue" and rec.frames == 12
         results[seq] = (rec.grasp, g)

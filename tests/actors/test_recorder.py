@@ -543,3 +543,32 @@ def test_a_posterior_per_grasp_is_one_series_per_grasp_and_its_crop_an_image() -
     assert scalars["posterior/precision"] == 0.25 and scalars["posterior/power"] == 0.75
     assert scalars["frames_fused"] == 4 and list(arrays) == ["crop"]
     assert scalars == msg.scalars()
+
+
+def test_likelihood_kernels_are_ellipsoids_in_feature_space():
+    from schemas.recognition import GraspLikelihoodModel, MixtureKernel
+
+    def kernel(obj, grasp, w, mu, sd):
+        cov = np.diag(np.square(sd)).astype(np.float64)
+        return MixtureKernel(object=obj, grasp=grasp, weight=w, mean=NDArray.from_numpy(np.array(mu, float)),
+                             covariance=NDArray.from_numpy(cov))
+
+    # four motor features; the means differ along motors 1, 3 and 4 only: those three are drawn
+    msg = GraspLikelihoodModel(features="motor", feature_names=["m_index", "m_thumb_rot", "m_thumb_close",
+                                                                "m_fingers"], trained_on=3, kernels=[
+        kernel("blue", "power", 0.6, [1.0, 1.5, 0.5, 1.2], [0.1, 0.2, 0.3, 0.4]),
+        kernel("blue", "power", 0.4, [0.9, 1.5, 0.6, 1.1], [0.1, 0.1, 0.1, 0.1]),
+        kernel("blue", "precision", 1.0, [0.6, 1.5, 0.4, 0.2], [0.2, 0.2, 0.2, 0.2]),
+        kernel(None, "power", 1.0, [0.95, 1.5, 0.55, 1.15], [0.1, 0.1, 0.1, 0.1])])
+    entries = dict(to_entries("recogniser/likelihood", msg))
+    assert set(entries) == {"/recogniser/likelihood", "/recogniser/likelihood/kernels",
+                            "/recogniser/likelihood/pooled"}
+    text = entries["/recogniser/likelihood"]
+    assert isinstance(text, rr.TextLog) and text.text.as_arrow_array().to_pylist()[0].endswith("drawn in m_index, m_thumb_close, m_fingers")
+    ell = entries["/recogniser/likelihood/kernels"]
+    assert isinstance(ell, rr.Ellipsoids3D)
+    centres = ell.centers.as_arrow_array().to_numpy(zero_copy_only=False)
+    np.testing.assert_allclose(np.stack(centres), [[1.0, 0.5, 1.2], [0.9, 0.6, 1.1], [0.6, 0.4, 0.2]])
+    halves = np.stack(ell.half_sizes.as_arrow_array().to_numpy(zero_copy_only=False))
+    np.testing.assert_allclose(np.sort(halves[0]), [0.1, 0.3, 0.4])  # one sigma along each axis
+    assert len(entries["/recogniser/likelihood/pooled"].centers.as_arrow_array()) == 1

@@ -42,8 +42,10 @@ from schemas.recognition import (
     DemonstrationCue,
     DemonstrationRequest,
     DemoPhase,
+    GraspLikelihoodModel,
     GraspPosterior,
     GraspRecognised,
+    MixtureKernel,
 )
 from schemas.registry import KEYS
 from schemas.runtime import Ack, ActorStatus, Counters, HandlerFailed, Handover, Rejected, Tick, TickAck
@@ -126,6 +128,13 @@ EXAMPLES: list[Message] = [
     GraspPosterior(sequence=5, tick=900, object="blue", features="motor",
                    posterior={"precision": 0.2, "power": 0.8}, frames_fused=5,
                    crop=NDArray.from_numpy(np.zeros((16, 16), dtype=np.uint8))),
+    GraspPosterior(sequence=6, tick=901, object=None, features="visual", posterior={"precision": 0.5, "power": 0.5},
+                   frames_fused=1, feature=NDArray.from_numpy(np.arange(5, dtype=np.float64))),
+    GraspLikelihoodModel(features="motor", feature_names=["m_index", "m_fingers"], trained_on=4, kernels=[
+        MixtureKernel(object="blue", grasp="power", weight=1.0, mean=NDArray.from_numpy(np.ones(2)),
+                      covariance=NDArray.from_numpy(np.eye(2))),
+        MixtureKernel(object=None, grasp="precision", weight=0.5, mean=NDArray.from_numpy(np.zeros(2)),
+                      covariance=NDArray.from_numpy(0.1 * np.eye(2)))]),
     GraspRecognised(sequence=5, object="blue", grasp="power", posterior={"precision": 0.1, "power": 0.9}, frames=30),
     GraspRecognised(sequence=6, object=None, grasp=None, posterior={}, frames=0),
     AttendGoal(colour="red"),

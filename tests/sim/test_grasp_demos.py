@@ -154,7 +154,10 @@ def test_robot_hand_motors_from_the_demonstrators_hand_joints() -> None:
     full = {f"l_{j}": v for j, v in lib.hand["precision"].items()}  # full names, the left hand
     precision = robot_hand_motors(full, "left")
     assert precision == robot_hand_motors(lib.hand["precision"], "l")
-    assert precision["m_thumb_close"] == pytest.approx(0.45) and precision["m_fingers"] > power["m_fingers"]
+    assert precision["m_thumb_close"] == pytest.approx(0.45)
+    # a precision grip: the index less flexed than in a power grasp, the other fingers nearly straight (as the
+    # robot's own precision grip keeps them), so the two grasps differ most there in the robot's motor terms
+    assert precision["m_index"] < power["m_index"] - 0.3 and precision["m_fingers"] < power["m_fingers"] - 0.8
     assert set(robot_hand_motors(lib.hand["open"])) == {"m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"}
     with pytest.raises(KeyError):
         robot_hand_motors(full, "right")
