@@ -564,7 +564,8 @@ def test_likelihood_kernels_are_ellipsoids_in_feature_space():
     assert set(entries) == {"/recogniser/likelihood", "/recogniser/likelihood/kernels",
                             "/recogniser/likelihood/pooled"}
     text = entries["/recogniser/likelihood"]
-    assert isinstance(text, rr.TextLog) and text.text.as_arrow_array().to_pylist()[0].endswith("drawn in m_index, m_thumb_close, m_fingers")
+    assert isinstance(text, rr.TextLog)
+    assert text.text.as_arrow_array().to_pylist()[0].endswith("drawn in m_index, m_thumb_close, m_fingers")
     ell = entries["/recogniser/likelihood/kernels"]
     assert isinstance(ell, rr.Ellipsoids3D)
     centres = ell.centers.as_arrow_array().to_numpy(zero_copy_only=False)
