@@ -24,7 +24,7 @@ import logging
 from typing import Any
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.lockstep import TickFrame, port
@@ -41,12 +41,30 @@ ARM = ("arm_1", "arm_2", "arm_3", "arm_4")
 HAND = ("m_index", "m_thumb_rot", "m_thumb_close", "m_fingers")
 
 
+class HandShapeBox(BaseModel):
+    """One hand shape of the babbling repertoire: a box of hand motor targets [rad], ``lower``/``upper`` in the
+    order of ``hand_motors``."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    lower: list[float] = Field(min_length=1)
+    upper: list[float] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _order(self) -> HandShapeBox:
+        if len(self.lower) != len(self.upper) or any(lo > hi for lo, hi in zip(self.lower, self.upper, strict=True)):
+            raise ValueError("a hand shape needs lower <= upper, one value per hand motor")
+        return self
+
+
 class BabblerConfig(ActorConfig):
     joints: list[str] = Field(default_factory=lambda: list(ARM), min_length=1)
     box_lower: list[float] = Field(default_factory=lambda: [-0.785, -0.74, -0.535, -1.57])
     box_upper: list[float] = Field(default_factory=lambda: [-0.495, -0.19, 0.0, -1.22])
     hand_motors: list[str] = Field(default_factory=lambda: list(HAND))
     hand_range: tuple[float, float] = (0.0, 1.2)
+    hand_shapes: list[HandShapeBox] = Field(default_factory=list, description="hand targets drawn in these "
+                                            "boxes (one picked at random per move) instead of hand_range: the "
+                                            "shapes of the robot's grasp repertoire, for the hand map (section 2.2)")
     move_ticks: int = Field(24, ge=2, description="ticks per move between two targets")
     lost_ticks: int = Field(6, ge=1, description="hand lost this long: abandon the target and retreat")
     avoid_radius: float = Field(0.15, ge=0, description="joint-space radius around postures retreated from [rad]")
@@ -60,6 +78,8 @@ class BabblerConfig(ActorConfig):
             raise ValueError("joints, box_lower and box_upper must have the same length")
         if any(lo >= hi for lo, hi in zip(self.box_lower, self.box_upper, strict=True)):
             raise ValueError("every box_lower must be below its box_upper")
+        if any(len(h.lower) != len(self.hand_motors) for h in self.hand_shapes):
+            raise ValueError("every hand shape needs one value per hand motor")
         return self
 
 
@@ -122,8 +142,14 @@ class Babbler(Actor):
         st = self.state
         st.start, st.target, st.step = [float(x) for x in start], [float(x) for x in target], 0
         st.moves += 1
-        lo, hi = self.config.hand_range
-        st.hand_target = [float(x) for x in lo + rng.random(len(self.config.hand_motors)) * (hi - lo)]
+        n, shapes = len(self.config.hand_motors), self.config.hand_shapes
+        if shapes:
+            box = shapes[int(rng.integers(len(shapes)))]
+            lo_v, hi_v = np.asarray(box.lower), np.asarray(box.upper)
+            st.hand_target = [float(x) for x in lo_v + rng.random(n) * (hi_v - lo_v)]
+        else:
+            lo, hi = self.config.hand_range
+            st.hand_target = [float(x) for x in lo + rng.random(n) * (hi - lo)]
         return [(BABBLING_KEY, BabblingState(tick=tick, target=st.target, joints=list(self.config.joints),
                                              exploring=exploring, retreats=st.retreats))]
 

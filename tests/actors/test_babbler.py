@@ -308,3 +308,25 @@ def test_restarted_from_its_checkpoint_it_continues_like_an_undisturbed_one(tmp_
 def test_bad_config_is_refused(bad):
     with pytest.raises(ValidationError):
         BabblerConfig(**bad)
+
+
+def test_hand_shapes_draw_each_closure_in_one_of_the_shapes():
+    """With a repertoire of hand shapes (the robot's grasps, for the hand map) every closure lies in one of the
+    boxes, both are used, and the arm babbles as before."""
+    from actors.babbler import HandShapeBox
+
+    power = HandShapeBox(lower=[0.8, 1.57, 0.4, 0.9], upper=[1.57, 1.57, 1.57, 1.57])
+    precision = HandShapeBox(lower=[0.4, 1.57, 0.2, 0.0], upper=[1.1, 1.57, 1.0, 0.35])
+    cfg = BabblerConfig(hand_shapes=[power, precision])
+    r = Run(Babbler(cfg)).run(range(40 * CFG.move_ticks))
+    hands = {tuple(m.values[4:]) for _, m in r.commands}
+    assert len(hands) == 40
+
+    def inside(h, box):
+        return all(lo <= x <= hi for x, lo, hi in zip(h, box.lower, box.upper, strict=True))
+
+    kinds = [inside(h, power) and not inside(h, precision) for h in hands]
+    assert all(inside(h, power) or inside(h, precision) for h in hands)
+    assert 5 < sum(kinds) < 35  # both shapes drawn
+    with pytest.raises(ValueError, match="one value per hand motor"):
+        BabblerConfig(hand_shapes=[HandShapeBox(lower=[0.0], upper=[1.0])])
