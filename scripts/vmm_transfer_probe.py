@@ -5,7 +5,9 @@ kinematics, and it scores with ground truth (:func:`sim.demonstrator.grasp_demos
 evaluation only. What it measures is what the running system's recogniser depends on:
 
 1. **Self-observation**: the robot's arm moves through the babbling box (``--wrist``: the wrist joints arm_5 and
-   arm_6 too, over most of their range) with random hand motor targets; the eyes look at the hand marker; the left
+   arm_6 too, over most of their range) with random hand motor targets (``--shapes``: drawn in the power and
+   precision shapes of the ``recognition`` config's babbler, else uniform in [0, 1.57]); the eyes look at the
+   hand marker; the left
    image's hand is segmented around its marker (:func:`skills.hand_segment.segment_hand`), as the learner does.
 2. **Demonstrations**: every (object, grasp) pair at every azimuth, ``--per`` each; the eyes look at the object;
    the hand is found by skin colour near the object's blob (:func:`skills.skin.find_hand`), as the recogniser does.
@@ -14,7 +16,8 @@ evaluation only. What it measures is what the running system's recogniser depend
    while it holds the grasp (against the demonstrator's joints expressed as the robot's motors), and Exp. IV on
    the box (:func:`skills.grasp_protocols.run_protocol`: trained on the 162 deg view, tested on 126-234 deg).
 
-Usage: ``.venv/bin/python scripts/vmm_transfer_probe.py [--targets 500] [--per 2] [--wrist]`` (about 4 min).
+Usage: ``.venv/bin/python scripts/vmm_transfer_probe.py [--targets 500] [--per 2] [--wrist] [--shapes]`` (about
+4 min).
 """
 
 from __future__ import annotations
@@ -38,7 +41,11 @@ def _look(sim, target: np.ndarray) -> None:
                       [pan, tilt, *kinematics.vergence_angles(target, (pan, tilt))])
 
 
-def self_observation(sim, targets: int, wrist: bool, seed: int) -> tuple[np.ndarray, np.ndarray]:
+SHAPES = ((np.array([0.8, 1.2, 0.4, 0.9]), np.array([1.57, 1.57, 1.57, 1.57])),  # power
+          (np.array([0.4, 1.2, 0.2, 0.0]), np.array([1.1, 1.57, 1.0, 0.35])))  # precision
+
+
+def self_observation(sim, targets: int, wrist: bool, shapes: bool, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(N, 256) hand vectors and (N, 4) hand motor positions [rad] of the robot watching its own hand."""
     from sim.robot import MOTORS as ALL
     from skills.blobs import find_blobs
@@ -51,7 +58,8 @@ def self_observation(sim, targets: int, wrist: bool, seed: int) -> tuple[np.ndar
     q, h = np.array([sim.qpos()[j] for j in arm]), np.zeros(4)
     vectors, motors = [], []
     for _ in range(targets):
-        q1, h1 = rng.uniform(lo, hi), rng.uniform(0.0, 1.57, 4)
+        q1 = rng.uniform(lo, hi)
+        h1 = rng.uniform(*SHAPES[int(rng.integers(2))]) if shapes else rng.uniform(0.0, 1.57, 4)
         for s in range(1, 9):  # 8 ticks to the next target, an image every 4
             a = s / 8
             sim.apply_command("position", arm + list(MOTORS), [*(q + a * (q1 - q)), *(h + a * (h1 - h))])
@@ -112,6 +120,7 @@ def main() -> None:
     p.add_argument("--targets", type=int, default=500, help="self-observation: random arm and hand targets")
     p.add_argument("--per", type=int, default=2, help="demonstrations per pair and azimuth")
     p.add_argument("--wrist", action="store_true", help="the wrist joints babble too")
+    p.add_argument("--shapes", action="store_true", help="the hand babbles in the grasp shapes")
     a = p.parse_args()
 
     from sim.body_sim import BodySim, BodySimConfig
@@ -119,12 +128,13 @@ def main() -> None:
     from skills.hand_map import HandMap
 
     sim = BodySim(BodySimConfig(scene="grasp", width=320, height=240))
-    X, Y = self_observation(sim, a.targets, a.wrist, seed=1)
+    X, Y = self_observation(sim, a.targets, a.wrist, a.shapes, seed=1)
     rows = demonstrations(sim, a.per)
     idx = np.random.default_rng(0).permutation(len(X))
     test, train = idx[: len(X) // 5], idx[len(X) // 5:]
     vmm = HandMap(size=(16, 16), seed=0).fit(X[train], Y[train])
-    print(f"self-observation: {len(X)} hand images (wrist {'babbling' if a.wrist else 'fixed'})")
+    print(f"self-observation: {len(X)} hand images (wrist {'babbling' if a.wrist else 'fixed'}, hand "
+          f"{'in the grasp shapes' if a.shapes else 'uniform'})")
     rmse = np.sqrt(((vmm.predict(X[test]) - Y[test]) ** 2).mean(axis=0))
     print("  held-out RMSE [rad]     ", dict(zip(MOTORS, np.round(rmse, 3).tolist(), strict=True)))
     print("  mean predictor [rad]    ", dict(zip(MOTORS, np.round(Y[test].std(axis=0), 3).tolist(), strict=True)))
