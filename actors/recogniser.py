@@ -204,8 +204,11 @@ class Recogniser(Actor):
             out.append((LIKELIHOOD_KEY, self._likelihood_message()))
         if msg.last and self.config.table and not st.reported:
             st.reported = True
-            out.append((report_key("table-3.2"), ExperimentReport(name="table-3.2",
-                                                                  data_json=json.dumps(self.table_report()))))
+            fits: dict[str, tuple[grasp_bayes.GraspRecogniser, FeatureSpace, int]] = {}
+            report = self.table_report(fits)
+            out += [(LIKELIHOOD_KEY, self._likelihood_message(rec, space, n, name))
+                    for name, (rec, space, n) in fits.items()]
+            out.append((report_key("table-3.2"), ExperimentReport(name="table-3.2", data_json=json.dumps(report))))
         return out
 
     # ------------------------------------------------------------------------------------------ frames
@@ -330,10 +333,14 @@ class Recogniser(Actor):
                  {g: rec.modes(None, g) for g in grasp_bayes.GRASPS})
         return True
 
-    def _likelihood_message(self) -> GraspLikelihoodModel:
-        """The fitted mixtures' kernels (per grasp and object, and per grasp pooled: object None)."""
-        assert self._rec is not None and self._rec.likelihood is not None
-        lik, c = self._rec.likelihood, self.config
+    def _likelihood_message(self, rec: grasp_bayes.GraspRecogniser | None = None,
+                            features: FeatureSpace | None = None, trained_on: int | None = None, label: str = ""
+                            ) -> GraspLikelihoodModel:
+        """The fitted mixtures' kernels (per grasp and object, and per grasp pooled: object None): the live
+        recogniser's, or (``rec``) one of an experiment's fits."""
+        rec = rec or self._rec
+        assert rec is not None and rec.likelihood is not None
+        lik, space = rec.likelihood, features or self.config.features
         kernels = []
         models = [((g, o), m) for (g, o), m in lik.pairs.items()] + [((g, None), m) for g, m in lik.pooled.items()]
         for (grasp, obj), m in models:
@@ -341,12 +348,12 @@ class Recogniser(Actor):
                 kernels.append(MixtureKernel(object=obj, grasp=grasp, weight=float(min(max(w, 1e-12), 1.0)),
                                              mean=NDArray.from_numpy(np.asarray(mu, np.float64)),
                                              covariance=NDArray.from_numpy(np.asarray(cov, np.float64))))
-        if c.features == FeatureSpace.MOTOR and len(self.state.vmm_motors) == lik.dim:
+        if space == FeatureSpace.MOTOR and len(self.state.vmm_motors) == lik.dim:
             names = list(self.state.vmm_motors)
         else:
-            names = [f"pc{i + 1}" if c.features == FeatureSpace.VISUAL else f"motor{i + 1}" for i in range(lik.dim)]
-        return GraspLikelihoodModel(features=c.features.value, feature_names=names, trained_on=self.state.fitted_on,
-                                    kernels=kernels)
+            names = [f"pc{i + 1}" if space == FeatureSpace.VISUAL else f"motor{i + 1}" for i in range(lik.dim)]
+        return GraspLikelihoodModel(features=space.value, feature_names=names, label=label, kernels=kernels,
+                                    trained_on=self.state.fitted_on if trained_on is None else trained_on)
 
     def _recognised(self, cur: SequenceInfo) -> GraspRecognised:
         rec = self._rec
@@ -369,10 +376,11 @@ class Recogniser(Actor):
                                                     grasp=s.grasp, object=s.object, view=s.view))
         return out
 
-    def table_report(self) -> dict[str, Any]:
-        """Table 3.2's four columns on the box (the ambiguous object) and the full set with the prior on and off."""
+    def table_report(self, fits: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Table 3.2's four columns on the box (the ambiguous object) and the full set with the prior on and off;
+        ``fits`` (optional) gets each column's fitted recogniser."""
         return table_3_2(self.kept_sequences(), self._vmm_map(), self.state.prior, self.config,
-                         self.state.vmm_rmse_rad)
+                         self.state.vmm_rmse_rad, fits)
 
 
 TRAIN_VIEW = 2  #: the one view of Exp. I, II and IV (162 deg)
@@ -381,8 +389,9 @@ FOUR_VIEWS = (1, 2, 3, 4)  #: the four views of Exp. II-IV (126-234 deg)
 
 def table_3_2(seqs: list[grasp_protocols.DemoSequence], vmm: HandMap | None,
               prior: dict[str, dict[str, float]] | None, c: RecogniserConfig,
-              vmm_rmse_rad: dict[str, float]) -> dict[str, Any]:
-    """The report of ``table-3.2`` (keys of :class:`experiments.table_3_2.Table32Report`)."""
+              vmm_rmse_rad: dict[str, float], fits: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The report of ``table-3.2`` (keys of :class:`experiments.table_3_2.Table32Report`). ``fits``, when given,
+    gets ``column -> (fitted recogniser, feature space, training sequences)``."""
     objects = sorted({s.object for s in seqs})
     box = [s for s in seqs if s.object == _ambiguous(seqs)]
     one = [s for s in box if s.view == TRAIN_VIEW]
@@ -404,6 +413,8 @@ def table_3_2(seqs: list[grasp_protocols.DemoSequence], vmm: HandMap | None,
     experiments = {}
     for name, (train, test, feats, kind, dim) in columns.items():
         r = grasp_protocols.run_protocol(train, test, feats, **kw)
+        if fits is not None and r.recogniser is not None:
+            fits[name] = (r.recogniser, FeatureSpace(kind), r.train_sequences)
         experiments[name] = {"train_rate": r.train_rate, "test_rate": r.test_rate, "features": kind,
                              "feature_dim": dim, "modes": r.modes, "train_sequences": r.train_sequences,
                              "test_sequences": r.test_sequences, "train_views": sorted({s.view for s in train}),

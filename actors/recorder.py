@@ -464,8 +464,8 @@ def likelihood_entries(key: str, msg: GraspLikelihoodModel) -> list[Entry]:
         quats.append(rr.Quaternion(xyzw=Rotation.from_matrix(r3).as_quat()))
         colours.append(GRASP_COLOURS.get(k.grasp, (200, 200, 200)))
         labels.append(f"{k.grasp}/{k.object or 'any'} {k.weight:.2f}")
-    base = entity_path(key)
-    text = (f"p(F | G, O) on {msg.trained_on} demonstrations: {len(msg.kernels)} kernels in {msg.features} space, "
+    base = entity_path(key, msg.label) if msg.label else entity_path(key)
+    text = (f"p(F | G, O){' (' + msg.label + ')' if msg.label else ''} on {msg.trained_on} demonstrations: {len(msg.kernels)} kernels in {msg.features} space, "
             f"drawn in {', '.join(names)}")
     entries: list[Entry] = [(base, rr.TextLog(text))]
     for pooled in (False, True):

@@ -112,6 +112,8 @@ class GraspLikelihoodModel(Message):
     features: str
     feature_names: list[str] = Field(min_length=1)
     trained_on: int = Field(ge=1)
+    label: str = Field("", description="which fit: empty for the recogniser's own, else an experiment's protocol "
+                                       "(table-3.2's columns: I, II, III, IV)")
     kernels: list[MixtureKernel] = Field(min_length=1)
 
 

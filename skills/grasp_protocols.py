@@ -19,7 +19,7 @@ no crop counts as misclassified (no guessing).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -47,6 +47,7 @@ class ProtocolResult:
     test_sequences: int
     modes: dict[str, int]  #: mixture kernels per grasp (pooled over the objects of the training set)
     test_decisions: list[str | None]  #: the MAP grasp per test sequence (None: no crop)
+    recogniser: GraspRecogniser | None = field(default=None, compare=False, repr=False)  #: the fitted recogniser
 
 
 def visual_features(components: int) -> FeatureFn:
@@ -113,7 +114,7 @@ def run_protocol(
 
     modes = {g: rec.modes(None, g) for g in GRASPS if g in set(grasps)}
     return ProtocolResult(train_rate=rate(train, train_dec), test_rate=rate(test, test_dec), train_sequences=len(train),
-                          test_sequences=len(test), modes=modes, test_decisions=test_dec)
+                          test_sequences=len(test), modes=modes, test_decisions=test_dec, recogniser=rec)
 
 
 def spread_per_pair(grasps: Sequence[str], objects: Sequence[str], cap: int) -> np.ndarray:

@@ -153,6 +153,13 @@ def test_table_mode_keeps_every_demonstration_and_reports_after_the_last() -> No
     assert data["sequences"] == 8 and data["frames"] == 48 and data["ambiguous_object"] == "blue"
     assert set(data["experiments"]) == {"I", "II", "III"}  # no visuo-motor map: no Exp. IV
     assert data["experiments"]["I"]["train_sequences"] + data["experiments"]["I"]["test_sequences"] == 8
+    # each column's fitted mixture goes to the recording, labelled with the column
+    models = {m.label: m for k, m in out if k == LIKELIHOOD_KEY}
+    assert set(models) == {"I", "II", "III"}
+    assert models["III"].trained_on == data["experiments"]["III"]["train_sequences"]
+    assert all(m.features == "visual" and m.feature_names == ["pc1", "pc2", "pc3"] for m in models.values())
+    want = data["experiments"]["I"]["modes"]
+    assert {g: sum(1 for k in models["I"].kernels if k.grasp == g and k.object == "blue") for g in want} == want
 
 
 def test_frames_from_before_the_demonstration_are_not_watched() -> None:
