@@ -465,8 +465,9 @@ def likelihood_entries(key: str, msg: GraspLikelihoodModel) -> list[Entry]:
         colours.append(GRASP_COLOURS.get(k.grasp, (200, 200, 200)))
         labels.append(f"{k.grasp}/{k.object or 'any'} {k.weight:.2f}")
     base = entity_path(key, msg.label) if msg.label else entity_path(key)
-    text = (f"p(F | G, O){' (' + msg.label + ')' if msg.label else ''} on {msg.trained_on} demonstrations: {len(msg.kernels)} kernels in {msg.features} space, "
-            f"drawn in {', '.join(names)}")
+    which = f" ({msg.label})" if msg.label else ""
+    text = (f"p(F | G, O){which} on {msg.trained_on} demonstrations: {len(msg.kernels)} kernels in {msg.features} "
+            f"space, drawn in {', '.join(names)}")
     entries: list[Entry] = [(base, rr.TextLog(text))]
     for pooled in (False, True):
         sel = [i for i, k in enumerate(msg.kernels) if (k.object is None) == pooled]
