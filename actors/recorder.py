@@ -676,7 +676,7 @@ class Recorder(Actor):
             entries = to_entries(key, msg)
         elif isinstance(msg, Poses):
             entries = self._poses(msg, sim_time, now)
-        elif self.cfg.batch and not isinstance(msg, ModelMessage):
+        elif self.cfg.batch and not isinstance(msg, ModelMessage | GraspLikelihoodModel):  # models: drawn, not rows
             entries = self._columns(key, msg, sim_time, now)
         else:
             entries = to_entries(key, msg)

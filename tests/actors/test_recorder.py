@@ -48,6 +48,7 @@ from schemas.body import (
 )
 from schemas.demo import IMAGE_KEY, Count, Image, Ping, Processed
 from schemas.metrics import Metric
+from schemas.recognition import GraspLikelihoodModel, MixtureKernel
 from schemas.runtime import HandlerFailed, Rejected
 from schemas.supervisor import LifecycleEvent, StageTransition, SwapRequest
 from schemas.truth import GEOMETRY_KEY, POSES_KEY, BodyGeometry, Poses, SceneGeometry, Shape
@@ -443,7 +444,11 @@ def every_kind_of_message(ticks: int) -> list[tuple[str, object]]:
     messages += [("supervisor/events", LifecycleEvent(actor="worker", kind="crashed", detail="exit 3")),
                  ("rt/rejected/worker", Rejected(key="demo/count", reason="bad", total_rejected=1)),
                  ("rt/failed/worker", HandlerFailed(key="demo/count", error="ValueError()", total_errors=1)),
-                 (COMMAND_REJECTED_KEY, CommandRejected(reason="NaN", command_source="babbler"))]
+                 (COMMAND_REJECTED_KEY, CommandRejected(reason="NaN", command_source="babbler")),
+                 ("recogniser/likelihood", GraspLikelihoodModel(
+                     features="motor", feature_names=["a", "b"], trained_on=2, label="IV", kernels=[MixtureKernel(
+                         object="blue", grasp="power", weight=1.0, mean=_arr([0.5, 1.0]),
+                         covariance=_arr(np.diag([0.01, 0.04])))]))]
     return [(key, msg.stamped(Header(seq=seq, source="test", sim_time=0.02 * seq)))
             for seq, (key, msg) in enumerate(messages, start=1)]
 
@@ -491,7 +496,7 @@ def test_batched_rows_are_the_rows_logged_one_by_one(tmp_path):
     assert {"/world/robot/palm", "/world/unknown/ghost", "/body/joints/b/dq", "/body/motors/m/effort",
             "/body/touch/index", "/body/eyes/left/rgb", "/eyes/fixation/x", "/eyes/fixation/valid",
             "/demo/processed/value", "/bench/ping/payload", "/supervisor/swap", "/metrics/worker/handled",
-            "/body/motors", "/body/command_rejected", "/rt/failed/worker"} <= paths
+            "/body/motors", "/body/command_rejected", "/rt/failed/worker", "/recogniser/likelihood/IV/kernels"} <= paths
     count = {p: sum(1 for r in rows if r[0] == p and not r[1]) for p in paths}
     assert count["/world/robot/palm"] == 6 and count["/world/robot/table"] == 1  # the table did not move
     assert count["/body/touch/index"] == 5 and count["/body/eyes/left/rgb"] == 3 and count["/eyes/fixation/x"] == 3
