@@ -442,7 +442,7 @@ def likelihood_entries(key: str, msg: GraspLikelihoodModel) -> list[Entry]:
     """The recogniser's mixture kernels in feature space (thesis 3.2.3): one ellipsoid per kernel, its one-sigma
     axes, in the three feature dimensions where the kernel means spread most (named in the line beside it), coloured
     by grasp and labelled ``grasp/object weight``; the per-object kernels, the pooled ones apart."""
-    from scipy.spatial.transform import Rotation
+    from skills.rotations import matrix_to_quat
 
     means = np.array([k.mean.to_numpy() for k in msg.kernels], dtype=np.float64)
     d = means.shape[1]
@@ -461,7 +461,7 @@ def likelihood_entries(key: str, msg: GraspLikelihoodModel) -> list[Entry]:
         r3[: len(dims), : len(dims)] = vec
         centres.append(c3)
         half.append(h3)
-        quats.append(rr.Quaternion(xyzw=Rotation.from_matrix(r3).as_quat()))
+        quats.append(_xyzw(matrix_to_quat(r3)))
         colours.append(GRASP_COLOURS.get(k.grasp, (200, 200, 200)))
         labels.append(f"{k.grasp}/{k.object or 'any'} {k.weight:.2f}")
     base = entity_path(key, msg.label) if msg.label else entity_path(key)
