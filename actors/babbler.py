@@ -142,14 +142,13 @@ class Babbler(Actor):
         st = self.state
         st.start, st.target, st.step = [float(x) for x in start], [float(x) for x in target], 0
         st.moves += 1
-        n, shapes = len(self.config.hand_motors), self.config.hand_shapes
+        shapes = self.config.hand_shapes
         if shapes:
             box = shapes[int(rng.integers(len(shapes)))]
-            lo_v, hi_v = np.asarray(box.lower), np.asarray(box.upper)
-            st.hand_target = [float(x) for x in lo_v + rng.random(n) * (hi_v - lo_v)]
+            lo, hi = np.asarray(box.lower), np.asarray(box.upper)
         else:
             lo, hi = self.config.hand_range
-            st.hand_target = [float(x) for x in lo + rng.random(n) * (hi - lo)]
+        st.hand_target = [float(x) for x in lo + rng.random(len(self.config.hand_motors)) * (hi - lo)]
         return [(BABBLING_KEY, BabblingState(tick=tick, target=st.target, joints=list(self.config.joints),
                                              exploring=exploring, retreats=st.retreats))]
 
