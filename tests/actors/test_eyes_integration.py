@@ -43,6 +43,12 @@ def test_eyes_fixate_the_hand_marker(tmp_path):
     u, v, disparity = last.y
     # 320x240 eyes: the marker ends at the image centre with no disparity.
     assert abs(u - 160) < 4 and abs(v - 120) < 4 and abs(disparity) < 2
-    ticks = [f.tick for f in features]
+    # A replayed tick (the clock's answer to a stage change that finds a participant behind) publishes the
+    # same messages again, headers and all; receivers drop them by (source, seq). A raw subscriber sees both.
+    by_seq = {}
+    for f in features:
+        assert by_seq.setdefault(f.header.seq, f) == f, "a replayed copy is the same message"
+    distinct = [by_seq[s] for s in sorted(by_seq)]
+    ticks = [f.tick for f in distinct]
     assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks), "lockstep: one feature set per tick"
     assert all(f.header.tick == f.tick and f.header.source == "eyes" for f in features)  # stamped by the host
