@@ -254,6 +254,11 @@ class DemonstratorBody(_Model):
     trousers: Color = (0.22, 0.22, 0.25)
     hair: Color = (0.15, 0.10, 0.07)
     seat: Color = (0.40, 0.40, 0.42)
+    elbow_marker: Color | None = None
+    """A sphere round each elbow in this colour (radius ``elbow_marker_radius``), seen from every side; None: no
+    marker. The 3D view-point transformation needs the elbow's image position, and the thesis does not say how it
+    found it (section 4.3.1): the imitation scenes give the demonstrator a cyan marker like the robot's own."""
+    elbow_marker_radius: PosFloat = 0.05
 
 
 class DemonstratorConfig(_Model):

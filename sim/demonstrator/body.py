@@ -186,6 +186,9 @@ def build_links(body: DemonstratorBody | None = None) -> list[LinkSpec]:
                 # the sleeve's cuff to the wrist: the only skin at the object is the hand, as the robot's own hand
                 # is the only hand-coloured part of its arm (the hand map is learned on the hand alone)
                 _capsule_down(0.2 * b.forearm, 0.028, shirt, 0.8 * b.forearm),
+                # the elbow marker: a sphere round the joint, wider than both sleeves, so every view sees it
+                *([Shape(kind="sphere", size=(b.elbow_marker_radius,), rgba=_rgba(b.elbow_marker))]
+                  if b.elbow_marker is not None else []),
             ],
         )
         add(

@@ -144,6 +144,22 @@ def test_body_geometry_and_proportions() -> None:
     assert palm.size[0] == pytest.approx(1.2 * by["demo_r_palm"].shapes[0].size[0])
 
 
+def test_elbow_marker_only_when_configured_and_wider_than_the_sleeves() -> None:
+    cyan = (0.0, 1.0, 1.0)
+    plain = {b.name: b for b in demonstrator_geometry()}
+    marked = {b.name: b for b in demonstrator_geometry(DemonstratorBody(elbow_marker=cyan))}
+    for side in ("r", "l"):
+        assert not any(s.rgba[:3] == cyan for s in plain[f"demo_{side}_forearm"].shapes)
+        spheres = [s for s in marked[f"demo_{side}_forearm"].shapes if s.rgba[:3] == cyan]
+        assert len(spheres) == 1 and spheres[0].kind == "sphere"
+        # centred on the elbow (the forearm link's origin) and wider than the arm's capsules: seen from any side
+        assert np.allclose(spheres[0].position, 0.0)
+        sleeves = [s.size[0] for s in marked[f"demo_{side}_forearm"].shapes + marked[f"demo_{side}_upper_arm"].shapes
+                   if s.kind == "capsule"]
+        assert sleeves and spheres[0].size[0] > max(sleeves)
+    assert sum(len(b.shapes) for b in marked.values()) == sum(len(b.shapes) for b in plain.values()) + 2
+
+
 def test_root_placement_around_the_table() -> None:
     scene = load_scene("grasp")
     t = scene.table
