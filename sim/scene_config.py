@@ -258,7 +258,7 @@ class DemonstratorBody(_Model):
     """A sphere round each elbow in this colour (radius ``elbow_marker_radius``), seen from every side; None: no
     marker. The 3D view-point transformation needs the elbow's image position, and the thesis does not say how it
     found it (section 4.3.1): the imitation scenes give the demonstrator a cyan marker like the robot's own."""
-    elbow_marker_radius: PosFloat = 0.05
+    elbow_marker_radius: PosFloat = 0.065
 
 
 class DemonstratorConfig(_Model):

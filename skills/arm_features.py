@@ -72,6 +72,18 @@ def eye_rays(
     return out[0], out[1], out[2], out[3]
 
 
+def up_in_eye(pan: float, tilt: float, vergence: float, eye: str = "left") -> np.ndarray:
+    """The world's vertical (the head base's z) in an eye's image coordinates, ``(3,)`` unit: x along ``u``
+    (right), y along ``v`` (down), z along the optical axis, :mod:`skills.vpt`'s camera frame. From the head's own
+    angles [rad] by the innate head model (module docstring; the head base is upright): what the robot knows of
+    gravity in its eye without seeing anything."""
+    if eye not in ("left", "right"):
+        raise ValueError(f"eye is 'left' or 'right', not {eye!r}")
+    r_e = _rz(-float(pan)) @ _ry(-float(tilt)) @ _rz(-float(vergence) if eye == "left" else float(vergence))
+    x, y, z = r_e.T @ np.array([0.0, 0.0, 1.0])
+    return np.array([-y, -z, x])
+
+
 def closest_point(c1: np.ndarray, d1: np.ndarray, c2: np.ndarray, d2: np.ndarray) -> np.ndarray:
     """Midpoint of the shortest segment between the lines ``c1 + s d1`` and ``c2 + t d2`` (all ``(N, 3)``) ->
     ``(N, 3)``. Parallel lines (no unique answer) give NaN."""

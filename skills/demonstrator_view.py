@@ -57,6 +57,8 @@ class ViewConfig:
     reach: float = 1.4
     """A blob counts when it is within ``reach`` link lengths (times ``s``) of the joint before it: 1.4 allows for
     the template's shoulder corner lying off the joint and for a hand's centroid beyond the wrist."""
+    wrist_band: float = 0.02
+    """The wrist is the mean of the hand's pixels within this [m] (times ``s``) of its pixel nearest the elbow."""
     min_marker_area: int = 4
     min_hand_area: int = 6
     skin_threshold: float = 0.5
@@ -88,49 +90,70 @@ class DemonstratorPoints:
     hip: tuple[float, float]
     elbow: tuple[float, float]
     hand: tuple[float, float]
+    wrist: tuple[float, float] | None
+    """None when the hand's position is the tracker's prediction (no blob, so no wrist)."""
     s: float
     yaw_rad: float
     score: float
     hand_predicted: bool = False
 
-    def arm(self) -> np.ndarray:
-        """``(3, 2)``: right shoulder, elbow, hand, the chain :func:`skills.vpt.vpt_3d` reconstructs."""
-        return np.array([self.shoulder_right, self.elbow, self.hand], np.float64)
+    def arm(self, to_wrist: bool = False) -> np.ndarray:
+        """``(3, 2)``: right shoulder, elbow, hand (or wrist), the chain :func:`skills.vpt.vpt_3d` reconstructs.
+        Raises ValueError for the wrist of a predicted hand."""
+        end = self.wrist if to_wrist else self.hand
+        if end is None:
+            raise ValueError("no wrist: the hand's position is a prediction")
+        return np.array([self.shoulder_right, self.elbow, end], np.float64)
 
 
-def _blobs(mask: np.ndarray, min_area: int) -> list[tuple[float, float, int, int]]:
-    """``(u, v, area, label)`` of the 8-connected components of at least ``min_area`` pixels."""
-    n, _, stats, cen = cv2.connectedComponentsWithStats((mask > 0).astype(np.uint8), connectivity=8)
+def _blobs(mask: np.ndarray, min_area: int) -> tuple[list[tuple[float, float, int, int]], np.ndarray]:
+    """``(u, v, area, label)`` of the 8-connected components of at least ``min_area`` pixels, and the labels."""
+    n, labels, stats, cen = cv2.connectedComponentsWithStats((mask > 0).astype(np.uint8), connectivity=8)
     return [(float(cen[i, 0]), float(cen[i, 1]), int(stats[i, cv2.CC_STAT_AREA]), i)
-            for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= min_area]
+            for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= min_area], labels
 
 
 def find_elbow(rgb: np.ndarray, person: PersonMatch, config: ViewConfig = ViewConfig()) -> tuple[float, float] | None:
-    """The right elbow's marker: the cyan blob nearest the right shoulder, within ``reach * s * upper_arm``."""
+    """The right elbow's marker: of the cyan blobs within ``reach * s * upper_arm`` of the right shoulder, the one
+    nearest it; its centre is that of the smallest circle enclosing the blob (``cv2.minEnclosingCircle``), not its
+    centroid: the sleeves hide the sphere's middle, and the visible part is its outline, lopsided when the arm bends
+    (measured on the wave: the centroid lies 3.6 px, 3.5 cm, off the joint)."""
     hsv = cv2.cvtColor(np.ascontiguousarray(rgb[..., :3]), cv2.COLOR_RGB2HSV)
     rs = np.array(person.shoulder_left)  # the image-left corner: the demonstrator's right shoulder
     radius = config.reach * person.s * config.upper_arm
+    blobs, labels = _blobs(color_mask(hsv, CYAN), config.min_marker_area)
     best = None
-    for u, v, _, _ in _blobs(color_mask(hsv, CYAN), config.min_marker_area):
+    for u, v, _, label in blobs:
         d = math.hypot(u - rs[0], v - rs[1])
         if d <= radius and (best is None or d < best[0]):
-            best = (d, (u, v))
-    return None if best is None else best[1]
+            best = (d, label)
+    if best is None:
+        return None
+    vs, us = np.nonzero(labels == best[1])
+    (cu, cv), _ = cv2.minEnclosingCircle(np.column_stack([us, vs]).astype(np.float32))
+    return float(cu), float(cv)
 
 
 def find_hand_near(skin: np.ndarray, person: PersonMatch, elbow: tuple[float, float],
-                   config: ViewConfig = ViewConfig()) -> tuple[float, float] | None:
+                   config: ViewConfig = ViewConfig()) -> tuple[tuple[float, float], tuple[float, float]] | None:
     """The largest skin blob (``skin`` a bool mask, majority-filtered) within ``reach * s * forearm`` of the elbow,
-    outside the head's box."""
+    outside the head's box: its centroid, and the wrist, the mean of its pixels within ``wrist_band`` [m] of
+    the pixel nearest the elbow (the sleeve ends at the wrist, so the skin begins there)."""
     mask = np.asarray(skin, bool).copy()
     u0, v0, u1, v1 = person.head_box
     mask[max(int(v0), 0):max(int(math.ceil(v1)) + 1, 0), max(int(u0), 0):max(int(math.ceil(u1)) + 1, 0)] = False
     radius = config.reach * person.s * config.forearm
+    blobs, labels = _blobs(mask, config.min_hand_area)
     best = None
-    for u, v, area, _ in _blobs(mask, config.min_hand_area):
+    for u, v, area, label in blobs:
         if math.hypot(u - elbow[0], v - elbow[1]) <= radius and (best is None or area > best[0]):
-            best = (area, (u, v))
-    return None if best is None else best[1]
+            best = (area, (u, v), label)
+    if best is None:
+        return None
+    vs, us = np.nonzero(labels == best[2])
+    d = np.hypot(us - elbow[0], vs - elbow[1])
+    near = d <= d.min() + config.wrist_band * person.s
+    return best[1], (float(us[near].mean()), float(vs[near].mean()))
 
 
 def observe(rgb: np.ndarray, foreground: np.ndarray, net: SkinNet, tracker: HandTracker | None = None,
@@ -152,7 +175,8 @@ def observe(rgb: np.ndarray, foreground: np.ndarray, net: SkinNet, tracker: Hand
     if elbow is None:
         return Missing.NO_ELBOW
     skin = majority_filter(net.probability(rgb) >= config.skin_threshold, config.majority_size)
-    hand = find_hand_near(skin, person, elbow, config)
+    found = find_hand_near(skin, person, elbow, config)
+    hand, wrist = (None, None) if found is None else found
     predicted = False
     if tracker is not None:
         est = tracker.step(None if hand is None else np.asarray(hand, np.float64))
@@ -162,6 +186,6 @@ def observe(rgb: np.ndarray, foreground: np.ndarray, net: SkinNet, tracker: Hand
         hand = (float(est[0]), float(est[1]))
     if hand is None:
         return Missing.NO_HAND
-    return DemonstratorPoints(shoulder_right=right, shoulder_left=left,
+    return DemonstratorPoints(wrist=wrist, shoulder_right=right, shoulder_left=left,
                               hip=person.hip, elbow=elbow, hand=hand, s=person.s, yaw_rad=person.yaw_rad,
                               score=person.score, hand_predicted=predicted)

@@ -45,7 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["IN_FRONT", "R_FACING", "Vpt3DResult", "WorkingVolume", "body_frame", "choose_signs", "front_cost",
+__all__ = ["IN_FRONT", "R_FACING", "PinholeCamera", "reconstruct_chain_pinhole", "torso_depth",
+           "Vpt3DResult", "WorkingVolume", "body_frame", "choose_signs", "front_cost",
            "imitation_metric", "link_depth", "link_ratios", "project_orthographic", "reconstruct_chain",
            "reconstruct_torso", "retarget", "scale_lower_bound", "thesis_angles", "to_body", "vpt_2d", "vpt_3d"]
 
@@ -260,6 +261,55 @@ def front_cost(M_B: np.ndarray) -> float:
     return -float(np.sum(np.asarray(M_B, dtype=np.float64)[..., 0]))
 
 
+@dataclass(frozen=True)
+class PinholeCamera:
+    """The robot's own eye as a pinhole: focal length ``f`` [px], principal point ``(cx, cy)`` [px]. Camera
+    coordinates as the module's (x right, y down, z forward, metres); pixel ``(u, v)`` is the ray
+    ``((u - cx) / f, (v - cy) / f, 1)``."""
+
+    f: float
+    cx: float
+    cy: float
+
+    def ray(self, m: np.ndarray) -> np.ndarray:
+        m = np.asarray(m, dtype=np.float64)
+        return np.stack([(m[..., 0] - self.cx) / self.f, (m[..., 1] - self.cy) / self.f, np.ones(m.shape[:-1])], -1)
+
+    def project(self, M: np.ndarray) -> np.ndarray:
+        M = np.asarray(M, dtype=np.float64)
+        return np.stack([self.cx + self.f * M[..., 0] / M[..., 2], self.cy + self.f * M[..., 1] / M[..., 2]], -1)
+
+
+def _on_ray(r: np.ndarray, P: np.ndarray, L: float) -> tuple[tuple[float, ...], float]:
+    """Depths ``lam`` along ray ``r`` of the points ``L`` from ``P`` (eq. 4.1 for a pinhole: ``|lam r - P| = L``),
+    nearer first; one root (the ray's closest point to ``P``) and the shortfall when the ray passes farther than
+    ``L`` from ``P``."""
+    a, b, c = float(r @ r), float(r @ P), float(P @ P) - L * L
+    disc = b * b - a * c
+    if disc <= 0.0:
+        lam = b / a
+        return (lam,), float(np.linalg.norm(lam * r - P) - L)
+    root = math.sqrt(disc)
+    return ((b - root) / a, (b + root) / a), 0.0
+
+
+def reconstruct_chain_pinhole(m: np.ndarray, L: np.ndarray, P0: np.ndarray, signs: tuple[int, ...],
+                              camera: PinholeCamera) -> tuple[np.ndarray, float] | None:
+    """The chain of image joints ``m`` (N, 2) [px] with links ``L`` (N-1,) [m] under the pinhole ``camera``, its
+    first joint at ``P0`` (3,): each next joint on its pixel's ray at ``L_i`` from the last (the perspective form of
+    eq. 4.1), ``signs[i] = +1`` the farther root, ``-1`` the nearer. Returns ``((N, 3), shortfall [m])``, or None for
+    a sign asked of a link with one root only (its ray is at least ``L_i`` away: it lies in the image plane)."""
+    rays = camera.ray(np.asarray(m, dtype=np.float64))
+    pts, short = [np.asarray(P0, dtype=np.float64)], 0.0
+    for i, Li in enumerate(np.asarray(L, dtype=np.float64).ravel()):
+        roots, gap = _on_ray(rays[i + 1], pts[-1], float(Li))
+        if len(roots) == 1 and signs[i] != 1:
+            return None
+        pts.append(roots[-1 if signs[i] > 0 else 0] * rays[i + 1])
+        short += max(gap, 0.0)
+    return np.array(pts), short
+
+
 def _sign_choices(dz: np.ndarray) -> list[tuple[int, ...]]:
     # a link with no depth has one choice, not two identical ones
     return list(itertools.product(*[(1, -1) if d > _EPS else (1,) for d in dz]))
@@ -279,6 +329,20 @@ def _arm_candidates(m_arm: np.ndarray, L: np.ndarray, s: float, R: np.ndarray, t
         M_B = to_body(M_cam, R, t)
         if in_volume(M_B):
             out.append((signs, M_cam, M_B))
+    return out
+
+
+def _arm_candidates_pinhole(m_arm: np.ndarray, L: np.ndarray, P0: np.ndarray, camera: PinholeCamera,
+                            R: np.ndarray, t: np.ndarray, in_volume: Callable[[np.ndarray], bool],
+                            ) -> list[tuple[tuple[int, ...], np.ndarray, np.ndarray]]:
+    out = []
+    for signs in itertools.product((1, -1), repeat=len(L)):
+        rec = reconstruct_chain_pinhole(m_arm, L, P0, signs, camera)
+        if rec is None:
+            continue
+        M_B = to_body(rec[0], R, t)
+        if in_volume(M_B):
+            out.append((tuple(int(x) for x in signs), rec[0], M_B))
     return out
 
 
@@ -369,11 +433,80 @@ class Vpt3DResult:
     n_candidates: int = 1  #: how many (torso, arm) sign choices were admissible (1 = unambiguous)
 
 
+def _upright_torsos(m_rs: np.ndarray, m_ls: np.ndarray, L3: float, L4: float, s: float, up_cam: np.ndarray,
+                    torso_signs: tuple[int, int] | None) -> list[tuple[tuple[int, int], np.ndarray]]:
+    """The torso of an upright person (rows rs, ls, hip in camera coordinates): the shoulder line's depth by eq.
+    4.1 with either sign (``torso_signs[0]`` imposes one), made horizontal (orthogonal to ``up_cam``), the hip
+    ``L4`` straight below the shoulders' midpoint. Both signs are kept unless one makes the shoulder line clearly
+    less horizontal (by more than 0.05 in the cosine with the vertical): the template's shoulders lie on one
+    image row, so the turn's sign is mostly the caller's (``previous``, ``cost``)."""
+    z = up_cam / np.linalg.norm(up_cam)
+    d_px = np.asarray(m_ls, np.float64) - np.asarray(m_rs, np.float64)
+    dz, _ = link_depth(float(np.hypot(*d_px)), L3, s)
+    d = d_px / s
+    t = np.array([m_rs[0] / s, m_rs[1] / s, 0.0])
+    options = []
+    for sg in ((torso_signs[0],) if torso_signs is not None else ((1, -1) if dz > _EPS else (1,))):
+        y = np.array([d[0], d[1], sg * float(dz)])
+        options.append((abs(float(y @ z)) / max(np.linalg.norm(y), _EPS), int(sg), y))
+    best = min(o[0] for o in options)
+    out = []
+    for err, sg, y in options:
+        if err > best + 0.05:
+            continue
+        y = y - (y @ z) * z
+        y /= max(np.linalg.norm(y), _EPS)
+        out.append(((sg, 1), np.array([t, t + L3 * y, t + 0.5 * L3 * y - L4 * z])))
+    return out
+
+
+def torso_depth(m_rs: np.ndarray, m_ls: np.ndarray, m_hip: np.ndarray, L4: float, up_cam: np.ndarray,
+                camera: PinholeCamera) -> float | None:
+    """The shoulders' depth [m] from the torso's image height under the pinhole: the hip ``L4`` straight below
+    the shoulders' midpoint (an upright person), whose midpoint is at depth ``Z`` on the mean of the two shoulders'
+    rays, must project onto ``m_hip``'s row: ``v_hip - cy = f (Z a_y - L4 up_y) / (Z a_z - L4 up_z)``, linear in
+    ``Z``. The shoulder line's own length is not used: the turn shortens it. None when the rows give no depth."""
+    a = 0.5 * (camera.ray(np.asarray(m_rs, np.float64)) + camera.ray(np.asarray(m_ls, np.float64)))
+    z = up_cam / np.linalg.norm(up_cam)
+    dv = float(np.asarray(m_hip, np.float64)[1]) - camera.cy
+    den = dv * a[2] - camera.f * a[1]
+    if abs(den) < _EPS:
+        return None
+    return float(L4 * (dv * z[2] - camera.f * z[1]) / den)
+
+
+def _upright_torsos_pinhole(m_rs: np.ndarray, m_ls: np.ndarray, L3: float, L4: float, P_rs: np.ndarray,
+                            up_cam: np.ndarray, camera: PinholeCamera,
+                            torso_signs: tuple[int, int] | None) -> list[tuple[tuple[int, int], np.ndarray]]:
+    """:func:`_upright_torsos` for the pinhole: the left shoulder on its ray ``L3`` from ``P_rs``."""
+    z = up_cam / np.linalg.norm(up_cam)
+    roots, _ = _on_ray(camera.ray(np.asarray(m_ls, np.float64)), P_rs, L3)
+    options = []
+    for k, lam in enumerate(roots):
+        sg = 1 if (len(roots) == 1 or k == 1) else -1
+        if torso_signs is not None and len(roots) == 2 and sg != torso_signs[0]:
+            continue
+        y = lam * camera.ray(np.asarray(m_ls, np.float64)) - P_rs
+        options.append((abs(float(y @ z)) / max(np.linalg.norm(y), _EPS), sg, y))
+    if not options:
+        return []
+    best = min(o[0] for o in options)
+    out = []
+    for err, sg, y in options:
+        if err > best + 0.05:
+            continue
+        y = y - (y @ z) * z
+        y /= max(np.linalg.norm(y), _EPS)
+        out.append(((sg, 1), np.array([P_rs, P_rs + L3 * y, P_rs + 0.5 * L3 * y - L4 * z])))
+    return out
+
+
 def vpt_3d(m_arm: np.ndarray, m_rs: np.ndarray, m_ls: np.ndarray, m_hip: np.ndarray, L_demo: np.ndarray, L3: float,
            L4: float, L_robot: np.ndarray, s: float | None = None,
            in_volume: Callable[[np.ndarray], bool] = IN_FRONT, previous: Vpt3DResult | np.ndarray | None = None,
            *, torso_signs: tuple[int, int] | None = None,
-           cost: Callable[[np.ndarray], float] = front_cost) -> Vpt3DResult | None:
+           cost: Callable[[np.ndarray], float] = front_cost, up_cam: np.ndarray | None = None,
+           camera: PinholeCamera | None = None, prior_weight: float = 0.0) -> Vpt3DResult | None:
     """The 3D VPT of 4.1.1, ``T Rec(I_a)``: the demonstrator's arm posture in B, also on the robot's lengths.
 
     Inputs: ``m_arm`` (N, 2) [px] the arm's image joints, the right shoulder first (the same image point as
@@ -402,6 +535,24 @@ def vpt_3d(m_arm: np.ndarray, m_rs: np.ndarray, m_ls: np.ndarray, m_hip: np.ndar
     the previous frame's result (continuity) or ``torso_signs`` when the turn's direction matters.
     ``n_candidates`` tells whether there was a choice to make. Returns None when nothing fits the volume (or the
     person faces away).
+
+    ``up_cam`` (3,): the world's vertical in camera coordinates, which the robot knows from its own head angles
+    (proprioception). Given it, the demonstrator is taken to sit upright: ``z_B = up_cam``, the shoulder line is
+    the horizontal direction through the two shoulders' image points (its depth sign, the turn's, from
+    :func:`_upright_torsos`), and the hip only enters the scale bound. This removes the torso's tilt from the
+    reconstruction, whose sign orthography cannot see either: with the eyes looking down at the demonstrator by
+    12 deg (the gestures scene) a wrong tilt rotates the arm by 24 deg about the shoulder line, 20 cm at the hand.
+
+    ``camera`` (with ``up_cam``): reconstruct under the robot's own pinhole eye instead of orthography, the right
+    shoulder at the depth ``f / s`` the template's scale gives, every next joint on its pixel's ray at its link's
+    length from the last (:func:`reconstruct_chain_pinhole`). At 2 m an arm reaching 0.3 m towards the eye changes
+    its image scale by 15 %, which orthography reads as foreshortening: measured on the gestures scene with exact
+    image points, orthography is 15 cm off at the elbow of an arm hanging below the shoulder, the pinhole 0.
+    ``points_cam`` are then metric camera coordinates.
+
+    ``prior_weight``: with ``previous``, the choice minimises the distance to it plus ``prior_weight`` times
+    ``cost`` (e.g. the distance to a rest posture): where the two depth branches of a link meet (the link crosses
+    the image plane) continuity alone cannot tell which one the arm leaves on, and the prior decides.
     """
     m_arm = np.asarray(m_arm, dtype=np.float64)
     m_rs, m_ls, m_hip = (np.asarray(p, dtype=np.float64).reshape(2) for p in (m_rs, m_ls, m_hip))
@@ -418,14 +569,29 @@ def vpt_3d(m_arm: np.ndarray, m_rs: np.ndarray, m_ls: np.ndarray, m_hip: np.ndar
     dz_torso, res_torso = link_depth(l_torso, L_torso, s)
     residual = float(np.sum(res_arm) + np.sum(res_torso))
 
-    torso_choices = [tuple(torso_signs)] if torso_signs is not None else _sign_choices(dz_torso)
+    P_rs = None
+    if camera is not None:
+        if up_cam is None:
+            raise ValueError("the pinhole reconstruction needs up_cam (the demonstrator is taken to sit upright)")
+        Z0 = torso_depth(m_rs, m_ls, m_hip, L4, np.asarray(up_cam, np.float64), camera)
+        if Z0 is None or not (0.0 < Z0 < 1e3):
+            Z0 = camera.f / s
+        P_rs = Z0 * camera.ray(m_rs)
+        torsos = _upright_torsos_pinhole(m_rs, m_ls, L3, L4, P_rs, np.asarray(up_cam, np.float64), camera,
+                                         torso_signs)
+    elif up_cam is not None:
+        torsos = _upright_torsos(m_rs, m_ls, L3, L4, s, np.asarray(up_cam, np.float64), torso_signs)
+    else:
+        torso_choices = [tuple(torso_signs)] if torso_signs is not None else _sign_choices(dz_torso)
+        torsos = [(ts, reconstruct_torso(m_rs, m_ls, m_hip, L3, L4, s, ts)) for ts in torso_choices]
     cands = []
-    for ts in torso_choices:
-        torso = reconstruct_torso(m_rs, m_ls, m_hip, L3, L4, s, ts)
+    for ts, torso in torsos:
         R, t = body_frame(*torso)
         if R[2, 0] >= 0.0:  # looks away from the camera
             continue
-        for signs, M_cam, M_B in _arm_candidates(m_arm, L_demo, s, R, t, in_volume, 0.0):
+        arms = (_arm_candidates(m_arm, L_demo, s, R, t, in_volume, 0.0) if P_rs is None else
+                _arm_candidates_pinhole(m_arm, L_demo, P_rs, camera, R, t, in_volume))
+        for signs, M_cam, M_B in arms:
             cands.append(((int(ts[0]), int(ts[1])), torso, R, t, signs, M_cam, M_B))
     if not cands:
         return None
@@ -438,7 +604,7 @@ def vpt_3d(m_arm: np.ndarray, m_rs: np.ndarray, m_ls: np.ndarray, m_hip: np.ndar
                                                                - previous.torso_cam[0])
         else:
             d = _distance(c[6], previous)
-        return (d, cost(c[6]))
+        return (d + prior_weight * cost(c[6]), cost(c[6]))
 
     ts, torso, R, t, signs, M_cam, M_B = min(cands, key=key)
     return Vpt3DResult(s=s, signs=tuple(int(x) for x in signs), torso_signs=ts, R_cam_B=R, t_cam_B=t,

@@ -95,11 +95,13 @@ def test_the_tracker_bridges_a_frame_without_a_hand(net) -> None:
 @pytest.mark.sim
 def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
     """The robot's left eye on the gestures scene: the background learned while the demonstrator is away, the skin
-    network trained on one image labelled by chapter 3's skin clustering, then 40 frames of the wave. The points
-    are compared with the demonstrator's joints projected into the eye (truth, for evaluation only)."""
+    network trained on one image labelled by chapter 3's skin clustering, then 40 frames of the wave and the 3D VPT
+    of the arm (skills.vpt). The points are compared with the demonstrator's joints projected into the eye, the VPT
+    with its joints in its own body frame (truth, for evaluation only)."""
     from sim import kinematics
     from sim.body_sim import BodySim, BodySimConfig
-    from skills import background, skin
+    from skills import background, skin, vpt
+    from skills.arm_features import up_in_eye
 
     sim = BodySim(BodySimConfig(scene="gestures", width=320, height=240))
     try:
@@ -127,7 +129,20 @@ def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
             q = np.linalg.inv(sim.link_pose("eye_left_cam")) @ np.append(p, 1.0)
             return np.array([w / 2 - f * q[1] / q[0], h / 2 - f * q[2] / q[0]]) - 0.5
 
-        errors: dict[str, list[float]] = {k: [] for k in ("rs", "ls", "elbow", "hand")}
+        cam = vpt.PinholeCamera(f=f, cx=(w - 1) / 2, cy=(h - 1) / 2)
+        q = sim.qpos()
+        up = up_in_eye(q["head_pan"], q["head_tilt"], q["eye_left_verge"])  # from proprioception
+        t_cam = sim.link_pose("eye_left_cam")  # truth, to check it
+        up_truth = t_cam[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        assert np.allclose(up, [-up_truth[1], -up_truth[2], up_truth[0]], atol=1e-3)
+        rest = np.array([[0.0, 0.0, 0.0], [0.0, -0.03, -0.31], [0.25, 0.0, -0.40]])  # arm hanging, hand on the lap
+        previous = rest
+
+        def rest_distance(m_b: np.ndarray) -> float:
+            return float(np.linalg.norm(m_b - rest, axis=1).sum())
+
+        errors: dict[str, list[float]] = {k: [] for k in ("rs", "ls", "elbow", "hand", "wrist")}
+        errors_3d: dict[str, list[float]] = {"elbow": [], "wrist": []}
         missing = 0
         for _ in range(40):
             for _ in range(2):
@@ -140,14 +155,36 @@ def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
             palm = d.palm_transform("r")
             truth = {"rs": d.link_transform("r_shoulder_a")[:3, 3], "ls": d.link_transform("l_shoulder_a")[:3, 3],
                      "elbow": d.link_transform("r_forearm")[:3, 3], "hand": palm[:3, 3] + 0.05 * palm[:3, 0]}
-            got = {"rs": obs.shoulder_right, "ls": obs.shoulder_left, "elbow": obs.elbow, "hand": obs.hand}
+            truth["wrist"] = palm[:3, 3]
+            got = {"rs": obs.shoulder_right, "ls": obs.shoulder_left, "elbow": obs.elbow, "hand": obs.hand,
+                   "wrist": obs.wrist if obs.wrist is not None else obs.hand}
             for k in errors:
                 errors[k].append(float(np.linalg.norm(np.asarray(got[k]) - project(truth[k]))))
+            if obs.wrist is None:
+                continue
+            res = vpt.vpt_3d(obs.arm(to_wrist=True), obs.shoulder_right, obs.shoulder_left, obs.hip,
+                             np.array([0.31, 0.28]), 0.40, 0.64, np.array([0.31, 0.28]), s=obs.s, up_cam=up,
+                             camera=cam, previous=previous, cost=rest_distance, prior_weight=1.0,
+                             in_volume=vpt.WorkingVolume(lo=(-0.15, -np.inf, -np.inf)))
+            assert res is not None
+            previous = res.points_B
+            # the truth in the demonstrator's own body frame (origin its right shoulder, x forward, y left, z up)
+            y_b = truth["ls"] - truth["rs"]
+            y_b /= np.linalg.norm(y_b)
+            z_b = d.link_transform("torso")[:3, 2]
+            r_b = np.column_stack([np.cross(y_b, z_b), y_b, z_b])
+            for i, k in ((1, "elbow"), (2, "wrist")):
+                errors_3d[k].append(float(np.linalg.norm(res.points_B[i] - r_b.T @ (truth[k] - truth["rs"]))))
         assert missing <= 4, missing
         med = {k: float(np.median(v)) for k, v in errors.items()}
-        # measured: shoulders 1.3-1.4 px, elbow 3.8 px (the marker's visible part lies off the joint), hand 4.3 px
+        # measured: shoulders 1.3-1.4 px, elbow 0.3 px, hand 4.3 px (the centroid of the open hand lies beyond the
+        # palm's middle), wrist 2.5 px
         assert med["rs"] < 3.0 and med["ls"] < 3.0, med
-        assert med["elbow"] < 5.0 and med["hand"] < 6.0, med
+        assert med["elbow"] < 1.5 and med["hand"] < 6.0 and med["wrist"] < 4.0, med
+        # the 3D VPT under the eye's pinhole, the vertical from the head's angles, continuity from the rest posture:
+        # measured medians 2.7 cm (elbow) and 3.7 cm (wrist) over the wave
+        med_3d = {k: float(np.median(v)) for k, v in errors_3d.items()}
+        assert len(errors_3d["elbow"]) >= 30 and med_3d["elbow"] < 0.05 and med_3d["wrist"] < 0.07, med_3d
     finally:
         sim.close()
 

@@ -462,3 +462,111 @@ def test_imitation_metric_is_the_integral_of_the_summed_distances() -> None:
         vpt.imitation_metric(ego, ego[:-1], dt)
     with pytest.raises(ValueError):
         vpt.imitation_metric(ego, ego, 0.0)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# the pinhole form: the robot's own eye, an upright demonstrator
+# ----------------------------------------------------------------------------------------------------------------
+
+CAM = vpt.PinholeCamera(f=208.0, cx=159.5, cy=119.5)  # a 320 x 240 eye, 60 deg vertical field of view
+
+
+def pinhole_scene(posture: str, yaw: float = 0.0, look_down: float = 12.0, distance: float = 1.9) -> dict:
+    """The demonstrator upright at ``distance`` in front of an eye that looks down by ``look_down`` degrees (the
+    camera's x axis horizontal): the world's vertical in camera coordinates is ``up_cam``."""
+    tilt = math.radians(look_down)
+    up_cam = np.array([0.0, -math.cos(tilt), -math.sin(tilt)])
+    # B's axes in the camera: x_B towards the camera (turned by yaw about the vertical), y_B the shoulder line
+    fwd = np.array([0.0, math.sin(tilt), -math.cos(tilt)])  # horizontal (orthogonal to up_cam), towards the eye
+    right = np.array([1.0, 0.0, 0.0])
+    c, s_ = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+    x_b = c * fwd + s_ * right
+    y_b = np.cross(up_cam, x_b)
+    r = np.column_stack([x_b, y_b, up_cam])
+    assert np.allclose(r.T @ r, np.eye(3)) and np.linalg.det(r) > 0
+    t = np.array([-0.2, 0.05, distance])
+    arm_cam, torso_cam = POSTURES[posture] @ r.T + t, TORSO_B @ r.T + t
+    return {"R": r, "t": t, "up": up_cam, "arm_B": POSTURES[posture], "arm_cam": arm_cam, "torso_cam": torso_cam,
+            "m_arm": CAM.project(arm_cam), "m_torso": CAM.project(torso_cam)}
+
+
+def test_pinhole_camera_rays_and_projection_invert() -> None:
+    M = np.array([[0.1, -0.2, 2.0], [-0.3, 0.4, 1.5]])
+    m = CAM.project(M)
+    assert np.allclose(CAM.ray(m) * M[:, 2:3], M)
+    assert np.allclose(CAM.project(np.array([0.0, 0.0, 3.0])), [CAM.cx, CAM.cy])
+
+
+@pytest.mark.parametrize("posture", sorted(POSTURES))
+def test_reconstruct_chain_pinhole_with_the_true_signs_is_exact(posture: str) -> None:
+    sc = pinhole_scene(posture, yaw=20.0)
+    # the signs pick a root on each ray (+1 the farther): exactly one choice is the true arm
+    exact = []
+    for signs in itertools.product((1, -1), repeat=2):
+        rec = vpt.reconstruct_chain_pinhole(sc["m_arm"], LA, sc["arm_cam"][0], signs, CAM)
+        if rec is not None and np.allclose(rec[0], sc["arm_cam"], atol=1e-9):
+            exact.append((signs, rec))
+    assert len(exact) == 1
+    signs, (pts, short) = exact[0]
+    assert short == pytest.approx(0.0, abs=1e-12)
+    # the other root of the last link: the same pixel, the same length, another depth
+    flipped = (*signs[:-1], -signs[-1])
+    other = vpt.reconstruct_chain_pinhole(sc["m_arm"], LA, sc["arm_cam"][0], flipped, CAM)
+    assert other is not None
+    assert np.allclose(CAM.project(other[0]), sc["m_arm"])
+    assert np.allclose(np.linalg.norm(np.diff(other[0], axis=0), axis=1), LA)
+    assert abs(other[0][-1, 2] - pts[-1, 2]) > 0.01
+
+
+def test_torso_depth_from_the_torso_height_under_the_pinhole() -> None:
+    for yaw, look_down, distance in ((0.0, 12.0, 1.9), (25.0, 5.0, 2.4), (-20.0, 20.0, 1.4)):
+        sc = pinhole_scene("reach", yaw, look_down, distance)
+        m_rs, m_ls, m_hip = sc["m_torso"]
+        z = vpt.torso_depth(m_rs, m_ls, m_hip, L4, sc["up"], CAM)
+        mid_depth = 0.5 * (sc["torso_cam"][0, 2] + sc["torso_cam"][1, 2])
+        assert z == pytest.approx(mid_depth, rel=0.02)  # exact for a person facing the eye; a turn: the midpoint
+
+
+@pytest.mark.parametrize("posture", sorted(POSTURES))
+def test_the_pinhole_vpt_recovers_the_posture_where_orthography_does_not(posture: str) -> None:
+    sc = pinhole_scene(posture)
+    m_rs, m_ls, m_hip = sc["m_torso"]
+    s_template = CAM.f / sc["t"][2]
+    res = vpt.vpt_3d(sc["m_arm"], m_rs, m_ls, m_hip, LA, L3, L4, L_ROBOT, s=s_template, up_cam=sc["up"],
+                     camera=CAM, previous=sc["arm_B"])
+    assert res is not None
+    assert np.abs(res.points_B - sc["arm_B"]).max() < 0.005
+    assert np.allclose(np.linalg.norm(np.diff(res.points_robot, axis=0), axis=1), L_ROBOT)
+    ortho = vpt.vpt_3d(sc["m_arm"], m_rs, m_ls, m_hip, LA, L3, L4, L_ROBOT, s=s_template, up_cam=sc["up"],
+                       previous=sc["arm_B"])
+    assert ortho is None or np.abs(ortho.points_B - sc["arm_B"]).max() > 0.03  # perspective read as depth
+
+
+def test_the_pinhole_vpt_needs_the_vertical() -> None:
+    sc = pinhole_scene("reach")
+    with pytest.raises(ValueError, match="up_cam"):
+        vpt.vpt_3d(sc["m_arm"], *sc["m_torso"], LA, L3, L4, L_ROBOT, s=100.0, camera=CAM)
+
+
+def test_the_prior_weight_lets_a_prior_posture_outweigh_continuity() -> None:
+    sc = pinhole_scene("reach")
+    m_rs, m_ls, m_hip = sc["m_torso"]
+    kw = dict(s=CAM.f / sc["t"][2], up_cam=sc["up"], camera=CAM,
+              in_volume=vpt.WorkingVolume(lo=(-1.0, -np.inf, -np.inf)))
+    true = vpt.vpt_3d(sc["m_arm"], m_rs, m_ls, m_hip, LA, L3, L4, L_ROBOT, previous=sc["arm_B"], **kw)
+    assert true is not None and true.n_candidates > 1
+    # the same image on another depth branch: continuity from it keeps it, a strong prior on the truth does not
+    wrong_signs = tuple(-x for x in true.signs)
+    wrong = vpt.reconstruct_chain_pinhole(sc["m_arm"], LA, true.points_cam[0], wrong_signs, CAM)
+    assert wrong is not None
+    wrong_B = vpt.to_body(wrong[0], true.R_cam_B, true.t_cam_B)
+    assert np.abs(wrong_B - sc["arm_B"]).max() > 0.05
+
+    def to_truth(M: np.ndarray) -> float:
+        return float(np.linalg.norm(M - sc["arm_B"], axis=1).sum())
+
+    kept = vpt.vpt_3d(sc["m_arm"], m_rs, m_ls, m_hip, LA, L3, L4, L_ROBOT, previous=wrong_B, cost=to_truth, **kw)
+    assert np.abs(kept.points_B - wrong_B).max() < 0.02
+    pulled = vpt.vpt_3d(sc["m_arm"], m_rs, m_ls, m_hip, LA, L3, L4, L_ROBOT, previous=wrong_B, cost=to_truth,
+                        prior_weight=10.0, **kw)
+    assert np.abs(pulled.points_B - sc["arm_B"]).max() < 0.005
