@@ -23,6 +23,11 @@ and restarted, it restores it and the host replays the tick it stopped at, so th
 Clocks (``clock``): *lockstep* (default; the same seed and the same commands per tick give the same run,
 whatever the wall clock) or *realtime* (one control period per period of wall time, acknowledgements ignored).
 
+The world's requests (the caregivers'), applied after the commands of the same tick: ``world/place`` puts the
+objects back on the table, ``world/demonstrate`` starts a grasp demonstration (:meth:`sim.body_sim.BodySim.demonstrate`,
+section 3.2.4), ``world/gesture`` a gesture or the demonstrator's leaving (:meth:`sim.body_sim.BodySim.gesture`,
+section 4.3.2); one that cannot be done is one warning, and the body goes on.
+
 ``demo_motion`` (for ``baltazar run`` without learners) plays ``motion``: keyframes of motor targets,
 linearly interpolated and looped, as data in the config.
 """
@@ -55,6 +60,7 @@ from schemas.body import (
     MotorState,
     Touch,
 )
+from schemas.imitation import GESTURE_KEY, GestureRequest
 from schemas.recognition import DEMONSTRATE_KEY, DemonstrationRequest
 from schemas.supervisor import CURRENT_KEY, StageInfo
 from schemas.truth import GEOMETRY_KEY, POSES_KEY, Poses, SceneGeometry
@@ -191,6 +197,7 @@ class BodyFrame(TickFrame):
     commands: tuple[MotorCommand, ...] = port(COMMAND_KEY, many=True)
     places: tuple[PlaceObjects, ...] = port(PLACE_KEY, many=True)
     demos: tuple[DemonstrationRequest, ...] = port(DEMONSTRATE_KEY, many=True)
+    gestures: tuple[GestureRequest, ...] = port(GESTURE_KEY, many=True)
 
 
 @register
@@ -310,6 +317,8 @@ class Body(Actor):
                 log.warning("body rejected a placement from %s: %s", place.header.source if place.header else "?", e)
         for demo in frame.demos:  # the teacher's: the demonstrator across the table grasps (issue 11)
             self._demonstrate(demo, tick)
+        for gesture in frame.gestures:  # the gesture teacher's: the demonstrator gestures or leaves (issue 12)
+            self._gesture(gesture, tick)
         if rejected:
             out.append((COMMAND_REJECTED_KEY, CommandRejected(reason="; ".join(r for _, r in rejected),
                                                               command_source=",".join(s for s, _ in rejected))))
@@ -340,6 +349,21 @@ class Body(Actor):
             return
         log.info("body: demonstration %d (%s %s at %.0f deg) from tick %d", demo.sequence, demo.grasp, demo.object,
                  demo.azimuth_deg, tick)
+
+    def _gesture(self, req: GestureRequest, tick: int) -> None:
+        sim = self.sim
+        assert sim is not None
+        src = req.header.source if req.header else "?"
+        try:
+            sim.gesture(req.script, req.azimuth_deg, req.distance)
+        except (KeyError, ValueError) as e:  # no demonstrator, a script not shipped or naming what the scene lacks
+            log.warning("body rejected gesture %d from %s: %s", req.sequence, src, e)
+            return
+        if req.script is None:
+            log.info("body: gesture %d: the demonstrator steps out of view at tick %d", req.sequence, tick)
+        else:
+            log.info("body: gesture %d (%s at %.0f deg) from tick %d", req.sequence, req.script, req.azimuth_deg,
+                     tick)
 
     def _sense(self) -> Outputs:
         sim = self.sim

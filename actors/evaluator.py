@@ -13,6 +13,16 @@ confirmed from ground truth (:meth:`ReachEvaluator.on_grasp`): the object lifted
 held so for ``hold_s`` (1 s), published as :class:`~schemas.grasp.GraspEvaluation`; ``grasp_success`` is the
 confirmed fraction over the trials whose grasp the object affords (``affords``, the thesis' expectation: a power
 grasp of the small sphere is expected to fail and is not a failure of grasping).
+
+Chapter 4 (issue 12): action-level imitation (4.3.2, Figs. 4.9-4.10). Between the caregiver's ``start`` and ``end``
+of a gesture (``teacher/gesture``) it keeps, per ``truth/poses``, the robot's and the demonstrator's right hand
+(the wrist) and elbow in their own body frames (:func:`skills.imitation_score.body_frame_points`; the robot's: its
+torso's axes, the world's, at ``arm_base``, the centre of its right shoulder; the demonstrator's: from
+``demo_r_shoulder_a``, ``demo_l_shoulder_a`` and ``demo_torso``'s z) with the sim time, and counts the imitator's
+frames (``imitator/state``) with and without a demonstrator. At the ``end`` it scores the gesture
+(:func:`skills.imitation_score.score_gesture`, the demonstrator's arm scaled to the robot's, both lengths measured
+on the truth) and publishes an :class:`~schemas.imitation.ImitationScore`; after the ``end`` flagged ``last``, the
+``fig-4.9`` report (``fig-4.10`` for the 2D VPT) of the gestures since the previous one.
 """
 
 from __future__ import annotations
@@ -40,12 +50,34 @@ from schemas.grasp import (
     ReachToObject,
 )
 from schemas.grasp import TRIAL_KEY as GRASP_TRIAL_KEY
+from schemas.imitation import (
+    GESTURE_CUE_KEY,
+    IMITATION_KEY,
+    IMITATION_SCORE_KEY,
+    GestureCue,
+    GestureEvent,
+    GestureRequest,
+    ImitationScore,
+    ImitationState,
+    VptKind,
+)
 from schemas.learning import REPORT_KEY, TRIAL_KEY, ExperimentReport, ReachTrial, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.truth import POSES_KEY, Poses
 from schemas.world import NEAR_SPACE_EVAL_KEY, NEAR_SPACE_KEY, NearSpaceEvaluation, NearSpaceMap, ObjectError
+from skills import imitation_score
 
 log = logging.getLogger(__name__)
+
+ROBOT_ARM = ("arm_base", "arm_4", "palm")
+"""The robot's right shoulder (frame 0, the shoulder's centre), elbow (MDH frame 4, on the elbow axis) and wrist
+(frame 6, on the wrist axis): link origins (sim/README.md, "Frames and placement")."""
+ROBOT_TORSO = "torso"
+"""The robot's root link: its axes are the robot's body axes (the world's at ``base_yaw`` 0)."""
+DEMO_ARM = ("demo_r_shoulder_a", "demo_r_forearm", "demo_r_palm")
+"""The demonstrator's right shoulder joint, elbow (the forearm's origin) and wrist (the palm's origin)."""
+DEMO_BODY = ("demo_l_shoulder_a", "demo_torso")
+"""Its left shoulder joint (the shoulder line) and torso (whose z is the torso's up)."""
 
 
 class EvaluatorConfig(ActorConfig):
@@ -59,6 +91,8 @@ class EvaluatorConfig(ActorConfig):
     lift_m: float = Field(0.05, gt=0, description="a confirmed grasp lifts the object at least this [m]")
     hold_s: float = Field(1.0, ge=0, description="... and holds it lifted this long [s]")
     tick_s: float = Field(1.0 / 30.0, gt=0, description="the body's control tick [s]")
+    imitation_max_lag_s: float = Field(1.0, ge=0, description="the longest lag of the robot's imitation behind "
+                                       "the demonstrator that the score searches [s]")
     affords: dict[str, list[str]] = Field(
         default_factory=lambda: {"small_sphere": ["precision"], "large_sphere": ["power"],
                                  "box": ["precision", "power"]},
@@ -86,6 +120,21 @@ class EvaluatorState(ActorState):
     reaches: dict[int, dict[str, Any]] = {}
     """Per trial, the reach for an object (:func:`actors.grasp_reports.reach_fields`), for the fig-3.2 report."""
     """The latest world pose (x, y, z, qw, qx, qy, qz) of the head base and of each scene object."""
+    gesture: GestureCue | None = None
+    """The ``start`` of the gesture being shown, None between gestures."""
+    gesture_t: Array = np.zeros(0)
+    """(N,) sim time [s] of each kept arm sample of the gesture, ascending."""
+    gesture_arms: Array = np.zeros((0, 4, 3))
+    """(N, 4, 3) [m] per sample: the robot's hand and elbow, the demonstrator's hand and elbow, each in its own body
+    frame (the demonstrator's not yet scaled)."""
+    gesture_lengths: Array = np.zeros((0, 2))
+    """(N, 2) [m] per sample: the robot's and the demonstrator's upper arm + forearm, from the truth."""
+    gesture_frames: list[int] = [0, 0]
+    """The imitator's frames during the gesture with a demonstrator seen, and without."""
+    vpt: VptKind | None = None
+    """The imitator's VPT, from its latest frame."""
+    imitation_scores: list[ImitationScore] = []
+    """The gestures scored since the last report."""
 
 
 class EvaluatorFrame(TickFrame):
@@ -96,11 +145,12 @@ class EvaluatorFrame(TickFrame):
 class ReachEvaluator(Actor):
     name = "evaluator"
     inputs = {TRIAL_KEY: "on_trial", NEAR_SPACE_KEY: "on_near_space", REACH_KEY: "on_object_reach",
-              GRASP_TRIAL_KEY: "on_grasp", AFFORDANCES_KEY: "on_affordances"}
+              GRASP_TRIAL_KEY: "on_grasp", AFFORDANCES_KEY: "on_affordances", GESTURE_CUE_KEY: "on_gesture",
+              IMITATION_KEY: "on_imitation"}
     Frame = EvaluatorFrame
     State = EvaluatorState
     state: EvaluatorState
-    outputs = (METRIC_KEY, REPORT_KEY, NEAR_SPACE_EVAL_KEY, GRASP_EVAL_KEY)
+    outputs = (METRIC_KEY, REPORT_KEY, NEAR_SPACE_EVAL_KEY, GRASP_EVAL_KEY, IMITATION_SCORE_KEY)
     Config = EvaluatorConfig
 
     def __init__(self, config: EvaluatorConfig | None = None) -> None:
@@ -135,6 +185,8 @@ class ReachEvaluator(Actor):
             for i, name in enumerate(msg.names):
                 if name in wanted:
                     st.world[name] = [*map(float, pos[i]), *map(float, quat[i])]
+            if st.gesture is not None:
+                self._keep_arms(msg)
         out: list[tuple[str, Message]] = []
         waiting, st.waiting = st.waiting, []
         for trial in waiting:
@@ -273,6 +325,111 @@ class ReachEvaluator(Actor):
             out.append((metric_key(self.name, "near_space_error_max"),
                         Metric(name="near_space_error_max", value=worst, unit="m")))
         return out
+
+    # ------------------------------------------------------------------------------------ action-level imitation
+
+    def _keep_arms(self, msg: Poses) -> None:
+        """Keep this tick's hands and elbows in their body frames (a tick without both arms keeps nothing)."""
+        st = self.state
+        index = {n: i for i, n in enumerate(msg.names)}
+        if any(n not in index for n in (*ROBOT_ARM, *DEMO_ARM, *DEMO_BODY)):
+            return
+        # The host stamps the sim time; a message built by hand (header.tick None) falls back on the tick.
+        t = msg.header.sim_time if msg.header.tick is not None else msg.tick * self.config.tick_s
+        if st.gesture_t.size and t <= st.gesture_t[-1]:
+            return  # a tick seen already (the score needs ascending times)
+        pos = msg.position.to_numpy().reshape(-1, 3).astype(float)
+        quat = msg.quaternion.to_numpy().reshape(-1, 4)
+        from skills.rotations import quat_to_matrix
+
+        shoulder, elbow, wrist = (pos[index[n]] for n in ROBOT_ARM)
+        # The robot has no left-shoulder link: its body axes are its torso's (the world's, at base_yaw 0).
+        R = quat_to_matrix(quat[index[ROBOT_TORSO]]) if ROBOT_TORSO in index else np.eye(3)
+        robot = imitation_score.body_frame_points(shoulder, shoulder + R[:, 1], R[:, 2], np.stack([wrist, elbow]))
+        d_shoulder, d_elbow, d_wrist = (pos[index[n]] for n in DEMO_ARM)
+        up = quat_to_matrix(quat[index["demo_torso"]])[:, 2]
+        demo = imitation_score.body_frame_points(d_shoulder, pos[index["demo_l_shoulder_a"]], up,
+                                                 np.stack([d_wrist, d_elbow]))
+        lengths = [float(np.linalg.norm(elbow - shoulder) + np.linalg.norm(wrist - elbow)),
+                   float(np.linalg.norm(d_elbow - d_shoulder) + np.linalg.norm(d_wrist - d_elbow))]
+        st.gesture_t = np.append(st.gesture_t, float(t))
+        st.gesture_arms = np.concatenate([st.gesture_arms, np.concatenate([robot, demo])[None]])
+        st.gesture_lengths = np.vstack([st.gesture_lengths, np.asarray(lengths)[None]])
+
+    def on_imitation(self, msg: ImitationState) -> Outputs:
+        """Count the imitator's frames of the gesture being shown (with a demonstrator seen, and without)."""
+        st = self.state
+        st.vpt = msg.vpt
+        if st.gesture is not None and msg.sequence in (None, st.gesture.sequence):
+            seen, missing = st.gesture_frames
+            st.gesture_frames = [seen + (msg.missing is None), missing + (msg.missing is not None)]
+        return None
+
+    def _start_gesture(self, cue: GestureCue | None) -> None:
+        st = self.state
+        st.gesture, st.gesture_frames = cue, [0, 0]
+        st.gesture_t, st.gesture_arms, st.gesture_lengths = np.zeros(0), np.zeros((0, 4, 3)), np.zeros((0, 2))
+
+    def on_gesture(self, msg: GestureCue) -> Outputs:
+        """The caregiver's cue: a ``start`` begins keeping the arms, its ``end`` scores them (and the ``last``
+        one reports the gestures since the previous report)."""
+        st = self.state
+        if msg.event == GestureEvent.START:
+            if st.gesture is not None:
+                log.warning("evaluator: gesture %d started before gesture %d ended: that one is not scored",
+                            msg.sequence, st.gesture.sequence)
+            self._start_gesture(msg)
+            return None
+        if msg.event != GestureEvent.END:
+            return None
+        out: list[tuple[str, Message]] = []
+        if st.gesture is None or st.gesture.sequence != msg.sequence:
+            log.warning("evaluator: end of gesture %d without its start: not scored", msg.sequence)
+        else:
+            score = self._score(st.gesture, msg)
+            if score is not None:
+                st.imitation_scores = [*st.imitation_scores, score]
+                out.append((IMITATION_SCORE_KEY, score))
+        self._start_gesture(None)
+        if msg.last:
+            out.append(self._imitation_report())
+            st.imitation_scores = []
+        return out or None
+
+    def _score(self, start: GestureCue, end: GestureCue) -> ImitationScore | None:
+        """The gesture's :class:`ImitationScore` from the kept arms, None with fewer than 2 samples."""
+        st = self.state
+        if st.gesture_t.size < 2:
+            log.warning("evaluator: gesture %d has %d arm samples from the truth: not scored", start.sequence,
+                        st.gesture_t.size)
+            return None
+        # The lengths are rigid; the median only guards against a glitched pose.
+        L_robot, L_demo = np.median(st.gesture_lengths, axis=0)
+        A = st.gesture_arms
+        demo = imitation_score.normalise(A[:, 2:], float(L_demo), float(L_robot))
+        fit = imitation_score.score_gesture(st.gesture_t, A[:, 0], A[:, 1], demo[:, 0], demo[:, 1],
+                                            max_lag_s=self.config.imitation_max_lag_s)
+        vpt = st.vpt or VptKind.THREE_D
+        azimuth = next((c.azimuth_deg for c in (start, end) if c.azimuth_deg is not None),
+                       GestureRequest.model_fields["azimuth_deg"].default)
+        return ImitationScore(
+            sequence=start.sequence, gesture=start.gesture or end.gesture or f"#{start.sequence}",
+            azimuth_deg=float(azimuth), vpt=vpt, hand_rms_cm=100.0 * fit.hand_rms, elbow_rms_cm=100.0 * fit.elbow_rms,
+            hand_rms_2d_cm=100.0 * fit.hand_rms_2d, elbow_rms_2d_cm=100.0 * fit.elbow_rms_2d,
+            im=fit.im_2d if vpt == VptKind.TWO_D else fit.im_3d, lag_s=fit.lag_s, frames=st.gesture_frames[0],
+            missing=st.gesture_frames[1])
+
+    def _imitation_report(self) -> tuple[str, Message]:
+        """Fig. 4.9 (3D VPT, full-arm SMM) or Fig. 4.10 (2D VPT, free-elbow SMM): the gestures' scores."""
+        st = self.state
+        vpt = st.imitation_scores[-1].vpt if st.imitation_scores else (st.vpt or VptKind.THREE_D)
+        name, im = ("fig-4.10", "im_2d") if vpt == VptKind.TWO_D else ("fig-4.9", "im_3d")
+        gestures = [{"sequence": s.sequence, "name": s.gesture, "azimuth_deg": s.azimuth_deg, im: s.im,
+                     "hand_rms_cm": s.hand_rms_cm, "elbow_rms_cm": s.elbow_rms_cm,
+                     "hand_rms_2d_cm": s.hand_rms_2d_cm, "elbow_rms_2d_cm": s.elbow_rms_2d_cm, "lag_s": s.lag_s,
+                     "frames": s.frames, "missing": s.missing} for s in st.imitation_scores]
+        data = {"gestures": gestures, "vpt": str(vpt)}
+        return (report_key(name), ExperimentReport(name=name, data_json=json.dumps(data)))
 
 
 def _lift_and_hold(ticks: np.ndarray, z: np.ndarray, tick_closed: int, tick_end: int, lift_m: float,

@@ -4,6 +4,7 @@ from schemas import (  # noqa: F401
     body,
     demo,
     grasp,
+    imitation,
     learning,
     metrics,
     recognition,

@@ -42,7 +42,8 @@ requires every recorded state array to be bit-identical (else :class:`SnapshotMi
 state back into PhysX instead is not exact (its contact and articulation caches cannot be set; see
 :mod:`sim.command_log`), and replay is cheap: 1.0-1.3 s per 1000 ticks here (physics only, grasp
 scene with the demonstrator, 2 shared cores). Only :meth:`BodySim.apply_command`, :meth:`BodySim.place_objects`,
-:meth:`BodySim.demonstrate` and :meth:`BodySim.step_control` are logged: changing the scene any other way
+:meth:`BodySim.demonstrate`, :meth:`BodySim.gesture` and :meth:`BodySim.step_control` are logged: changing the
+scene any other way
 (``world.reset``, ``demonstrator.play`` ...) makes a later restore fail its check. There is no random number
 generator after the build (placement draws from ``seed`` once, a placement anew or a demonstration from its own
 seeds).
@@ -51,6 +52,11 @@ Grasp demonstrations (thesis section 3.2.4, :mod:`sim.demonstrator.grasp_demos`)
 puts the demonstrated object alone on the table, moves the demonstrator to the spec's azimuth and plays the
 spec's script from the current sim time; :attr:`BodySim.demo_playing`, :meth:`BodySim.demo_time` and
 :meth:`BodySim.demo_hand_joints` follow it (the latter two ground truth, for evaluation).
+
+Gestures (thesis section 4.3.2, action-level imitation; the empty scene of section 4.3.1): :meth:`BodySim.gesture`
+moves the demonstrator to an azimuth and plays a shipped script (``sim/demos/<name>.toml``) once from the current
+sim time, or sends it out of the robot's view so that the scene is empty; :attr:`BodySim.demo_playing` says whether
+the gesture is still playing, :attr:`BodySim.last_gesture` what was asked and when.
 """
 
 from __future__ import annotations
@@ -59,7 +65,7 @@ import hashlib
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import cv2
 import numpy as np
@@ -88,6 +94,28 @@ ADAPTIVE_MOTORS: tuple[str, ...] = ("m_index", "m_thumb_close", "m_fingers")
 
 SNAPSHOT_FORMAT = "baltazar.body_sim.replay/1"
 """``format`` of :meth:`BodySim.snapshot`: the command log replayed from tick 0."""
+
+
+AWAY_DISTANCE = 40.0
+"""[m] from the table centre where :meth:`BodySim.gesture` sends the demonstrator out of view: beyond the eyes'
+far plane (``BodySimConfig.far``, 10 m), so not one of its pixels is rendered."""
+
+
+class GesturePlay(NamedTuple):
+    """A gesture started by :meth:`BodySim.gesture`: the script (None: the demonstrator stepped away), where the
+    demonstrator stood (``distance`` None: the scene's) and the sim time [s] it started at."""
+
+    script: str | None
+    azimuth_deg: float
+    distance: float | None
+    start: float
+
+    def encode(self) -> np.ndarray:
+        """The command log's three values (:data:`sim.command_log.MODES`) and the start time."""
+        from sim.demonstrator.script import demo_names
+
+        index = -1.0 if self.script is None else float(demo_names().index(self.script))
+        return np.array([index, self.azimuth_deg, math.nan if self.distance is None else self.distance, self.start])
 
 
 class SnapshotMismatch(RuntimeError):
@@ -293,6 +321,8 @@ class BodySim:
         """The last grasp demonstration started (:meth:`demonstrate`), None before any."""
         self.demo_start: float | None = None
         """Sim time [s] it started at."""
+        self.last_gesture: GesturePlay | None = None
+        """The last :meth:`gesture` (None before any)."""
         if self.demonstrator is not None:
             self.demonstrator.step(0.0)
 
@@ -376,9 +406,62 @@ class BodySim:
         demo.play(script, start_time=self.sim_time)
         self.demo_spec, self.demo_start = spec, self.sim_time
 
+    def gesture(self, script: str | None, azimuth_deg: float = 180.0,
+                distance: float | None = None) -> DemoScript | None:
+        """The caregiver's gesture (thesis section 4.3.2): the demonstrator lets go of what it holds and takes its
+        rest posture, then moves to ``azimuth_deg`` ``distance`` metres from the table centre (None: the scene's
+        demonstrator distance) and plays the shipped script ``script`` (``sim/demos/<script>.toml``) once from the
+        current sim time (its first motion in the physics steps of the next tick); ``script`` None: it steps out of
+        the robot's view (:data:`AWAY_DISTANCE`) and plays nothing, leaving the scene empty (the background of
+        section 4.3.1). Logged, so a restore replays it. Returns the script (None: away). Raises ValueError without
+        a demonstrator or for a bad place, KeyError for a script that is not shipped, DemoScriptError (a
+        ValueError) for one naming objects the scene lacks: nothing done, nothing logged."""
+        from sim.demonstrator.script import demo_names, load_demo
+
+        if self.demonstrator is None:
+            raise ValueError("no demonstrator in this BodySim (config demonstrator=False or the scene disables it)")
+        if not math.isfinite(azimuth_deg) or (distance is not None and not (math.isfinite(distance) and distance > 0)):
+            raise ValueError(f"gesture place must be a finite azimuth and a positive distance, not "
+                             f"{azimuth_deg} deg at {distance} m")
+        loaded = None
+        if script is not None:
+            if script not in (names := demo_names()):
+                # shipped names only: the log keeps the script as its index in demo_names()
+                raise KeyError(f"no gesture script '{script}' (scripts: {', '.join(names)})")
+            loaded = load_demo(script, self.world)  # checks the objects it names before anything is done
+        play = GesturePlay(script, float(azimuth_deg), None if distance is None else float(distance), self.sim_time)
+        values = play.encode()[:3]
+        self._log.append(self.tick, "gesture", range(len(values)), values)
+        self._start_gesture(play, loaded)
+        return loaded
+
+    def _start_gesture(self, play: GesturePlay, script: DemoScript | None) -> None:
+        demo = self.demonstrator
+        assert demo is not None
+        demo.reset()
+        if script is None:
+            demo.set_azimuth(play.azimuth_deg, distance=AWAY_DISTANCE)
+        else:
+            distance = play.distance if play.distance is not None else self.scene_config.demonstrator.distance
+            demo.set_azimuth(play.azimuth_deg, distance=distance)
+            # once: the caregiver's schedule ends the gesture after the script's length
+            demo.play(script, start_time=play.start, loop=False)
+        self.last_gesture = play
+
+    def _replay_gesture(self, idx: np.ndarray, vals: np.ndarray) -> None:
+        """A logged :meth:`gesture` again (its row: NaN, so absent, where the distance was None)."""
+        from sim.demonstrator.script import demo_names
+
+        row = np.full(3, math.nan)
+        row[idx] = vals
+        names, k = demo_names(), int(row[0])
+        if k >= len(names):
+            raise SnapshotMismatch(f"logged gesture script {k} is not one of the {len(names)} shipped scripts")
+        self.gesture(None if k < 0 else names[k], float(row[1]), None if math.isnan(row[2]) else float(row[2]))
+
     @property
     def demo_playing(self) -> bool:
-        """The demonstrator is playing a script that has not finished."""
+        """The demonstrator is playing a script (a grasp demonstration, a gesture) that has not finished."""
         d = self.demonstrator
         return d is not None and d.playback is not None and not d.finished
 
@@ -566,6 +649,8 @@ class BodySim:
                     from sim.demonstrator.grasp_demos import decode_spec
 
                     self.demonstrate(decode_spec(vals))
+                elif mode == "gesture":
+                    self._replay_gesture(idx, vals)
                 else:
                     self.apply_command(mode, [self.motor_names[j] for j in idx], vals)  # type: ignore[arg-type]
                 i += 1
@@ -589,9 +674,10 @@ class BodySim:
         (NaN: free) and ``link_force`` [N], ``touch`` [N], ``object_pose`` (N x 7: position, quaternion w x y z,
         world) and ``object_velocity`` (N x 6: linear [m/s], angular [rad/s]) of the world's objects, the
         demonstrator's ``demo_q`` (its joint vector [rad]) and ``demo_held`` (per object: 1 held, 0 not) and, once
-        a grasp demonstration was started (:meth:`demonstrate`; absent before, so that snapshots without one
-        keep their keys), ``demo_root`` (the demonstrator's 4 x 4 world pose) and ``demo_play`` (the spec's five
-        numbers and its start time [s])."""
+        a grasp demonstration or a gesture was started (:meth:`demonstrate`, :meth:`gesture`; absent before, so
+        that snapshots without one keep their keys), ``demo_root`` (the demonstrator's 4 x 4 world pose), and
+        ``demo_play`` (the last demonstration's spec, five numbers, and its start time [s]) and ``gesture_play``
+        (the last gesture: :meth:`GesturePlay.encode`) once there was one."""
         objects = list(self.world.objects)
         pose = np.zeros((len(objects), 7))
         vel = np.zeros((len(objects), 6))
@@ -609,11 +695,14 @@ class BodySim:
                "object_pose": pose, "object_velocity": vel,
                "demo_q": np.zeros(0) if demo is None else demo.q.copy(),
                "demo_held": np.array([name in held for name in objects], dtype=np.int8)}
+        if demo is not None and (self.demo_spec is not None or self.last_gesture is not None):
+            out["demo_root"] = demo.root.copy()
         if demo is not None and self.demo_spec is not None:
             from sim.demonstrator.grasp_demos import encode_spec
 
-            out["demo_root"] = demo.root.copy()
             out["demo_play"] = np.append(encode_spec(self.demo_spec), float(self.demo_start or 0.0))
+        if demo is not None and self.last_gesture is not None:
+            out["gesture_play"] = self.last_gesture.encode()
         return out
 
     def _params_digest(self) -> str:

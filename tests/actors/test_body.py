@@ -35,7 +35,9 @@ from schemas.truth import GEOMETRY_KEY, POSES_KEY, TRUTH_PREFIX
 from schemas.wire import _LEN, MAGIC, decode
 from tests.actors.fakes import (
     Commander,
+    FakeBody,
     FakeClock,
+    FakeSim,
     fake_body_host,
     payloads,
     published,
@@ -708,3 +710,52 @@ def test_baltazar_run_body_config_records_both_eyes(tmp_path) -> None:
     log_text = next((tmp_path / "bodyrun" / "logs").glob("body*.log")).read_text()
     ticks = int(re.search(r"stopped at tick (\d+)", log_text).group(1))
     assert ticks > 10
+
+
+# ------------------------------------------------------------------------------------------ gestures
+
+
+class GestureSim(FakeSim):
+    """A :class:`FakeSim` that takes gestures as :meth:`sim.body_sim.BodySim.gesture` does (only ``wave`` is
+    shipped here): ``gestures`` lists them as (tick, script, azimuth, distance)."""
+
+    def __init__(self, cfg) -> None:
+        super().__init__(cfg)
+        self.gestures: list[tuple[int, str | None, float, float | None]] = []
+
+    def gesture(self, script: str | None, azimuth_deg: float = 180.0, distance: float | None = None) -> None:
+        if script not in (None, "wave"):
+            raise KeyError(f"no gesture script '{script}' (scripts: wave)")
+        self.gestures.append((self.tick, script, azimuth_deg, distance))
+
+
+def test_the_body_applies_each_gesture_request_of_its_tick_and_warns_once_for_a_bad_one(caplog) -> None:
+    from actors.body import BodyConfig
+    from schemas.imitation import GESTURE_KEY, GestureRequest
+
+    class GestureBody(FakeBody):
+        def make_sim(self) -> GestureSim:  # type: ignore[override]
+            return GestureSim(self.cfg)
+
+    bus, clock = MemoryBus(), FakeClock()
+    host = ActorHost(GestureBody(BodyConfig(width=16, height=12)), bus.transport(), clock=clock)
+    host.start()
+    try:
+        caplog.set_level(logging.WARNING)
+        send(bus, CURRENT_KEY, StageInfo(stage="s", participants=["tester"]), source="supervisor")
+        host.drain()
+        send(bus, GESTURE_KEY, GestureRequest(sequence=0, script=None), seq=1, tick=0)
+        send(bus, GESTURE_KEY, GestureRequest(sequence=1, script="juggle"), seq=2, tick=0)
+        send(bus, ack_key("tester"), TickAck(tick=0), tick=0)
+        host.drain()
+        wave = GestureRequest(sequence=2, script="wave", azimuth_deg=150.0, distance=1.6)
+        send(bus, GESTURE_KEY, wave, seq=3, tick=1)
+        send(bus, ack_key("tester"), TickAck(tick=1), seq=2, tick=1)
+        host.drain()
+        assert ticks(bus) == [0, 1, 2] and host.counters["handler_errors"] == 0
+        # each applied before the step of its tick (the fake's tick is the one it was sent for)
+        assert host.actor.sim.gestures == [(0, None, 180.0, None), (1, "wave", 150.0, 1.6)]
+        (warning,) = warnings_of(caplog, "baltazar.body")
+        assert "gesture 1 from tester" in warning and "juggle" in warning
+    finally:
+        host.stop()

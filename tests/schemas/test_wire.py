@@ -27,6 +27,15 @@ from schemas.grasp import (
     ObjectAffordance,
     ReachToObject,
 )
+from schemas.imitation import (
+    GestureCue,
+    GestureEvent,
+    GestureRequest,
+    ImitationPhase,
+    ImitationScore,
+    ImitationState,
+    VptKind,
+)
 from schemas.learning import (
     BabblingState,
     ExperimentReport,
@@ -137,6 +146,17 @@ EXAMPLES: list[Message] = [
                       covariance=NDArray.from_numpy(0.1 * np.eye(2)))]),
     GraspRecognised(sequence=5, object="blue", grasp="power", posterior={"precision": 0.1, "power": 0.9}, frames=30),
     GraspRecognised(sequence=6, object=None, grasp=None, posterior={}, frames=0),
+    GestureRequest(sequence=2, script="wave", azimuth_deg=150.0, distance=1.6),
+    GestureRequest(sequence=0, script=None),
+    GestureCue(sequence=0, event=GestureEvent.AWAY),
+    GestureCue(sequence=2, event=GestureEvent.END, gesture="wave", azimuth_deg=150.0, last=True),
+    ImitationState(tick=40, phase=ImitationPhase.IMITATING, vpt=VptKind.THREE_D, sequence=2,
+                   image_points=NDArray.from_numpy(np.zeros((5, 2))), scale=104.0,
+                   points_robot=NDArray.from_numpy(np.zeros((3, 3))), command={"arm_1": -0.5, "arm_2": -0.3}),
+    ImitationState(tick=41, phase=ImitationPhase.IMITATING, vpt=VptKind.TWO_D, sequence=2, missing="no hand"),
+    ImitationScore(sequence=2, gesture="wave", azimuth_deg=150.0, vpt=VptKind.THREE_D, hand_rms_cm=4.1,
+                   elbow_rms_cm=3.2, hand_rms_2d_cm=2.0, elbow_rms_2d_cm=1.5, im=0.9, lag_s=0.3, frames=120,
+                   missing=3),
     AttendGoal(colour="red"),
     PlaceObjects(seed=12),
     RemapRequest(reason="red not where it was mapped"),

@@ -238,3 +238,99 @@ def test_holds_without_command_no_drift() -> None:
     _, target, _ = sim.read_motors()
     n = len(rb.HEAD_JOINTS) + len(rb.ARM_JOINTS)
     assert np.allclose(target[:n], [rb.HOME[m] for m in sim.motor_names[:n]], atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------- gestures
+# Thesis section 4.3.2: the caregiver's gestures for action-level imitation, and the empty scene (4.3.1).
+
+
+def _gesture_sim() -> BodySim:
+    return BodySim(BodySimConfig(scene="gestures", render=False))
+
+
+def _azimuth_and_distance(sim: BodySim) -> tuple[float, float]:
+    """Where the demonstrator's root stands about the table centre (0 deg on the robot's side, world -x)."""
+    d = sim.demonstrator.root[:2, 3] - np.asarray(sim.scene_config.table.center)
+    return float(np.degrees(np.arctan2(-d[1], -d[0])) % 360.0), float(np.hypot(*d))
+
+
+def test_a_gesture_moves_the_demonstrator_there_and_plays_the_script_once() -> None:
+    sim = _gesture_sim()
+    run(sim, 3)
+    script = sim.gesture("wave", 150.0, 1.6)
+    assert script is not None and script.name == "wave"
+    assert _azimuth_and_distance(sim) == pytest.approx((150.0, 1.6))
+    assert sim.last_gesture == ("wave", 150.0, 1.6, sim.sim_time)
+    palm0 = sim.demonstrator.palm_transform("r")[:3, 3].copy()
+    moved, ticks = [], int(round(script.length / sim.config.control_dt))
+    for _ in range(ticks - 3):
+        sim.step_control()
+        moved.append(np.linalg.norm(sim.demonstrator.palm_transform("r")[:3, 3] - palm0))
+    assert sim.demo_playing and max(moved) > 0.3  # the right hand raised and waved
+    run(sim, 6)
+    assert not sim.demo_playing  # played once, over the script's length
+    assert np.linalg.norm(sim.demonstrator.palm_transform("r")[:3, 3] - palm0) < 0.02  # back at rest
+    sim.gesture("point", 210.0)  # distance None: the scene's
+    assert _azimuth_and_distance(sim) == pytest.approx((210.0, sim.scene_config.demonstrator.distance))
+
+
+def test_a_gesture_of_no_script_sends_the_demonstrator_out_of_view() -> None:
+    sim = _gesture_sim()
+    assert sim.gesture(None) is None
+    sim.step_control()
+    names, pos, _ = sim.truth_poses()
+    table = np.array([*sim.scene_config.table.center, sim.scene_config.table.height])
+    assert np.linalg.norm(pos[names.index("demo_torso")] - table) > 10.0  # beyond the eyes' far plane
+    assert not sim.demo_playing and sim.last_gesture.script is None
+
+
+def test_an_unknown_or_impossible_gesture_raises_with_nothing_done_or_logged() -> None:
+    sim = _gesture_sim()
+    run(sim, 2)
+    before = sim.snapshot()
+    with pytest.raises(KeyError, match="no gesture script 'juggle'.*wave"):
+        sim.gesture("juggle")
+    with pytest.raises(ValueError, match="small_sphere"):  # the gestures scene's table is empty
+        sim.gesture("grasp_carry_release")
+    with pytest.raises(ValueError, match="positive distance"):
+        sim.gesture("wave", 180.0, -1.0)
+    after = sim.snapshot()
+    assert len(after["cmd_mode"]) == len(before["cmd_mode"]) == 0 and sim.last_gesture is None
+    for k, v in before["state"].items():
+        assert np.array_equal(after["state"][k], v, equal_nan=True), k
+    with pytest.raises(ValueError, match="no demonstrator"):
+        BodySim(BodySimConfig(scene="gestures", render=False, demonstrator=False)).gesture("wave")
+
+
+def test_restore_after_gestures_is_bit_identical() -> None:
+    from sim.body_sim import SnapshotMismatch
+    from sim.command_log import MODES
+
+    sim = _gesture_sim()
+    for k in range(70):
+        if k == 2:
+            sim.gesture(None)
+        if k == 10:
+            sim.gesture("wave", 150.0, 1.6)
+        if k == 40:
+            sim.gesture("arm_trajectory", 210.0)  # interrupts the wave; the scene's distance
+        if k % 10 == 0:
+            sim.apply_command("position", ["head_pan", "arm_1"], [0.1 - 0.01 * k / 10, -0.5])
+        sim.step_control()
+    snap = sim.snapshot()
+    gestures = snap["cmd_mode"] == MODES.index("gesture")
+    assert gestures.sum() == 3 and {"demo_root", "gesture_play"} <= set(snap["state"])
+    assert sim.demo_playing  # snapshot mid-gesture
+    again = BodySim.from_snapshot(snap)
+    assert again.last_gesture == sim.last_gesture and again.demo_playing
+    for _ in range(20):
+        sim.step_control()
+        again.step_control()
+    for k, v in sim.state_arrays().items():
+        assert np.array_equal(again.state_arrays()[k], v, equal_nan=True), k
+    # without the gestures in the log, the restore cannot reach the state
+    keep = ~gestures
+    tampered = {**snap, "cmd_tick": snap["cmd_tick"][keep], "cmd_mode": snap["cmd_mode"][keep],
+                "cmd_values": snap["cmd_values"][keep]}
+    with pytest.raises(SnapshotMismatch, match="demo"):
+        BodySim.from_snapshot(tampered)

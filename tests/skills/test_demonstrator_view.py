@@ -103,7 +103,7 @@ def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
     from skills import background, skin, vpt
     from skills.arm_features import up_in_eye
 
-    sim = BodySim(BodySimConfig(scene="gestures", width=320, height=240))
+    sim = BodySim(BodySimConfig(scene="gestures", width=320, height=240, demo_script="wave"))
     try:
         d = sim.demonstrator
         chest = d.link_transform("torso")[:3, 3] + np.array([0.0, 0.0, 0.45])

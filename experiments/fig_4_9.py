@@ -1,0 +1,106 @@
+"""``fig-4.9`` and ``fig-4.10``: action-level imitation of arm gestures (thesis sections 4.1-4.3.2, Figs. 4.9-4.10).
+
+One run of the ``gestures`` config: the robot learns its arm maps by babbling (stage "learn"), then the caregiver
+sends the demonstrator out of view (the robot learns the empty scene) and has it play ``wave``, ``point`` and
+``arm_trajectory`` at 180, 150 and 210 deg about the table; the robot imitates each live with its own arm:
+
+* ``fig-4.9``: the 3D VPT and the full-arm SMM (the metric ``im_3D``): hand and elbow should both match;
+* ``fig-4.10``: the 2D VPT (eq. 4.3) and the free-elbow SMM (``im_2D``): the hand matches in the image plane, the
+  elbow is free (the thesis: "there are differences in the configuration of the elbow").
+
+The evaluator compares the robot's hand and elbow with the demonstrator's from the truth, both relative to their
+right shoulders in their own body frames, the demonstrator's scaled by the ratio of the arms' lengths, at the lag
+that best aligns them. Targets (issue 12): hand <= 3 cm and elbow <= 5 cm RMS over the gesture (3D); for the 2D
+VPT the hand <= 3 cm in the image plane. The thesis' own check is visual (the overlay of Fig. 4.9).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from experiments.base import Experiment, Report, fmt, register
+
+
+class GestureResult(Report):
+    sequence: int
+    name: str
+    azimuth_deg: float
+    im_3d: float | None = None  #: [m s] the integral of the summed hand and elbow distances (3D VPT)
+    im_2d: float | None = None  #: [m s] the same with the 2D VPT
+    hand_rms_cm: float
+    elbow_rms_cm: float
+    hand_rms_2d_cm: float
+    elbow_rms_2d_cm: float
+    lag_s: float
+    frames: int
+    missing: int
+
+
+class ImitationReport(Report):
+    vpt: str  #: 3d | 2d
+    gestures: list[GestureResult]
+
+
+def _summary(report: ImitationReport) -> list[str]:
+    lines = [f"{len(report.gestures)} gestures imitated with the {report.vpt.upper()} VPT:"]
+    for g in report.gestures:
+        im = g.im_3d if g.im_3d is not None else g.im_2d
+        lines.append(f"  {g.name:15s} {g.azimuth_deg:5.0f} deg: hand {fmt(g.hand_rms_cm)} cm "
+                     f"(2D {fmt(g.hand_rms_2d_cm)}), elbow {fmt(g.elbow_rms_cm)} cm (2D {fmt(g.elbow_rms_2d_cm)}), "
+                     f"im {fmt(im)} m s, lag {fmt(g.lag_s)} s, {g.frames} frames seen, {g.missing} not")
+    if report.gestures:
+        lines.append(f"  median: hand {fmt(float(np.median([g.hand_rms_cm for g in report.gestures])))} cm, elbow "
+                     f"{fmt(float(np.median([g.elbow_rms_cm for g in report.gestures])))} cm "
+                     "(targets: hand <= 3, elbow <= 5)")
+    return lines
+
+
+def _plot(fig: Any, report: ImitationReport, two_d: bool) -> None:
+    ax = fig.subplots()
+    labels = [f"{g.name}\n{g.azimuth_deg:.0f}" for g in report.gestures]
+    x = np.arange(len(labels))
+    hand = [g.hand_rms_2d_cm if two_d else g.hand_rms_cm for g in report.gestures]
+    elbow = [g.elbow_rms_2d_cm if two_d else g.elbow_rms_cm for g in report.gestures]
+    ax.bar(x - 0.2, hand, 0.38, label="hand RMS" + (" (image plane)" if two_d else ""))
+    ax.bar(x + 0.2, elbow, 0.38, color="tab:orange", label="elbow RMS" + (" (image plane)" if two_d else ""))
+    ax.axhline(3.0, color="tab:blue", ls="--", lw=0.8, label="target, hand")
+    if not two_d:
+        ax.axhline(5.0, color="tab:orange", ls="--", lw=0.8, label="target, elbow")
+    ax.set_xticks(x, labels, fontsize="small")
+    ax.set(ylabel="cm", title=f"Gesture imitation, {report.vpt.upper()} VPT (scale-normalised, best lag)")
+    ax.legend(loc="upper right", fontsize="small")
+
+
+@register
+class Fig49(Experiment[ImitationReport]):
+    name = "fig-4.9"
+    description = "action-level imitation with the 3D VPT and the full-arm SMM (Fig. 4.9, 4.1.1, 4.3.2)"
+    reporter = "evaluator"
+    report = ImitationReport
+    config = "gestures"
+    all_stages = True
+    default_trials = 1
+    seconds_per_trial = 900.0  # the learning stage and nine gestures
+
+    def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
+        return {"imitator": {"vpt": "3d"}, "gesture_teacher": {"repeats": max(1, trials)}}
+
+    def plot(self, fig: Any, report: ImitationReport) -> None:
+        _plot(fig, report, two_d=False)
+
+    def summary(self, report: ImitationReport) -> list[str]:
+        return _summary(report)
+
+
+@register
+class Fig410(Fig49):
+    name = "fig-4.10"
+    description = "action-level imitation with the 2D VPT and the free-elbow SMM (Fig. 4.10, 4.1.2, 4.3.2)"
+
+    def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
+        return {"imitator": {"vpt": "2d"}, "gesture_teacher": {"repeats": max(1, trials)}}
+
+    def plot(self, fig: Any, report: ImitationReport) -> None:
+        _plot(fig, report, two_d=True)
