@@ -85,7 +85,8 @@ class Fig49(Experiment[ImitationReport]):
     seconds_per_trial = 900.0  # the learning stage and nine gestures
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
-        return {"imitator": {"vpt": "3d"}, "gesture_teacher": {"repeats": max(1, trials)}}
+        return {"learner": {"stop": "learned", "body_maps": True}, "imitator": {"vpt": "3d"},
+                "gesture_teacher": {"repeats": max(1, trials)}}
 
     def plot(self, fig: Any, report: ImitationReport) -> None:
         _plot(fig, report, two_d=False)
@@ -100,7 +101,8 @@ class Fig410(Fig49):
     description = "action-level imitation with the 2D VPT and the free-elbow SMM (Fig. 4.10, 4.1.2, 4.3.2)"
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
-        return {"imitator": {"vpt": "2d"}, "gesture_teacher": {"repeats": max(1, trials)}}
+        return {"learner": {"stop": "learned", "body_maps": True}, "imitator": {"vpt": "2d"},
+                "gesture_teacher": {"repeats": max(1, trials)}}
 
     def plot(self, fig: Any, report: ImitationReport) -> None:
         _plot(fig, report, two_d=True)
