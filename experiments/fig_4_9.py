@@ -44,17 +44,24 @@ class ImitationReport(Report):
 
 
 def _summary(report: ImitationReport) -> list[str]:
-    lines = [f"{len(report.gestures)} gestures imitated with the {report.vpt.upper()} VPT:"]
-    for g in report.gestures:
-        im = g.im_3d if g.im_3d is not None else g.im_2d
-        lines.append(f"  {g.name:15s} {g.azimuth_deg:5.0f} deg: hand {fmt(g.hand_rms_cm)} cm "
-                     f"(2D {fmt(g.hand_rms_2d_cm)}), elbow {fmt(g.elbow_rms_cm)} cm (2D {fmt(g.elbow_rms_2d_cm)}), "
-                     f"im {fmt(im)} m s, lag {fmt(g.lag_s)} s, {g.frames} frames seen, {g.missing} not")
+    """At most 6 lines: one per gesture (its places together), then the medians."""
+    lines = [f"{len(report.gestures)} gestures imitated with the {report.vpt.upper()} VPT (RMS, scale-normalised):"]
+    for name in dict.fromkeys(g.name for g in report.gestures):
+        gs = [g for g in report.gestures if g.name == name]
+
+        def span(values: list[float]) -> str:
+            return f"{fmt(min(values))}-{fmt(max(values))}" if len(values) > 1 else fmt(values[0])
+
+        seen = sum(g.frames for g in gs)
+        lines.append(f"  {name} at {', '.join(f'{g.azimuth_deg:.0f}' for g in gs)} deg: hand "
+                     f"{span([g.hand_rms_cm for g in gs])} cm (frontal plane {span([g.hand_rms_2d_cm for g in gs])}), "
+                     f"elbow {span([g.elbow_rms_cm for g in gs])} cm, lag {span([g.lag_s for g in gs])} s, "
+                     f"{seen} of {seen + sum(g.missing for g in gs)} frames seen")
     if report.gestures:
         lines.append(f"  median: hand {fmt(float(np.median([g.hand_rms_cm for g in report.gestures])))} cm, elbow "
                      f"{fmt(float(np.median([g.elbow_rms_cm for g in report.gestures])))} cm "
                      "(targets: hand <= 3, elbow <= 5)")
-    return lines
+    return lines[:6]
 
 
 def _plot(fig: Any, report: ImitationReport, two_d: bool) -> None:

@@ -106,6 +106,7 @@ def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
     sim = BodySim(BodySimConfig(scene="gestures", width=320, height=240, demo_script="wave"))
     try:
         d = sim.demonstrator
+        d.set_azimuth(180.0, distance=1.6)  # the scene keeps it out of view until called
         chest = d.link_transform("torso")[:3, 3] + np.array([0.0, 0.0, 0.45])
         pan, tilt = kinematics.gaze_angles(chest)
         sim.apply_command("position", ["head_pan", "head_tilt", "eye_left_verge", "eye_right_verge"],
