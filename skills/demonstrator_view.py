@@ -136,9 +136,10 @@ def find_elbow(rgb: np.ndarray, person: PersonMatch, config: ViewConfig = ViewCo
 
 def find_hand_near(skin: np.ndarray, person: PersonMatch, elbow: tuple[float, float],
                    config: ViewConfig = ViewConfig()) -> tuple[tuple[float, float], tuple[float, float]] | None:
-    """The largest skin blob (``skin`` a bool mask, majority-filtered) within ``reach * s * forearm`` of the elbow,
-    outside the head's box: its centroid, and the wrist, the mean of its pixels within ``wrist_band`` [m] of
-    the pixel nearest the elbow (the sleeve ends at the wrist, so the skin begins there)."""
+    """The largest skin blob (``skin`` a bool mask, majority-filtered) whose nearest pixel is within
+    ``reach * s * forearm`` of the elbow (the skin begins at the wrist, a forearm from the elbow; the centroid of a
+    raised open hand lies a hand's length further), outside the head's box: its centroid, and the wrist, the mean of
+    its pixels within ``wrist_band`` [m] of that nearest pixel (the sleeve ends at the wrist)."""
     mask = np.asarray(skin, bool).copy()
     u0, v0, u1, v1 = person.head_box
     mask[max(int(v0), 0):max(int(math.ceil(v1)) + 1, 0), max(int(u0), 0):max(int(math.ceil(u1)) + 1, 0)] = False
@@ -146,14 +147,15 @@ def find_hand_near(skin: np.ndarray, person: PersonMatch, elbow: tuple[float, fl
     blobs, labels = _blobs(mask, config.min_hand_area)
     best = None
     for u, v, area, label in blobs:
-        if math.hypot(u - elbow[0], v - elbow[1]) <= radius and (best is None or area > best[0]):
-            best = (area, (u, v), label)
+        vs, us = np.nonzero(labels == label)
+        d = np.hypot(us - elbow[0], vs - elbow[1])
+        if d.min() <= radius and (best is None or area > best[0]):
+            best = (area, (u, v), us, vs, d)
     if best is None:
         return None
-    vs, us = np.nonzero(labels == best[2])
-    d = np.hypot(us - elbow[0], vs - elbow[1])
+    _, centroid, us, vs, d = best
     near = d <= d.min() + config.wrist_band * person.s
-    return best[1], (float(us[near].mean()), float(vs[near].mean()))
+    return centroid, (float(us[near].mean()), float(vs[near].mean()))
 
 
 def observe(rgb: np.ndarray, foreground: np.ndarray, net: SkinNet, tracker: HandTracker | None = None,

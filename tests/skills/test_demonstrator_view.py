@@ -95,7 +95,7 @@ def test_the_tracker_bridges_a_frame_without_a_hand(net) -> None:
 @pytest.mark.sim
 def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
     """The robot's left eye on the gestures scene: the background learned while the demonstrator is away, the skin
-    network trained on one image labelled by chapter 3's skin clustering, then 40 frames of the wave and the 3D VPT
+    network trained on one image labelled by chapter 3's skin clustering, then the wave (72 frames) and the 3D VPT
     of the arm (skills.vpt). The points are compared with the demonstrator's joints projected into the eye, the VPT
     with its joints in its own body frame (truth, for evaluation only)."""
     from sim import kinematics
@@ -103,7 +103,7 @@ def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
     from skills import background, skin, vpt
     from skills.arm_features import up_in_eye
 
-    sim = BodySim(BodySimConfig(scene="gestures", width=320, height=240, demo_script="wave"))
+    sim = BodySim(BodySimConfig(scene="gestures", width=320, height=240))
     try:
         d = sim.demonstrator
         d.set_azimuth(180.0, distance=1.6)  # the scene keeps it out of view until called
@@ -118,7 +118,7 @@ def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
         while not model.ready:
             sim.step_control()
             model.learn(sim.render_eyes()[0][..., :3])
-        d.set_azimuth(180.0, distance=1.6)
+        sim.gesture("wave", 180.0, 1.6)  # back, and waving from now
         sim.step_control()
         rgb = sim.render_eyes()[0][..., :3]
         net = skin_net.train_skin_net(rgb, skin.skin_mask(rgb, skin.fit_skin_model(rgb, seed=0)) > 0, seed=0)
@@ -144,14 +144,15 @@ def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
 
         errors: dict[str, list[float]] = {k: [] for k in ("rs", "ls", "elbow", "hand", "wrist")}
         errors_3d: dict[str, list[float]] = {"elbow": [], "wrist": []}
-        missing = 0
-        for _ in range(40):
+        missing, reasons = 0, {}
+        for _ in range(72):  # the wave's 4.8 s, every other tick
             for _ in range(2):
                 sim.step_control()
             rgb = sim.render_eyes()[0][..., :3]
             obs = observe(rgb, 1.0 - model.probability(rgb), net, tracker)
             if isinstance(obs, Missing):
                 missing += 1
+                reasons[obs] = reasons.get(obs, 0) + 1
                 continue
             palm = d.palm_transform("r")
             truth = {"rs": d.link_transform("r_shoulder_a")[:3, 3], "ls": d.link_transform("l_shoulder_a")[:3, 3],
@@ -176,16 +177,16 @@ def test_the_rendered_demonstrator_waving_against_the_truth() -> None:
             r_b = np.column_stack([np.cross(y_b, z_b), y_b, z_b])
             for i, k in ((1, "elbow"), (2, "wrist")):
                 errors_3d[k].append(float(np.linalg.norm(res.points_B[i] - r_b.T @ (truth[k] - truth["rs"]))))
-        assert missing <= 4, missing
+        assert missing <= 4, (missing, reasons)
         med = {k: float(np.median(v)) for k, v in errors.items()}
-        # measured: shoulders 1.3-1.4 px, elbow 0.3 px, hand 4.3 px (the centroid of the open hand lies beyond the
-        # palm's middle), wrist 2.5 px
-        assert med["rs"] < 3.0 and med["ls"] < 3.0, med
-        assert med["elbow"] < 1.5 and med["hand"] < 6.0 and med["wrist"] < 4.0, med
+        # measured over the wave (every other tick of its 4.8 s): the right shoulder 7.5 px (the raised arm pulls the
+        # template's corner), the left 1.4 px, the elbow marker 0.1 px, the wrist 1.3 px, the hand's centroid 7.2 px
+        assert med["rs"] < 10.0 and med["ls"] < 3.0, med
+        assert med["elbow"] < 1.5 and med["hand"] < 10.0 and med["wrist"] < 3.0, med
         # the 3D VPT under the eye's pinhole, the vertical from the head's angles, continuity from the rest posture:
-        # measured medians 2.7 cm (elbow) and 3.7 cm (wrist) over the wave
+        # measured medians 9.3 cm (elbow) and 9.6 cm (wrist) over the wave, the right shoulder's error the most of it
         med_3d = {k: float(np.median(v)) for k, v in errors_3d.items()}
-        assert len(errors_3d["elbow"]) >= 30 and med_3d["elbow"] < 0.05 and med_3d["wrist"] < 0.07, med_3d
+        assert len(errors_3d["elbow"]) >= 60 and med_3d["elbow"] < 0.13 and med_3d["wrist"] < 0.13, med_3d
     finally:
         sim.close()
 
