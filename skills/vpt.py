@@ -433,6 +433,23 @@ class Vpt3DResult:
     n_candidates: int = 1  #: how many (torso, arm) sign choices were admissible (1 = unambiguous)
 
 
+def _horizontal_torsos(options: list[tuple[int, np.ndarray]], P_rs: np.ndarray, L3: float, L4: float,
+                       z: np.ndarray) -> list[tuple[tuple[int, int], np.ndarray]]:
+    """Of the candidate shoulder lines ``(sign, y)`` from the right shoulder ``P_rs``, those within 0.05 (cosine
+    with the vertical ``z``) of the most horizontal, each made horizontal: the torso rows rs, ls, hip."""
+    if not options:
+        return []
+    errs = [abs(float(y @ z)) / max(np.linalg.norm(y), _EPS) for _, y in options]
+    out = []
+    for err, (sg, y) in zip(errs, options, strict=True):
+        if err > min(errs) + 0.05:
+            continue
+        y = y - (y @ z) * z
+        y /= max(np.linalg.norm(y), _EPS)
+        out.append(((sg, 1), np.array([P_rs, P_rs + L3 * y, P_rs + 0.5 * L3 * y - L4 * z])))
+    return out
+
+
 def _upright_torsos(m_rs: np.ndarray, m_ls: np.ndarray, L3: float, L4: float, s: float, up_cam: np.ndarray,
                     torso_signs: tuple[int, int] | None) -> list[tuple[tuple[int, int], np.ndarray]]:
     """The torso of an upright person (rows rs, ls, hip in camera coordinates): the shoulder line's depth by eq.
@@ -445,19 +462,9 @@ def _upright_torsos(m_rs: np.ndarray, m_ls: np.ndarray, L3: float, L4: float, s:
     dz, _ = link_depth(float(np.hypot(*d_px)), L3, s)
     d = d_px / s
     t = np.array([m_rs[0] / s, m_rs[1] / s, 0.0])
-    options = []
-    for sg in ((torso_signs[0],) if torso_signs is not None else ((1, -1) if dz > _EPS else (1,))):
-        y = np.array([d[0], d[1], sg * float(dz)])
-        options.append((abs(float(y @ z)) / max(np.linalg.norm(y), _EPS), int(sg), y))
-    best = min(o[0] for o in options)
-    out = []
-    for err, sg, y in options:
-        if err > best + 0.05:
-            continue
-        y = y - (y @ z) * z
-        y /= max(np.linalg.norm(y), _EPS)
-        out.append(((sg, 1), np.array([t, t + L3 * y, t + 0.5 * L3 * y - L4 * z])))
-    return out
+    options = [(int(sg), np.array([d[0], d[1], sg * float(dz)]))
+               for sg in ((torso_signs[0],) if torso_signs is not None else ((1, -1) if dz > _EPS else (1,)))]
+    return _horizontal_torsos(options, t, L3, L4, z)
 
 
 def torso_depth(m_rs: np.ndarray, m_ls: np.ndarray, m_hip: np.ndarray, L4: float, up_cam: np.ndarray,
@@ -486,19 +493,8 @@ def _upright_torsos_pinhole(m_rs: np.ndarray, m_ls: np.ndarray, L3: float, L4: f
         sg = 1 if (len(roots) == 1 or k == 1) else -1
         if torso_signs is not None and len(roots) == 2 and sg != torso_signs[0]:
             continue
-        y = lam * camera.ray(np.asarray(m_ls, np.float64)) - P_rs
-        options.append((abs(float(y @ z)) / max(np.linalg.norm(y), _EPS), sg, y))
-    if not options:
-        return []
-    best = min(o[0] for o in options)
-    out = []
-    for err, sg, y in options:
-        if err > best + 0.05:
-            continue
-        y = y - (y @ z) * z
-        y /= max(np.linalg.norm(y), _EPS)
-        out.append(((sg, 1), np.array([P_rs, P_rs + L3 * y, P_rs + 0.5 * L3 * y - L4 * z])))
-    return out
+        options.append((sg, lam * camera.ray(np.asarray(m_ls, np.float64)) - P_rs))
+    return _horizontal_torsos(options, P_rs, L3, L4, z)
 
 
 def vpt_3d(m_arm: np.ndarray, m_rs: np.ndarray, m_ls: np.ndarray, m_hip: np.ndarray, L_demo: np.ndarray, L3: float,
