@@ -11,11 +11,14 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console, Group
 from rich.table import Table
+
+if TYPE_CHECKING:
+    from supervisor.config import SupervisorConfig
 
 app = typer.Typer(
     add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
@@ -52,24 +55,28 @@ def run(
     serve: Annotated[bool, typer.Option(help="Also serve the recording over gRPC for a live viewer.")] = False,
     run_id: Annotated[str | None, typer.Option(help="Name of this run (default: date-time-random).")] = None,
     resume: Annotated[str | None, typer.Option(
-        help="A finished run's id: start in the stage it ended in, from its actors' checkpoints (what they "
-             "learned), e.g. stage 2 from a stage-1 run.")] = None,
+        help="A finished run's id: start in the stage it ended in (or --start-at-stage), from its actors' "
+             "checkpoints (what they learned), e.g. stage 2 from a stage-1 run.")] = None,
+    start_at_stage: Annotated[str | None, typer.Option(
+        metavar="<stage>",
+        help="Enter this stage of the config first: with --resume, instead of the one the run ended in (its actors "
+             "still start from the run's checkpoints); without, a fresh run from that stage (its actors start "
+             "knowing nothing).")] = None,
+    stop_at_stage: Annotated[str | None, typer.Option(
+        metavar="<stage>",
+        help="End the run when it enters this stage of the config (default: the config's run.stop_at_stage).")] = None,
 ) -> None:
     """Start the router, the recorder and the stage's actors; advance stages as metrics allow."""
     from supervisor.config import load_config
     from supervisor.supervisor import Options, Supervisor
 
-    cfg = load_config(config)
-    if port is not None:
-        cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"port": port})})
-    if not 1 <= cfg.run.port <= 65535:
-        raise UserError(f"--port must be in 1..65535, not {cfg.run.port}")
+    cfg = run_config(load_config(config), port=port, stop_at_stage=stop_at_stage, start_at_stage=start_at_stage)
     for f in (zenoh_config, actor_zenoh_config):
         if f is not None and not f.exists():
             raise UserError(f"Zenoh config file {f} does not exist")
     options = Options(listen=listen, zenoh_file=zenoh_config, actor_zenoh_file=actor_zenoh_config or zenoh_config,
                       serve=serve, run_id=run_id, duration_s=duration, progress_every_s=_progress_every(),
-                      resume=resume)
+                      resume=resume, start_at_stage=start_at_stage)
     styles = {"stage": "bold cyan", "warn": "yellow", "error": "bold red", "info": "dim", "progress": "default"}
 
     def on_event(level: str, text: str) -> None:
@@ -94,6 +101,28 @@ def run(
                   + (f"; recording {sup.out_dir / (sup.run_id + '.rrd')}" if cfg.run.record else ""))
     if gave_up:
         raise UserError(f"gave up on {', '.join(gave_up)} after repeated crashes; logs in {sup.run_dir / 'logs'}")
+
+
+def run_config(cfg: SupervisorConfig, *, port: int | None = None, stop_at_stage: str | None = None,
+               start_at_stage: str | None = None) -> SupervisorConfig:
+    """The config ``baltazar run`` builds its supervisor with: ``cfg`` with the command line's overrides. Raises
+    :class:`UserError` or :class:`~supervisor.config.ConfigError` in one line (a stage name that is not one of the
+    config's lists them)."""
+    from supervisor.config import stage_index, with_run
+
+    if port is not None:
+        cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"port": port})})
+    if not 1 <= cfg.run.port <= 65535:
+        raise UserError(f"--port must be in 1..65535, not {cfg.run.port}")
+    if stop_at_stage is not None:
+        stage_index(cfg, stop_at_stage, "--stop-at-stage")
+        cfg = with_run(cfg, stop_at_stage=stop_at_stage)
+    if start_at_stage is not None:
+        start, stop = stage_index(cfg, start_at_stage, "--start-at-stage"), cfg.run.stop_at_stage
+        if stop is not None and start > stage_index(cfg, stop):
+            raise UserError(f"--start-at-stage {start_at_stage!r} comes after the stage the run stops at, {stop!r}: "
+                            "it would never stop there; choose a later one with --stop-at-stage")
+    return cfg
 
 
 def _progress(sup) -> Group:

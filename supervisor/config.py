@@ -127,6 +127,25 @@ def parse_config(data: dict[str, Any], source: str = "config") -> SupervisorConf
     return config
 
 
+def stage_index(config: SupervisorConfig, name: str, what: str = "stage") -> int:
+    """Where stage ``name`` is in ``config.stages``; a :class:`ConfigError` naming ``what`` (say, the command-line
+    option that gave the name) and every stage when the config has no such stage."""
+    names = [s.name for s in config.stages]
+    if name not in names:
+        raise ConfigError(f"{what} {name!r} is not a stage of this config; its stages: {', '.join(names)}")
+    return names.index(name)
+
+
+def with_run(config: SupervisorConfig, **updates: Any) -> SupervisorConfig:
+    """``config`` with some ``[run]`` fields replaced (the command line's overrides, e.g. ``stop_at_stage``),
+    checked again by the model as a loaded config is (a ``stop_at_stage`` must be a stage): a bad value is a
+    :class:`ConfigError` in one line."""
+    try:
+        return SupervisorConfig.model_validate({**config.model_dump(), "run": {**config.run.model_dump(), **updates}})
+    except ValidationError as e:
+        raise ConfigError(f"config: {_first_error(e)}") from None
+
+
 def load_config(path: Path) -> SupervisorConfig:
     """Read a TOML config; a name without a folder is looked up among the shipped configs."""
     if not path.exists() and path.parent == Path(".") and (CONFIG_DIR / f"{path.stem}.toml").exists():

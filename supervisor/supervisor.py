@@ -42,7 +42,7 @@ from schemas.supervisor import (
 )
 from schemas.wire import WireError, decode, encode
 from supervisor import processes
-from supervisor.config import SupervisorConfig
+from supervisor.config import ConfigError, SupervisorConfig, stage_index
 from supervisor.processes import LaunchSpec, ManagedActor, RestartTracker
 from supervisor.progress import progress_line
 from supervisor.stages import StageState, Transition, holds, observe, protocol_over
@@ -82,6 +82,7 @@ class Options:
     duration_s: float | None = None
     progress_every_s: float | None = None  # say a "progress" line this often (for output that is no terminal)
     resume: str | None = None  # a finished run's id (in the config's out_dir): start at its last stage, its state
+    start_at_stage: str | None = None  # enter this stage first (resuming: instead of the one the run ended in)
 
 
 class Supervisor:
@@ -196,18 +197,38 @@ class Supervisor:
         return False
 
     def start(self) -> None:
-        resumed = self._resume(self.options.resume) if self.options.resume else None
+        reason = self._pick_stage()
         self.open_router()
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if self.config.run.record:
             rec = self._launch(RECORDER)
             if not self.wait_alive(RECORDER, rec.instance):
                 raise SupervisorError(f"the recorder did not start; see {self.run_dir / 'logs'}")
-        self._enter_stage(None, f"resumed from run {resumed}" if resumed else "run started")
+        self._enter_stage(None, reason)
+
+    def _pick_stage(self) -> str:
+        """The stage the run enters first: the first one; resuming, the one the old run ended in; or
+        ``options.start_at_stage`` (resuming, its actors still start from the old run's checkpoints). Returns the
+        reason said on entering it; raises :class:`SupervisorError` in one line."""
+        start, previous = self.options.start_at_stage, self.options.resume
+        try:  # checked before any checkpoint is copied
+            index = stage_index(self.config, start, "start_at_stage") if start is not None else None
+        except ConfigError as e:
+            raise SupervisorError(str(e)) from None
+        ended = self._resume(previous) if previous else None
+        reason = f"resumed from run {previous}" if previous else "run started"
+        if index is not None:
+            self.stage = StageState(index)
+            if previous and start != ended:
+                reason += f", which ended in stage {ended}"
+            elif not previous and self.stage.index:
+                reason += f" in stage {start}, not {self.config.stages[0].name}"
+        return reason
 
     def _resume(self, previous: str) -> str:
         """Start where run ``previous`` ended: its last stage (``run.json``) and every actor's checkpoint (what it
-        learned; the body's world), copied into this run. Raises :class:`SupervisorError` in one line."""
+        learned; the body's world), copied into this run. Returns that stage's name; raises
+        :class:`SupervisorError` in one line."""
         old = self.out_dir / previous
         record = old / RUN_RECORD
         if not record.is_file():
@@ -218,16 +239,17 @@ class Supervisor:
         except ValueError as e:
             raise SupervisorError(f"cannot resume {previous!r}: unreadable {record}: {e}") from None
         names = [s.name for s in self.config.stages]
-        if stage not in names:
+        if stage in names:
+            self.stage = StageState(names.index(stage))
+        elif self.options.start_at_stage is None:  # with a stage to start at, the old one need not be in this config
             raise SupervisorError(f"cannot resume {previous!r}: it ended in stage {stage!r}, which this config does "
-                                  f"not have ({', '.join(names)})")
-        self.stage = StageState(names.index(stage))
+                                  f"not have ({', '.join(names)}); name one to enter with --start-at-stage")
         target = self.run_dir / "checkpoints"
         target.mkdir(parents=True, exist_ok=True)
         for f in sorted((old / "checkpoints").glob("*.ckpt*")):
             if not f.name.startswith(RECORDER + "."):  # a new run, a new recording
                 shutil.copy2(f, target / f.name)
-        return previous
+        return stage
 
     def _record(self) -> None:
         """``run.json``: where the run is, so that ``--resume`` can go on from it."""
