@@ -26,7 +26,9 @@ whatever the wall clock) or *realtime* (one control period per period of wall ti
 The world's requests (the caregivers'), applied after the commands of the same tick: ``world/place`` puts the
 objects back on the table, ``world/demonstrate`` starts a grasp demonstration (:meth:`sim.body_sim.BodySim.demonstrate`,
 section 3.2.4), ``world/gesture`` a gesture or the demonstrator's leaving (:meth:`sim.body_sim.BodySim.gesture`,
-section 4.3.2); one that cannot be done is one warning, and the body goes on.
+section 4.3.2), ``world/task`` a block-moving task (:meth:`sim.body_sim.BodySim.demonstrate_task`, section 4.3.3;
+its script, with the times of its grasps and releases, goes to ``truth/task`` for the evaluation); one that cannot be
+done is one warning, and the body goes on.
 
 ``demo_motion`` (for ``baltazar run`` without learners) plays ``motion``: keyframes of motor targets,
 linearly interpolated and looped, as data in the config.
@@ -61,6 +63,7 @@ from schemas.body import (
     Touch,
 )
 from schemas.imitation import GESTURE_KEY, GestureRequest
+from schemas.program import TASK_KEY, TASK_TRUTH_KEY, BlockXY, ScriptedMove, ScriptedTask, TaskRequest
 from schemas.recognition import DEMONSTRATE_KEY, DemonstrationRequest
 from schemas.supervisor import CURRENT_KEY, StageInfo
 from schemas.truth import GEOMETRY_KEY, POSES_KEY, Poses, SceneGeometry
@@ -198,6 +201,7 @@ class BodyFrame(TickFrame):
     places: tuple[PlaceObjects, ...] = port(PLACE_KEY, many=True)
     demos: tuple[DemonstrationRequest, ...] = port(DEMONSTRATE_KEY, many=True)
     gestures: tuple[GestureRequest, ...] = port(GESTURE_KEY, many=True)
+    tasks: tuple[TaskRequest, ...] = port(TASK_KEY, many=True)
 
 
 @register
@@ -212,7 +216,7 @@ class Body(Actor):
     state: BodyState
     outputs = (
         JOINTS_KEY, MOTORS_KEY, EYE_KEYS["left"], EYE_KEYS["right"], TOUCH_KEY, COMMAND_REJECTED_KEY,
-        POSES_KEY, GEOMETRY_KEY,
+        POSES_KEY, GEOMETRY_KEY, TASK_TRUTH_KEY,
     )
     Config = BodyConfig
 
@@ -319,6 +323,8 @@ class Body(Actor):
             self._demonstrate(demo, tick)
         for gesture in frame.gestures:  # the gesture teacher's: the demonstrator gestures or leaves (issue 12)
             self._gesture(gesture, tick)
+        for task in frame.tasks:  # the task teacher's: the demonstrator moves the blocks (issue 12)
+            out += self._task(task, tick)
         if rejected:
             out.append((COMMAND_REJECTED_KEY, CommandRejected(reason="; ".join(r for _, r in rejected),
                                                               command_source=",".join(s for s, _ in rejected))))
@@ -364,6 +370,26 @@ class Body(Actor):
         else:
             log.info("body: gesture %d (%s at %.0f deg) from tick %d", req.sequence, req.script, req.azimuth_deg,
                      tick)
+
+    def _task(self, req: TaskRequest, tick: int) -> list:
+        sim = self.sim
+        assert sim is not None
+        src = req.header.source if req.header else "?"
+        try:
+            task = sim.demonstrate_task(req.seed, req.azimuth_deg, req.distance, req.n_moves)
+        except ValueError as e:  # no demonstrator, no blocks, a bad place
+            log.warning("body rejected task %d from %s: %s", req.sequence, src, e)
+            return []
+        log.info("body: task %d (seed %d: %s) from tick %d", req.sequence, req.seed,
+                 ", ".join(f"{m.block} -> {m.dest}" for m in task.moves), tick)
+        if not self.cfg.publish_truth:
+            return []
+        return [(TASK_TRUTH_KEY, ScriptedTask(
+            sequence=req.sequence, seed=req.seed, start_s=float(sim.task_start or 0.0), length_s=task.duration,
+            moves=[ScriptedMove(block=m.block, dest=m.dest, dest_xy=m.dest_xy, t_grasp=m.t_grasp,
+                                t_release=m.t_release) for m in task.moves],
+            initial=[BlockXY(name=n, xy=xy) for n, xy in task.initial.items()],
+            final=[BlockXY(name=n, xy=xy) for n, xy in task.final.items()]))]
 
     def _sense(self) -> Outputs:
         sim = self.sim

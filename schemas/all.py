@@ -7,6 +7,7 @@ from schemas import (  # noqa: F401
     imitation,
     learning,
     metrics,
+    program,
     recognition,
     runtime,
     servo,

@@ -42,8 +42,8 @@ requires every recorded state array to be bit-identical (else :class:`SnapshotMi
 state back into PhysX instead is not exact (its contact and articulation caches cannot be set; see
 :mod:`sim.command_log`), and replay is cheap: 1.0-1.3 s per 1000 ticks here (physics only, grasp
 scene with the demonstrator, 2 shared cores). Only :meth:`BodySim.apply_command`, :meth:`BodySim.place_objects`,
-:meth:`BodySim.demonstrate`, :meth:`BodySim.gesture` and :meth:`BodySim.step_control` are logged: changing the
-scene any other way
+:meth:`BodySim.demonstrate`, :meth:`BodySim.gesture`, :meth:`BodySim.demonstrate_task` and :meth:`BodySim.step_control`
+are logged: changing the scene any other way
 (``world.reset``, ``demonstrator.play`` ...) makes a later restore fail its check. There is no random number
 generator after the build (placement draws from ``seed`` once, a placement anew or a demonstration from its own
 seeds).
@@ -57,6 +57,12 @@ Gestures (thesis section 4.3.2, action-level imitation; the empty scene of secti
 moves the demonstrator to an azimuth and plays a shipped script (``sim/demos/<name>.toml``) once from the current
 sim time, or sends it out of the robot's view so that the scene is empty; :attr:`BodySim.demo_playing` says whether
 the gesture is still playing, :attr:`BodySim.last_gesture` what was asked and when.
+
+Block-moving tasks (thesis section 4.3.3, program-level imitation; :mod:`sim.demonstrator.task_demos`):
+:meth:`BodySim.demonstrate_task` puts the blocks at the placement of a seed, moves the demonstrator to an azimuth and
+plays the seed's random task (2-4 block moves onto target places or free spots) once from the current sim time;
+:attr:`BodySim.last_task` is the task (its moves with their grasp and release times, the blocks before and after),
+:attr:`BodySim.task_start` when it started, :meth:`BodySim.task_time` the seconds since.
 """
 
 from __future__ import annotations
@@ -81,6 +87,7 @@ if TYPE_CHECKING:
 
     from sim.demonstrator.grasp_demos import GraspDemoSpec
     from sim.demonstrator.script import DemoScript
+    from sim.demonstrator.task_demos import BlockTask
     from sim.scene_config import SceneConfig
 
 SHADERS_DIR = Path(__file__).resolve().parent / "shaders"
@@ -116,6 +123,22 @@ class GesturePlay(NamedTuple):
 
         index = -1.0 if self.script is None else float(demo_names().index(self.script))
         return np.array([index, self.azimuth_deg, math.nan if self.distance is None else self.distance, self.start])
+
+
+class TaskPlay(NamedTuple):
+    """A block-moving task started by :meth:`BodySim.demonstrate_task`: as asked (``distance`` None: the scene's,
+    ``n_moves`` None: drawn by the seed) and the sim time [s] it started at."""
+
+    seed: int
+    azimuth_deg: float
+    distance: float | None
+    n_moves: int | None
+    start: float
+
+    def encode(self) -> np.ndarray:
+        """The command log's four values (:data:`sim.command_log.MODES`; NaN for None) and the start time."""
+        return np.array([float(self.seed), self.azimuth_deg, math.nan if self.distance is None else self.distance,
+                         math.nan if self.n_moves is None else float(self.n_moves), self.start])
 
 
 class SnapshotMismatch(RuntimeError):
@@ -323,6 +346,12 @@ class BodySim:
         """Sim time [s] it started at."""
         self.last_gesture: GesturePlay | None = None
         """The last :meth:`gesture` (None before any)."""
+        self.last_task: BlockTask | None = None
+        """The last block-moving task demonstrated (:meth:`demonstrate_task`), None before any."""
+        self.task_start: float | None = None
+        """Sim time [s] it started at."""
+        self.task_play: TaskPlay | None = None
+        """What the last :meth:`demonstrate_task` asked for, and when."""
         if self.demonstrator is not None:
             self.demonstrator.step(0.0)
 
@@ -459,9 +488,63 @@ class BodySim:
             raise SnapshotMismatch(f"logged gesture script {k} is not one of the {len(names)} shipped scripts")
         self.gesture(None if k < 0 else names[k], float(row[1]), None if math.isnan(row[2]) else float(row[2]))
 
+    def demonstrate_task(self, seed: int, azimuth_deg: float = 180.0, distance: float | None = None,
+                         n_moves: int | None = None) -> BlockTask:
+        """Demonstrate a block-moving task (thesis section 4.3.3, :mod:`sim.demonstrator.task_demos`): the
+        demonstrator lets go of what it holds and takes its rest posture, the caregiver puts the objects at the
+        placement of ``seed`` (:meth:`sim.world.World.reset`, as :meth:`place_objects` does), the demonstrator moves
+        to ``azimuth_deg`` ``distance`` metres from the table centre (None: the scene's) and plays the script of
+        :func:`~sim.demonstrator.task_demos.random_task` (``seed``, ``n_moves`` moves; None: 2-4 drawn by the seed)
+        once from the current sim time (its first motion in the physics steps of the next tick). Logged (seed,
+        azimuth, distance, moves), so a restore replays it. Returns the task (table-frame positions; grasp and
+        release times from the script's start, :attr:`task_start`). Raises ValueError (one line) without a
+        demonstrator, for a scene without blocks, a bad seed, place or move count: nothing done, nothing logged."""
+        from sim.demonstrator.task_demos import block_names, random_task, task_script
+        from sim.world import place_objects
+
+        if self.demonstrator is None:
+            raise ValueError("no demonstrator in this BodySim (config demonstrator=False or the scene disables it)")
+        if not block_names(self.scene_config):
+            raise ValueError(f"scene '{self.scene_config.name}' has no blocks to move")
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= int(seed) < 2**31:
+            raise ValueError(f"task seed must be an integer in [0, 2**31), not {seed!r}")
+        if not math.isfinite(azimuth_deg) or (distance is not None and not (math.isfinite(distance) and distance > 0)):
+            raise ValueError(f"task place must be a finite azimuth and a positive distance, not {azimuth_deg} deg at "
+                             f"{distance} m")
+        table = self.scene_config.table
+        initial = {n: tuple(table.to_local(p.position)[:2]) for n, p in
+                   place_objects(self.scene_config, int(seed)).items()}
+        task = random_task(int(seed), initial, self.scene_config, n_moves)
+        play = TaskPlay(int(seed), float(azimuth_deg), None if distance is None else float(distance),
+                        None if n_moves is None else int(n_moves), self.sim_time)
+        script = task_script(task, self.scene_config, play.azimuth_deg, play.distance)
+        values = play.encode()[:4]
+        self._log.append(self.tick, "task", range(len(values)), values)
+        demo = self.demonstrator
+        demo.reset()
+        self.world.reset(play.seed)
+        distance = play.distance if play.distance is not None else self.scene_config.demonstrator.distance
+        demo.set_azimuth(play.azimuth_deg, distance=distance)
+        demo.play(script, start_time=play.start, loop=False)
+        self.last_task, self.task_start, self.task_play = task, play.start, play
+        return task
+
+    def _replay_task(self, idx: np.ndarray, vals: np.ndarray) -> None:
+        """A logged :meth:`demonstrate_task` again (its row: NaN, so absent, for a None distance or move count)."""
+        row = np.full(4, math.nan)
+        row[idx] = vals
+        self.demonstrate_task(int(row[0]), float(row[1]), None if math.isnan(row[2]) else float(row[2]),
+                              None if math.isnan(row[3]) else int(row[3]))
+
+    def task_time(self) -> float | None:
+        """Seconds since the last block-moving task started (None before any): compare with its moves'
+        ``t_grasp`` / ``t_release``."""
+        return None if self.task_start is None else self.sim_time - self.task_start
+
     @property
     def demo_playing(self) -> bool:
-        """The demonstrator is playing a script (a grasp demonstration, a gesture) that has not finished."""
+        """The demonstrator is playing a script (a grasp demonstration, a gesture, a block-moving task) that has not
+        finished."""
         d = self.demonstrator
         return d is not None and d.playback is not None and not d.finished
 
@@ -651,6 +734,8 @@ class BodySim:
                     self.demonstrate(decode_spec(vals))
                 elif mode == "gesture":
                     self._replay_gesture(idx, vals)
+                elif mode == "task":
+                    self._replay_task(idx, vals)
                 else:
                     self.apply_command(mode, [self.motor_names[j] for j in idx], vals)  # type: ignore[arg-type]
                 i += 1
@@ -674,10 +759,11 @@ class BodySim:
         (NaN: free) and ``link_force`` [N], ``touch`` [N], ``object_pose`` (N x 7: position, quaternion w x y z,
         world) and ``object_velocity`` (N x 6: linear [m/s], angular [rad/s]) of the world's objects, the
         demonstrator's ``demo_q`` (its joint vector [rad]) and ``demo_held`` (per object: 1 held, 0 not) and, once
-        a grasp demonstration or a gesture was started (:meth:`demonstrate`, :meth:`gesture`; absent before, so
-        that snapshots without one keep their keys), ``demo_root`` (the demonstrator's 4 x 4 world pose), and
-        ``demo_play`` (the last demonstration's spec, five numbers, and its start time [s]) and ``gesture_play``
-        (the last gesture: :meth:`GesturePlay.encode`) once there was one."""
+        a grasp demonstration, a gesture or a task was started (:meth:`demonstrate`, :meth:`gesture`,
+        :meth:`demonstrate_task`; absent before, so that snapshots without one keep their keys), ``demo_root`` (the
+        demonstrator's 4 x 4 world pose), and ``demo_play`` (the last demonstration's spec, five numbers, and its
+        start time [s]), ``gesture_play`` (the last gesture: :meth:`GesturePlay.encode`) and ``task_play`` (the last
+        task: :meth:`TaskPlay.encode`) once there was one."""
         objects = list(self.world.objects)
         pose = np.zeros((len(objects), 7))
         vel = np.zeros((len(objects), 6))
@@ -695,7 +781,8 @@ class BodySim:
                "object_pose": pose, "object_velocity": vel,
                "demo_q": np.zeros(0) if demo is None else demo.q.copy(),
                "demo_held": np.array([name in held for name in objects], dtype=np.int8)}
-        if demo is not None and (self.demo_spec is not None or self.last_gesture is not None):
+        if demo is not None and (self.demo_spec is not None or self.last_gesture is not None
+                                 or self.task_play is not None):
             out["demo_root"] = demo.root.copy()
         if demo is not None and self.demo_spec is not None:
             from sim.demonstrator.grasp_demos import encode_spec
@@ -703,6 +790,8 @@ class BodySim:
             out["demo_play"] = np.append(encode_spec(self.demo_spec), float(self.demo_start or 0.0))
         if demo is not None and self.last_gesture is not None:
             out["gesture_play"] = self.last_gesture.encode()
+        if demo is not None and self.task_play is not None:
+            out["task_play"] = self.task_play.encode()
         return out
 
     def _params_digest(self) -> str:

@@ -20,14 +20,17 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-MODES: tuple[str, ...] = ("position", "velocity", "place", "demo", "gesture")
+MODES: tuple[str, ...] = ("position", "velocity", "place", "demo", "gesture", "task")
 """Mode codes: the index into this tuple. ``place`` is not a motor command: the world's objects put back on the
 table at the placement of a seed (:meth:`sim.body_sim.BodySim.place_objects`), the seed in the first value.
 ``demo`` neither: a grasp demonstration started (:meth:`sim.body_sim.BodySim.demonstrate`), its spec in the first
 five values (:func:`sim.demonstrator.grasp_demos.encode_spec`). ``gesture`` neither: the demonstrator sent to
 gesture or out of view (:meth:`sim.body_sim.BodySim.gesture`), in the first three values: the script's index in
 :func:`sim.demonstrator.script.demo_names` (-1: away), the azimuth [deg] and the distance [m] (NaN: the scene's,
-so the third value is absent from :meth:`CommandLog.by_tick`'s row)."""
+so the third value is absent from :meth:`CommandLog.by_tick`'s row). ``task`` neither: a block-moving task
+demonstrated (:meth:`sim.body_sim.BodySim.demonstrate_task`), in the first four values: the seed, the azimuth [deg],
+the distance [m] and the number of moves (NaN, so absent from the row: the scene's distance, moves drawn by the
+seed)."""
 
 
 class CommandLog:

@@ -1,0 +1,235 @@
+"""The task imitator: program-level imitation of block-moving tasks (thesis sections 4.2 and 4.3.3; issue 12
+section 4).
+
+"1. Detect and localize objects around the demonstrator [...]. 2. Observe the sequence of task execution.
+3. Segment the sequence by detecting interesting points (changes in the tracker state), in time and space.
+4. Make a description of the task, as a chain of meaningful events such as grasp and release objects.
+5. Perform the same task." This actor does steps 1-4:
+
+* It holds its gaze over the table (``look_at``; its arm at ``rest``, out of its own view) with its own head
+  command, so that blocks, places and the demonstrator's hands are all in view.
+* Between the caregiver's ``start`` and ``end`` cues (``teacher/task``) it watches every frame: the blocks'
+  colour blobs (:func:`skills.blobs.find_blobs`) and the demonstrator's working hand (skin, chapter 3's colour
+  clustering fitted on the first frame it watches) in both eyes, triangulated into its head-base frame
+  (:mod:`skills.task_view`), feed one rest/moving tracker per block and the grasp/release machine of Fig. 4.5
+  (:mod:`skills.task_program`).
+* At the end it publishes the task's description (:class:`~schemas.program.TaskObserved` on ``imitator/task``):
+  the grasps and releases, the chain of world states with their spatial relations and metric positions, the moves.
+  A coloured thing that is none of the known blocks is reported (``unknown``) and takes no part.
+
+The positions are the robot's own (its stereo in its head-base frame): the demonstrator and the robot share the
+table, so the VPT of the objects' positions (section 4.2, step 1) is its own view; "left of" is along the robot's
+``y``. Replaying the chain (step 5) is not built yet (RESULTS.md).
+
+State (checkpointed): the skin model, the segmentation of the demonstration being watched, its start time.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import TickFrame, port
+from runtime.registry import register
+from runtime.state import ActorState
+from schemas.base import Message
+from schemas.body import EYE_KEYS, JOINTS_KEY, EyeImage, JointState, MotorCommand, command_key
+from schemas.program import (
+    TASK_CUE_KEY,
+    TASK_OBSERVED_KEY,
+    ObjectPosition,
+    ObservedEvent,
+    ObservedMove,
+    ObservedState,
+    TaskCue,
+    TaskCueEvent,
+    TaskEventKind,
+    TaskObserved,
+)
+from skills import blobs, skin, task_program, task_view
+
+log = logging.getLogger(__name__)
+
+HEAD = ("head_pan", "head_tilt", "eye_left_verge", "eye_right_verge")
+
+
+class TaskImitatorConfig(ActorConfig):
+    look_at: tuple[float, float, float] = Field((0.45, -1.0, 0.05), description="the gaze held while watching "
+                                                "(pan, tilt, vergence [rad]): the blocks scene's table, every block "
+                                                "and place in both eyes")
+    rest: dict[str, float] = Field(
+        default_factory=lambda: {"arm_1": -0.785, "arm_2": -1.3, "arm_3": -0.84, "arm_4": -1.2, "arm_5": -0.813,
+                                 "arm_6": 0.067},
+        description="the arm out to the side, out of the eyes' view of the table (the grasper's rest)")
+    objects: dict[str, str] = Field(default_factory=lambda: {"red": "block_red", "yellow": "block_yellow",
+                                                             "blue": "block_blue"},
+                                    description="blob colour -> object name: the blocks the robot knows")
+    min_area: float = Field(15.0, gt=0, description="an object's blob in each eye [px]")
+    hand_min_area: int = Field(40, ge=1, description="a skin component [px]")
+    move_threshold_m: float = Field(0.02, gt=0, description="skills.task_program.TrackerConfig.move_threshold")
+    rest_velocity_m_s: float = Field(0.05, gt=0, description="... rest_velocity: a block set down is still")
+    rest_frames: int = Field(8, ge=2, description="... rest_frames (at the body's frame rate)")
+    occlusion_radius_m: float = Field(0.08, gt=0)
+    hand_away_m: float = Field(0.05, gt=0)
+    follow_tolerance: float = Field(0.5, gt=0)
+    margin_m: float = Field(0.02, ge=0, description="relations: coordinates closer than this are in no order")
+    seed: int = Field(0, ge=0)
+
+
+class TaskImitatorState(ActorState):
+    skin: dict[str, Any] | None = None
+    """The skin model (skills.skin.SkinModel's fields), fitted on the first frame watched."""
+    sequence: int | None = None
+    """The demonstration being watched (None: none)."""
+    start_s: float | None = None
+    segmenter: dict[str, Any] | None = None
+    hand_left: list[float] | None = None
+    hand_right: list[float] | None = None
+    frames: int = 0
+    hand_frames: int = 0
+    unknown: list[str] = []
+    last_time: float | None = None
+
+
+class TaskImitatorFrame(TickFrame):
+    left: EyeImage | None = port(EYE_KEYS["left"])
+    right: EyeImage | None = port(EYE_KEYS["right"])
+    joints: JointState | None = port(JOINTS_KEY)
+
+
+@register
+class TaskImitator(Actor):
+    name = "task_imitator"
+    inputs = {TASK_CUE_KEY: "on_cue"}
+    Frame = TaskImitatorFrame
+    State = TaskImitatorState
+    state: TaskImitatorState
+    outputs = (TASK_OBSERVED_KEY, command_key("task_imitator"))
+    Config = TaskImitatorConfig
+    checkpoint_on = "clock"
+
+    def __init__(self, config: TaskImitatorConfig | None = None) -> None:
+        super().__init__(config)
+        self.config: TaskImitatorConfig
+        c = self.config
+        self._view = task_view.TaskViewConfig(objects=dict(c.objects), min_area=c.min_area,
+                                              hand_min_area=c.hand_min_area)
+        self._tracker = task_program.TrackerConfig(
+            move_threshold=c.move_threshold_m, follow_tolerance=c.follow_tolerance, rest_velocity=c.rest_velocity_m_s,
+            rest_frames=c.rest_frames, occlusion_radius=c.occlusion_radius_m, hand_away=c.hand_away_m)
+        self._axis = task_program.RelationAxis(axis=1, left_positive=True, margin=c.margin_m)
+        self._ranges = [r for r in blobs.DEFAULT_RANGES if r.name in c.objects or r.name not in ("green", "cyan")]
+
+    def on_start(self) -> Outputs:
+        c = self.config
+        pan, tilt, verge = c.look_at
+        names = [*HEAD, *c.rest]
+        return [(command_key(self.name), MotorCommand(names=names, values=[pan, tilt, verge, verge,
+                                                                            *c.rest.values()]))]
+
+    def on_cue(self, msg: TaskCue) -> Outputs:
+        st = self.state
+        if msg.event == TaskCueEvent.START:
+            st.sequence, st.start_s, st.frames, st.hand_frames, st.unknown = msg.sequence, None, 0, 0, []
+            st.segmenter = task_program.new_state(self.config.objects.values(), self._tracker, self._axis).to_dict()
+            st.hand_left = st.hand_right = None
+            st.last_time = None
+            return None
+        if st.sequence != msg.sequence:
+            return None
+        out = self._describe()
+        st.sequence, st.segmenter = None, None
+        return out
+
+    # ------------------------------------------------------------------------------------------ frames
+
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        assert isinstance(frame, TaskImitatorFrame)
+        st = self.state
+        if st.sequence is None or frame.left is None or frame.right is None or frame.joints is None:
+            return None
+        assert frame.left.header is not None
+        now = frame.left.header.sim_time
+        if st.start_s is None:
+            st.start_s = now
+        t = now - st.start_s
+        if st.last_time is not None and t <= st.last_time:
+            return None  # a replayed tick
+        q = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=True))
+        angles = task_view.head_angles(q)
+        if angles is None:
+            return None
+        rgb_l, rgb_r = frame.left.rgb.to_numpy(), frame.right.rgb.to_numpy()
+        camera = (frame.left.fx, frame.left.fy, frame.left.cx, frame.left.cy)
+        found_l = [b for b in blobs.find_blobs(rgb_l, self._ranges).values() if b is not None]
+        found_r = [b for b in blobs.find_blobs(rgb_r, self._ranges).values() if b is not None]
+        objects = task_view.object_positions(found_l, found_r, angles, camera, self._view)
+        for colour in task_view.unknown_colours(found_l, found_r, self._view):
+            if colour not in st.unknown:
+                log.warning("task_imitator: a %s object that is none of the known blocks: reported, not replayed",
+                            colour)
+                st.unknown = [*st.unknown, colour]
+        hand = None
+        model = self._skin(rgb_l)
+        if model is not None:
+            track = task_view.HandTrack(None if st.hand_left is None else tuple(st.hand_left),  # type: ignore[arg-type]
+                                        None if st.hand_right is None else tuple(st.hand_right))  # type: ignore[arg-type]
+            colours = list(self.config.objects)
+            start = (task_view.mean_uv(found_l, colours), task_view.mean_uv(found_r, colours))
+            hand, track = task_view.hand_position(rgb_l, rgb_r, model, track, angles, camera, start, self._view)
+            st.hand_left = None if track.left is None else list(track.left)
+            st.hand_right = None if track.right is None else list(track.right)
+        seg = task_program.SegmenterState.from_dict(st.segmenter) if st.segmenter else \
+            task_program.new_state(self.config.objects.values(), self._tracker, self._axis)
+        seg, events = task_program.update(seg, task_program.Frame(time=t, hand=hand, objects=objects))
+        for ev in events:
+            log.info("task_imitator: task %s: %s %s at %.2f s", st.sequence, ev.kind.value, ev.obj, ev.time)
+        st.segmenter, st.last_time = seg.to_dict(), t
+        st.frames += 1
+        st.hand_frames += hand is not None
+        return None
+
+    def _skin(self, rgb: np.ndarray) -> skin.SkinModel | None:
+        st = self.state
+        if st.skin is not None:
+            return skin.SkinModel(**st.skin)
+        model = skin.fit_skin_model(rgb, seed=self.config.seed)
+        if model is not None:
+            st.skin = {"mean": list(model.mean), "cov": [list(r) for r in model.cov], "threshold": model.threshold,
+                       "min_luma": model.min_luma, "luma_normalised": model.luma_normalised}
+        return model
+
+    def _describe(self) -> Outputs:
+        st = self.state
+        assert st.sequence is not None
+        if st.segmenter is None:
+            seg = task_program.new_state(self.config.objects.values(), self._tracker, self._axis)
+        else:
+            seg = task_program.SegmenterState.from_dict(st.segmenter)
+        task = task_program.describe_task(seg)
+        events = [ObservedEvent(kind=TaskEventKind(e.kind.value), object=e.obj, time=e.time,
+                                detected_time=float(e.detected_time or e.time), position=_p3(e.position),
+                                cue="" if e.cue is None else e.cue.value)
+                  for e in seg.events if e.position is not None]
+        states = [ObservedState(time=s.time,
+                                positions=[ObjectPosition(name=n, position=_p3(p)) for n, p in s.positions.items()],
+                                relations=s.relation_strings()) for s in task.states]
+        moves = [ObservedMove(object=m.obj, grasp_time=float(m.grasp_time or 0.0),
+                              release_time=float(m.release_time or 0.0),
+                              start=_p3(m.from_position if m.from_position is not None else m.to_position),
+                              end=_p3(m.to_position)) for m in task.moves]
+        msg: Message = TaskObserved(sequence=st.sequence, start_s=st.start_s or 0.0, frames=st.frames,
+                                    hand_frames=st.hand_frames, events=events,
+                                    states=states, moves=moves, unknown=list(st.unknown))
+        log.info("task_imitator: task %d: %d events, %d moves (%s), %d/%d frames with the hand", st.sequence,
+                 len(events), len(moves), ", ".join(m.object for m in moves), st.hand_frames, st.frames)
+        return [(TASK_OBSERVED_KEY, msg)]
+
+
+def _p3(p: Any) -> tuple[float, float, float]:
+    a = [float(x) for x in p]
+    return a[0], a[1], a[2]

@@ -1,0 +1,128 @@
+"""The task teacher: the caregiver who shows the robot block-moving tasks (thesis section 4.3.3, program-level
+imitation; issue 12 section 4).
+
+Like the :mod:`actors.gesture_teacher` it is part of the robot's world: it asks for task after task
+(``world/task``, applied by the body: :meth:`sim.body_sim.BodySim.demonstrate_task`: the blocks put at the
+placement of the task's seed, and the demonstrator moving them in a random chain of moves onto the target places
+and free spots, :func:`sim.demonstrator.task_demos.random_task`), and tells the robot when each starts and ends
+(``teacher/task``), the last one's flagged ``last``. ``metrics/task_teacher/done`` is 1 once all are shown.
+
+The schedule (:func:`schedule`): ``tasks`` tasks, task ``i`` with seed ``seed + i`` and ``n_moves`` drawn in
+``moves_range`` by the teacher's own generator (its plan: the body draws the moves themselves from the seed), each
+the script's length (:meth:`sim.demonstrator.task_demos.TaskTiming.duration`; its first second is the demonstrator
+at rest, while the blocks placed anew settle) plus ``gap_s``. Simulated time from the body's proprioception (a
+lockstep participant).
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import TickFrame, port
+from runtime.registry import register
+from runtime.state import ActorState
+from schemas.base import Frozen
+from schemas.body import JOINTS_KEY, JointState
+from schemas.metrics import METRIC_KEY, Metric, metric_key
+from schemas.program import TASK_CUE_KEY, TASK_KEY, TaskCue, TaskCueEvent, TaskRequest
+from sim.demonstrator.task_demos import TIMING
+
+
+class Lesson(Frozen):
+    """One scheduled task: ``seed``, ``n_moves`` at ``azimuth_deg``, ``duration`` [s] (the script's length)."""
+
+    sequence: int
+    seed: int
+    n_moves: int
+    azimuth_deg: float
+    duration: float
+
+
+class TaskTeacherConfig(ActorConfig):
+    tasks: int = Field(20, ge=1, description="tasks shown (issue 12: at least 20)")
+    seed: int = Field(100, ge=0, description="task i's seed: seed + i (placement and moves)")
+    moves_range: tuple[int, int] = Field((2, 4), description="moves per task, inclusive")
+    azimuth_deg: float = Field(180.0, allow_inf_nan=False, description="the demonstrator's place (180: across)")
+    distance: float | None = Field(None, gt=0, allow_inf_nan=False, description="from the table centre [m]")
+    gap_s: float = Field(1.0, ge=0, description="after each task's script [s]")
+
+    @model_validator(mode="after")
+    def _range(self) -> TaskTeacherConfig:
+        lo, hi = self.moves_range
+        if not 1 <= lo <= hi <= 8:
+            raise ValueError(f"moves_range must be 1 <= lo <= hi <= 8, not {self.moves_range}")
+        return self
+
+
+class Step(IntEnum):
+    PLACE = 0  #: the next task's blocks to be placed (its request sent)
+    SHOWING = 1  #: the demonstrator is moving the blocks
+    GAP = 2
+    DONE = 3
+
+
+class TaskTeacherState(ActorState):
+    step: Step = Step.PLACE
+    lesson: int = 0
+    t_next: float | None = None
+
+
+def schedule(c: TaskTeacherConfig) -> list[Lesson]:
+    """The tasks in order; sequence numbers from 1."""
+    rng = np.random.default_rng(c.seed)
+    lo, hi = c.moves_range
+    out = []
+    for i in range(c.tasks):
+        n = int(rng.integers(lo, hi + 1))
+        out.append(Lesson(sequence=i + 1, seed=c.seed + i, n_moves=n, azimuth_deg=c.azimuth_deg,
+                          duration=TIMING.duration(n)))
+    return out
+
+
+class TaskTeacherFrame(TickFrame):
+    joints: JointState | None = port(JOINTS_KEY)
+
+
+@register
+class TaskTeacher(Actor):
+    name = "task_teacher"
+    Frame = TaskTeacherFrame
+    State = TaskTeacherState
+    state: TaskTeacherState
+    outputs = (TASK_KEY, TASK_CUE_KEY, METRIC_KEY)
+    Config = TaskTeacherConfig
+
+    def __init__(self, config: TaskTeacherConfig | None = None) -> None:
+        super().__init__(config)
+        self.config: TaskTeacherConfig
+        self.lessons = schedule(self.config)
+
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        assert isinstance(frame, TaskTeacherFrame)
+        st, c = self.state, self.config
+        if st.step == Step.DONE or frame.joints is None or frame.joints.header is None:
+            return None
+        now = frame.joints.header.sim_time
+        if st.t_next is not None and now < st.t_next:
+            return None
+        if st.lesson >= len(self.lessons):
+            st.step = Step.DONE
+            return [(metric_key(self.name, "done"), Metric(name="done", value=1))]
+        lesson = self.lessons[st.lesson]
+        last = lesson.sequence == self.lessons[-1].sequence
+        if st.step == Step.PLACE:
+            # the request places the blocks and starts the script at once (the script's first second is at rest)
+            st.step, st.t_next = Step.SHOWING, now + lesson.duration
+            return [(TASK_KEY, TaskRequest(sequence=lesson.sequence, seed=lesson.seed, azimuth_deg=lesson.azimuth_deg,
+                                           distance=c.distance, n_moves=lesson.n_moves)),
+                    (TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.START, last=last))]
+        if st.step == Step.SHOWING:
+            st.step, st.t_next = Step.GAP, now + c.gap_s
+            return [(TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.END, last=last)),
+                    (metric_key(self.name, "tasks"), Metric(name="tasks", value=lesson.sequence))]
+        st.step, st.lesson, st.t_next = Step.PLACE, st.lesson + 1, None
+        return None

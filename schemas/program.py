@@ -1,0 +1,166 @@
+"""Program-level imitation domain: block-moving tasks shown by the demonstrator and the robot's segmentation of them
+(thesis sections 4.2 "Program-level imitation" and 4.3.3; issue 12 section 4).
+
+* ``world/task`` (:class:`TaskRequest`): the caregiver (the ``task_teacher`` actor) asks for task ``sequence``: the
+  blocks placed at random by ``seed`` and the demonstrator, at ``azimuth_deg``, moving them in a random chain of
+  2-4 moves (:func:`sim.demonstrator.task_demos.random_task`). The world's message: the body applies it
+  (:meth:`sim.body_sim.BodySim.demonstrate_task`).
+* ``truth/task`` (:class:`ScriptedTask`): the script the body plays, with the times of its grasps and releases and
+  where the blocks start and end. Ground truth, for the teacher's schedule and the evaluation only.
+* ``teacher/task`` (:class:`TaskCue`): what the robot is told: a demonstration starts, it ends.
+* ``imitator/task`` (:class:`TaskObserved`): at a demonstration's end, the robot's description of it: the grasp and
+  release events it detected and the chain of world states (Fig. 4.6).
+* ``evaluator/program`` (:class:`ProgramScore`): per task, the detected events against the script's.
+
+Positions in the robot's head-base frame (x forward, y to the robot's left, z up) [m], as its eyes triangulate
+them; the script's are in the table frame (x away from the robot, y to its left, origin the table top's centre).
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+from pydantic import Field
+
+from schemas.base import Frozen, Message
+from schemas.registry import KEYS
+
+Point2 = tuple[float, float]
+Point3 = tuple[float, float, float]
+
+
+class TaskEventKind(StrEnum):
+    GRASP = "grasp"
+    RELEASE = "release"
+
+
+class TaskCueEvent(StrEnum):
+    START = "start"
+    END = "end"
+
+
+class TaskRequest(Message):
+    """Task ``sequence``: the blocks placed by ``seed``, the demonstrator at ``azimuth_deg`` (``distance`` m from
+    the table centre, None: the scene's) moving them in ``n_moves`` moves (None: 2-4 at random)."""
+
+    sequence: int = Field(ge=0)
+    seed: int = Field(ge=0, lt=2**31)
+    azimuth_deg: float = Field(180.0, allow_inf_nan=False)
+    distance: float | None = Field(None, gt=0, allow_inf_nan=False)
+    n_moves: int | None = Field(None, ge=1, le=8)
+
+
+class ScriptedMove(Frozen):
+    """One move of the script: ``block`` from where it lies to ``dest`` (a target place or a free spot) at
+    ``dest_xy`` (table frame [m]); grasped ``t_grasp`` and released ``t_release`` seconds after the script's
+    start."""
+
+    block: str
+    dest: str
+    dest_xy: Point2
+    t_grasp: float = Field(ge=0)
+    t_release: float = Field(ge=0)
+
+
+class BlockXY(Frozen):
+    """Where a block lies (table frame [m])."""
+
+    name: str
+    xy: Point2
+
+
+class ScriptedTask(Message):
+    """The task the body plays for request ``sequence`` (ground truth): started at sim time ``start_s``, ``length_s``
+    long; the blocks' places before (``initial``) and after (``final``)."""
+
+    sequence: int = Field(ge=0)
+    seed: int = Field(ge=0)
+    start_s: float = Field(ge=0)
+    length_s: float = Field(ge=0)
+    moves: list[ScriptedMove]
+    initial: list[BlockXY]
+    final: list[BlockXY]
+
+
+class TaskCue(Message):
+    """The caregiver's word: demonstration ``sequence`` starts or ends; ``last``: no other follows."""
+
+    sequence: int = Field(ge=0)
+    event: TaskCueEvent
+    last: bool = False
+
+
+class ObservedEvent(Frozen):
+    """A grasp or a release the robot detected (:class:`skills.task_program.TaskEvent`): of ``object``, marked at
+    ``time`` (seconds since the demonstration's start) and decided at ``detected_time``; the object at
+    ``position`` (head-base frame [m]); ``cue`` what gave it away (motion, occlusion, still)."""
+
+    kind: TaskEventKind
+    object: str
+    time: float
+    detected_time: float
+    position: Point3
+    cue: str
+
+
+class ObjectPosition(Frozen):
+    name: str
+    position: Point3
+
+
+class ObservedState(Frozen):
+    """A world state of the chain (Fig. 4.6): at ``time`` [s since the start], every object's metric position and
+    the spatial relations between them ("block_red left of block_blue", "A between B and C"), in the robot's
+    view (left: its y)."""
+
+    time: float
+    positions: list[ObjectPosition]
+    relations: list[str]
+
+
+class ObservedMove(Frozen):
+    object: str
+    grasp_time: float
+    release_time: float
+    start: Point3
+    end: Point3
+
+
+class TaskObserved(Message):
+    """The robot's description of demonstration ``sequence`` (section 4.2's steps 2-4): the events, the chain of
+    states and the moves; ``frames`` the frames watched, ``hand_frames`` those with the hand found, ``unknown``
+    the coloured things seen that are not a known object (reported, not replayed). Times are seconds since
+    ``start_s``, the sim time of the first frame watched."""
+
+    sequence: int = Field(ge=0)
+    start_s: float = Field(ge=0)
+    frames: int = Field(ge=0)
+    hand_frames: int = Field(ge=0)
+    events: list[ObservedEvent]
+    states: list[ObservedState]
+    moves: list[ObservedMove]
+    unknown: list[str] = []
+
+
+class ProgramScore(Message):
+    """Task ``sequence`` as segmented, against the script (evaluation only): events matched by object and kind
+    within ``max_lag_s`` (``matched`` of ``detected`` detected and ``scripted`` scripted), the median timing error
+    [s] of the matched; ``moves_correct`` whether the detected moves are the script's (same objects, same order);
+    ``relations_correct`` whether the last observed world state's spatial relations are those of the blocks'
+    true final places (along the robot's y, the same margin); ``relations`` the observed final ones."""
+
+    sequence: int = Field(ge=0)
+    scripted: int = Field(ge=0)
+    detected: int = Field(ge=0)
+    matched: int = Field(ge=0)
+    timing_error_s: float | None = Field(None, ge=0)
+    moves_correct: bool
+    relations_correct: bool
+    relations: list[str]
+
+
+TASK_KEY = KEYS.declare("world/task", TaskRequest)
+TASK_TRUTH_KEY = KEYS.declare("truth/task", ScriptedTask)
+TASK_CUE_KEY = KEYS.declare("teacher/task", TaskCue)
+TASK_OBSERVED_KEY = KEYS.declare("imitator/task", TaskObserved)
+PROGRAM_SCORE_KEY = KEYS.declare("evaluator/program", ProgramScore)

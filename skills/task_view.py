@@ -1,0 +1,164 @@
+"""Seeing a block-moving task (thesis section 4.2, "Program-level imitation", step 1 of its algorithm: "Detect and
+localize objects around the demonstrator"; the experiment of section 4.3.3). Pure numpy and OpenCV.
+
+Per frame of the robot's held gaze over the table:
+
+* **The objects**: each known object is a colour blob (:mod:`skills.blobs`, the eyes' own blob features) seen by
+  both eyes, triangulated by the innate head model (:func:`skills.arm_features.triangulate`, with the head's
+  own joint angles) into the robot's head-base frame (x forward, y to the robot's left, z up) [m]. A blob at the
+  image border, smaller than ``min_area`` or seen by one eye only is not seen (the tracker bridges it, section
+  4.2: "our hand will occlude objects very frequently"). A blob of a colour that is not a known object is reported
+  as unknown (:func:`unknown_colours`): it takes no part in the task.
+* **The hand**: skin (:mod:`skills.skin`, chapter 3's colour clustering) in each eye, the connected component that
+  is the demonstrator's working hand: the one nearest its position in the last frame, or, at the start, the one
+  nearest the objects (the hand that will act on them; the other may lie idle on the table). Its centroids in the
+  two eyes, triangulated like the objects. ``None`` when either eye has no such component.
+
+The positions feed :mod:`skills.task_program`'s trackers (metres, its defaults).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from skills import skin
+from skills.arm_features import triangulate
+
+__all__ = ["HeadGeometry", "TaskViewConfig", "HandTrack", "head_angles", "object_positions", "unknown_colours",
+           "hand_component_uv", "hand_position"]
+
+HEAD_JOINTS = ("head_pan", "head_tilt", "eye_left_verge", "eye_right_verge")
+
+
+class BlobLike(Protocol):
+    name: str
+    u: float
+    v: float
+    area: float
+    at_border: bool
+
+
+@dataclass(frozen=True)
+class HeadGeometry:
+    """The innate head model (:mod:`skills.arm_features`): eye ``baseline`` [m], tilt axis ``eye_offset`` in front
+    of the pan axis [m]."""
+
+    baseline: float = 0.07
+    eye_offset: float = 0.15
+
+
+@dataclass(frozen=True)
+class TaskViewConfig:
+    """``objects``: blob colour -> object name (the task's objects); ``ignore``: colours that are the robot's own
+    markers (never objects, never unknown); ``min_area`` [px] of an object's blob in each eye; ``hand_min_area``
+    [px] of a skin component; ``hand_max_jump`` [px] farthest the hand's centroid moves between frames (else it is
+    taken anew)."""
+
+    objects: Mapping[str, str] = field(default_factory=lambda: {"red": "block_red", "yellow": "block_yellow",
+                                                                 "blue": "block_blue"})
+    ignore: tuple[str, ...] = ("green", "cyan")
+    min_area: float = 15.0
+    hand_min_area: int = 40
+    hand_max_jump: float = 60.0
+    head: HeadGeometry = HeadGeometry()
+
+
+def head_angles(q: Mapping[str, float]) -> tuple[float, float, float, float] | None:
+    """``(pan, tilt, vergence_left, vergence_right)`` [rad] from the joint state, None if one is missing."""
+    if any(j not in q or not math.isfinite(q[j]) for j in HEAD_JOINTS):
+        return None
+    return tuple(float(q[j]) for j in HEAD_JOINTS)  # type: ignore[return-value]
+
+
+def _stereo(angles: tuple[float, float, float, float], uv_l: Sequence[float], uv_r: Sequence[float],
+            camera: tuple[float, float, float, float], head: HeadGeometry) -> tuple[float, float, float] | None:
+    fx, fy, cx, cy = camera
+    p = triangulate(*angles, np.asarray(uv_l, float), np.asarray(uv_r, float), fx, fy, cx, cy, head.baseline,
+                    eye_offset=head.eye_offset)
+    if not np.all(np.isfinite(p)):
+        return None
+    return float(p[0]), float(p[1]), float(p[2])
+
+
+def _best(blobs: Sequence[BlobLike], colour: str, min_area: float) -> BlobLike | None:
+    cands = [b for b in blobs if b.name == colour and not b.at_border and b.area >= min_area]
+    return max(cands, key=lambda b: b.area) if cands else None
+
+
+def object_positions(left: Sequence[BlobLike], right: Sequence[BlobLike], angles: tuple[float, float, float, float],
+                     camera: tuple[float, float, float, float],
+                     config: TaskViewConfig = TaskViewConfig()) -> dict[str, tuple[float, float, float] | None]:
+    """Every known object's head-base position [m] (None: not seen by both eyes), by name."""
+    out: dict[str, tuple[float, float, float] | None] = {}
+    for colour, name in config.objects.items():
+        bl, br = _best(left, colour, config.min_area), _best(right, colour, config.min_area)
+        out[name] = None if bl is None or br is None else _stereo(angles, (bl.u, bl.v), (br.u, br.v), camera,
+                                                                  config.head)
+    return out
+
+
+def unknown_colours(left: Sequence[BlobLike], right: Sequence[BlobLike],
+                    config: TaskViewConfig = TaskViewConfig()) -> list[str]:
+    """Colours of blobs seen by both eyes (``min_area`` or more) that are neither a known object nor the robot's."""
+    def seen(blobs: Sequence[BlobLike]) -> set[str]:
+        return {b.name for b in blobs if b.area >= config.min_area}
+
+    known = set(config.objects) | set(config.ignore)
+    return sorted((seen(left) & seen(right)) - known)
+
+
+@dataclass(frozen=True)
+class HandTrack:
+    """The hand's centroid in each eye at the last frame it was found [px] (None: not yet)."""
+
+    left: tuple[float, float] | None = None
+    right: tuple[float, float] | None = None
+
+
+def hand_component_uv(rgb: np.ndarray, model: skin.SkinModel, near_uv: tuple[float, float] | None,
+                      min_area: int = 40, max_jump: float | None = None) -> tuple[float, float] | None:
+    """The centroid ``(u, v)`` [px] of the skin component nearest ``near_uv`` (its nearest pixel; None: the
+    largest), or None when no component of ``min_area`` pixels is within ``max_jump`` of it."""
+    mask = skin.skin_mask(rgb, model)
+    hand = skin.select_hand(mask, near_uv, min_area, max_jump if near_uv is not None else None)
+    if hand is None:
+        return None
+    vs, us = np.nonzero(hand)
+    return float(us.mean()), float(vs.mean())
+
+
+def hand_position(rgb_left: np.ndarray, rgb_right: np.ndarray, model: skin.SkinModel, track: HandTrack,
+                  angles: tuple[float, float, float, float], camera: tuple[float, float, float, float],
+                  objects_uv: tuple[tuple[float, float] | None, tuple[float, float] | None] = (None, None),
+                  config: TaskViewConfig = TaskViewConfig(),
+                  ) -> tuple[tuple[float, float, float] | None, HandTrack]:
+    """The working hand's head-base position [m] (None: not found in both eyes) and the updated track.
+
+    The component nearest the track's last centroid per eye (within ``hand_max_jump``), else, with no track in that
+    eye, the one nearest ``objects_uv`` (the objects' mean centroid in that eye; None: the largest)."""
+    uvs = []
+    for rgb, last, start in ((rgb_left, track.left, objects_uv[0]), (rgb_right, track.right, objects_uv[1])):
+        uv = None
+        if last is not None:
+            uv = hand_component_uv(rgb, model, last, config.hand_min_area, config.hand_max_jump)
+        if uv is None:
+            uv = hand_component_uv(rgb, model, start, config.hand_min_area, None)
+        uvs.append(uv)
+    new = HandTrack(left=uvs[0] or track.left, right=uvs[1] or track.right)
+    if uvs[0] is None or uvs[1] is None:
+        return None, new
+    return _stereo(angles, uvs[0], uvs[1], camera, config.head), new
+
+
+def mean_uv(blobs: Sequence[BlobLike], colours: Sequence[str]) -> tuple[float, float] | None:
+    """The mean centroid [px] of the blobs of ``colours`` (None: none seen)."""
+    pts = [(b.u, b.v) for b in blobs if b.name in colours]
+    if not pts:
+        return None
+    a = np.asarray(pts, float).mean(axis=0)
+    return float(a[0]), float(a[1])

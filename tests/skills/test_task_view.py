@@ -1,0 +1,123 @@
+"""skills.task_view: the blocks and the demonstrator's hand triangulated from both eyes (section 4.2, step 1)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pytest
+
+from skills import skin, task_view
+from skills.rotations import rot_y, rot_z
+
+CAMERA = (277.0, 277.0, 160.0, 120.0)
+ANGLES = (0.45, -1.0, 0.05, 0.05)
+HEAD = task_view.HeadGeometry()
+
+
+def project(p: np.ndarray, eye: str, angles=ANGLES, camera=CAMERA, head=HEAD) -> tuple[float, float]:
+    """The innate head model's pixel of head-base point ``p`` in one eye (the inverse of its rays)."""
+    pan, tilt, vl, vr = angles
+    fx, fy, cx, cy = camera
+    r_pan = rot_z(np.array([-pan]))[0]
+    r_h = r_pan @ rot_y(np.array([-tilt]))[0]
+    sign, v = (1.0, -vl) if eye == "left" else (-1.0, vr)
+    c = r_pan @ np.array([head.eye_offset, 0, 0]) + r_h @ np.array([0, sign * head.baseline / 2, 0])
+    r_e = r_h @ rot_z(np.array([v]))[0]
+    d = r_e.T @ (p - c)
+    return cx - fx * d[1] / d[0], cy - fy * d[2] / d[0]
+
+
+@dataclass
+class Blob:
+    name: str
+    u: float
+    v: float
+    area: float = 200.0
+    at_border: bool = False
+
+
+def blobs_of(points: dict[str, np.ndarray], eye: str) -> list[Blob]:
+    return [Blob(colour, *project(p, eye)) for colour, p in points.items()]
+
+
+def test_objects_are_triangulated_where_they_are() -> None:
+    pts = {"red": np.array([0.62, -0.35, -0.55]), "blue": np.array([0.55, -0.10, -0.56])}
+    got = task_view.object_positions(blobs_of(pts, "left"), blobs_of(pts, "right"), ANGLES, CAMERA)
+    assert got["block_red"] == pytest.approx(tuple(pts["red"]), abs=1e-6)
+    assert got["block_blue"] == pytest.approx(tuple(pts["blue"]), abs=1e-6)
+    assert got["block_yellow"] is None  # not seen at all
+
+
+def test_an_object_seen_by_one_eye_small_or_at_the_border_is_not_seen() -> None:
+    p = np.array([0.6, -0.3, -0.55])
+    left = [Blob("red", *project(p, "left")), Blob("blue", *project(p, "left"), area=3.0),
+            Blob("yellow", *project(p, "left"), at_border=True)]
+    right = [Blob("blue", *project(p, "right")), Blob("yellow", *project(p, "right"))]
+    got = task_view.object_positions(left, right, ANGLES, CAMERA)
+    assert got == {"block_red": None, "block_yellow": None, "block_blue": None}
+
+
+def test_unknown_colours_are_reported_and_the_robots_markers_are_not() -> None:
+    p = np.array([0.6, -0.3, -0.55])
+    left = [Blob(c, *project(p, "left")) for c in ("red", "magenta", "green", "cyan")]
+    right = [Blob(c, *project(p, "right")) for c in ("red", "magenta", "green")]
+    assert task_view.unknown_colours(left, right) == ["magenta"]
+    assert task_view.unknown_colours(left[:1], right[:1]) == []
+
+
+def test_head_angles_need_every_head_joint() -> None:
+    q = dict(zip(task_view.HEAD_JOINTS, ANGLES, strict=True))
+    assert task_view.head_angles(q) == ANGLES
+    assert task_view.head_angles({**q, "head_tilt": float("nan")}) is None
+    assert task_view.head_angles({k: v for k, v in q.items() if k != "eye_right_verge"}) is None
+
+
+SKIN_RGB = (224, 172, 140)
+
+
+def skin_model() -> skin.SkinModel:
+    patch = np.zeros((20, 20, 3), np.uint8)
+    patch[:] = SKIN_RGB
+    return skin.skin_model_from_samples(cv2.cvtColor(patch, cv2.COLOR_RGB2YCrCb))
+
+
+def image_with_hands(centres: list[tuple[int, int]], size: int = 12) -> np.ndarray:
+    img = np.full((240, 320, 3), (200, 200, 195), np.uint8)  # the table's grey-white
+    for u, v in centres:
+        img[v - size // 2 : v + size // 2, u - size // 2 : u + size // 2] = SKIN_RGB
+    return img
+
+
+def test_the_working_hand_is_the_one_near_the_objects_then_the_one_tracked() -> None:
+    model = skin_model()
+    hand = np.array([0.58, -0.25, -0.50])
+    idle = np.array([0.60, 0.20, -0.52])
+    ul, ur = project(hand, "left"), project(hand, "right")
+    il, ir = project(idle, "left"), project(idle, "right")
+    left = image_with_hands([tuple(map(round, ul)), tuple(map(round, il))])
+    right = image_with_hands([tuple(map(round, ur)), tuple(map(round, ir))])
+    near_objects = (project(np.array([0.6, -0.35, -0.55]), "left"), project(np.array([0.6, -0.35, -0.55]), "right"))
+    p, track = task_view.hand_position(left, right, model, task_view.HandTrack(), ANGLES, CAMERA, near_objects)
+    assert p is not None and np.linalg.norm(np.asarray(p) - hand) < 0.03  # pixel rounding
+    assert track.left == pytest.approx(ul, abs=1.0)
+    # the next frame, with no objects to go by: the track keeps the working hand, not the idle one
+    p2, _ = task_view.hand_position(left, right, model, track, ANGLES, CAMERA)
+    assert p2 is not None and np.linalg.norm(np.asarray(p2) - hand) < 0.03
+
+
+def test_no_hand_in_one_eye_is_no_hand() -> None:
+    model = skin_model()
+    hand = np.array([0.58, -0.25, -0.50])
+    left = image_with_hands([tuple(map(round, project(hand, "left")))])
+    right = image_with_hands([])
+    p, track = task_view.hand_position(left, right, model, task_view.HandTrack(), ANGLES, CAMERA)
+    assert p is None
+    assert track.left is not None and track.right is None
+
+
+def test_mean_uv() -> None:
+    assert task_view.mean_uv([Blob("red", 10, 20), Blob("blue", 30, 40), Blob("green", 0, 0)], ["red", "blue"]) == \
+        (20.0, 30.0)
+    assert task_view.mean_uv([Blob("green", 0, 0)], ["red"]) is None
