@@ -71,8 +71,10 @@ class TaskImitatorConfig(ActorConfig):
     min_area: float = Field(15.0, gt=0, description="an object's blob in each eye [px]")
     hand_min_area: int = Field(40, ge=1, description="a skin component [px]")
     move_threshold_m: float = Field(0.02, gt=0, description="skills.task_program.TrackerConfig.move_threshold")
-    rest_velocity_m_s: float = Field(0.05, gt=0, description="... rest_velocity: a block set down is still")
-    rest_frames: int = Field(8, ge=2, description="... rest_frames (at the body's frame rate)")
+    rest_velocity_m_s: float = Field(0.1, gt=0, description="... rest_velocity: a block set down is still")
+    rest_frames: int = Field(5, ge=2, description="... rest_frames (at the body's frame rate)")
+    visible_fraction: float = Field(0.7, gt=0, le=1, description="skills.task_view: a block partly hidden (its blob "
+                                                                 "below this fraction of its full area) is not seen")
     occlusion_radius_m: float = Field(0.08, gt=0)
     hand_away_m: float = Field(0.05, gt=0)
     follow_tolerance: float = Field(0.5, gt=0)
@@ -93,6 +95,8 @@ class TaskImitatorState(ActorState):
     hand_frames: int = 0
     unknown: list[str] = []
     last_time: float | None = None
+    full_area: dict[str, list[float]] = {}
+    """Each block's largest blob area in each eye so far [px] (skills.task_view.full_areas)."""
 
 
 class TaskImitatorFrame(TickFrame):
@@ -117,7 +121,7 @@ class TaskImitator(Actor):
         self.config: TaskImitatorConfig
         c = self.config
         self._view = task_view.TaskViewConfig(objects=dict(c.objects), min_area=c.min_area,
-                                              hand_min_area=c.hand_min_area)
+                                              visible_fraction=c.visible_fraction, hand_min_area=c.hand_min_area)
         self._tracker = task_program.TrackerConfig(
             move_threshold=c.move_threshold_m, follow_tolerance=c.follow_tolerance, rest_velocity=c.rest_velocity_m_s,
             rest_frames=c.rest_frames, occlusion_radius=c.occlusion_radius_m, hand_away=c.hand_away_m)
@@ -137,7 +141,7 @@ class TaskImitator(Actor):
             st.sequence, st.start_s, st.frames, st.hand_frames, st.unknown = msg.sequence, None, 0, 0, []
             st.segmenter = task_program.new_state(self.config.objects.values(), self._tracker, self._axis).to_dict()
             st.hand_left = st.hand_right = None
-            st.last_time = None
+            st.last_time, st.full_area = None, {}
             return None
         if st.sequence != msg.sequence:
             return None
@@ -167,7 +171,10 @@ class TaskImitator(Actor):
         camera = (frame.left.fx, frame.left.fy, frame.left.cx, frame.left.cy)
         found_l = [b for b in blobs.find_blobs(rgb_l, self._ranges).values() if b is not None]
         found_r = [b for b in blobs.find_blobs(rgb_r, self._ranges).values() if b is not None]
-        objects = task_view.object_positions(found_l, found_r, angles, camera, self._view)
+        full = task_view.full_areas({k: (v[0], v[1]) for k, v in st.full_area.items()}, found_l, found_r,
+                                    self._view)
+        st.full_area = {k: [a, b] for k, (a, b) in full.items()}
+        objects = task_view.object_positions(found_l, found_r, angles, camera, self._view, full)
         for colour in task_view.unknown_colours(found_l, found_r, self._view):
             if colour not in st.unknown:
                 log.warning("task_imitator: a %s object that is none of the known blocks: reported, not replayed",
@@ -214,7 +221,7 @@ class TaskImitator(Actor):
         events = [ObservedEvent(kind=TaskEventKind(e.kind.value), object=e.obj, time=e.time,
                                 detected_time=float(e.detected_time or e.time), position=_p3(e.position),
                                 cue="" if e.cue is None else e.cue.value)
-                  for e in seg.events if e.position is not None]
+                  for e in task_program.confirmed_events(seg) if e.position is not None]
         states = [ObservedState(time=s.time,
                                 positions=[ObjectPosition(name=n, position=_p3(p)) for n, p in s.positions.items()],
                                 relations=s.relation_strings()) for s in task.states]

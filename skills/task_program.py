@@ -105,6 +105,7 @@ __all__ = [
     "update",
     "current_world_state",
     "world_states",
+    "confirmed_events",
     "describe_task",
     "replay_actions",
     "relations_equal",
@@ -575,7 +576,11 @@ def _step_grasped(tr: ObjectTrack, t: float, p: Vec | None, h: Vec | None,
     else:
         since, total, count = None, None, 0
     offset = tr.offset
-    if h is not None and since is None:
+    (tp_, pp_) = tr.history[-1] if tr.history else (None, None)
+    moving = pp_ is None or t <= tp_ or _dist(p, pp_) > cfg.rest_velocity * (t - tp_)
+    if h is not None and since is None and moving:
+        # the in-hand offset while the object moves with the hand: not once it is set down and the hand withdraws
+        # (else the offset grows with the hand's withdrawal and the hand is never "away")
         offset = _sub(p, h)
     if since is not None and h is not None:
         reach = 0.0 if offset is None else _norm(offset)
@@ -784,9 +789,37 @@ def _pair_moves(events: Iterable[TaskEvent]) -> tuple[Move, ...]:
     return tuple(m for _, m in sorted(moves, key=lambda x: x[0]))
 
 
+def confirmed_events(state: SegmenterState) -> tuple[TaskEvent, ...]:
+    """The events of real moves, in the order decided: a grasp and its release less than ``move_threshold`` apart
+    (the known limit: a hand passing over a resting object, hiding it, is taken for a grasp, and the object is
+    released where it was) are dropped, and so is a grasp never released whose object is still within
+    ``move_threshold`` of where it was grasped (the hand passed over it at the end)."""
+    thr = state.config.move_threshold
+    drop: set[int] = set()
+    open_grasps: dict[str, int] = {}
+    for i, ev in enumerate(state.events):
+        if ev.kind is EventKind.GRASP:
+            open_grasps[ev.obj] = i
+        elif ev.obj in open_grasps:
+            g = open_grasps.pop(ev.obj)
+            a, b = state.events[g].position, ev.position
+            if a is not None and b is not None and _dist(a, b) < thr:
+                drop |= {g, i}
+    for name, g in open_grasps.items():
+        a, p = state.events[g].position, state.track(name).position
+        if a is not None and p is not None and _dist(a, p) < thr:
+            drop.add(g)
+    return tuple(ev for i, ev in enumerate(state.events) if i not in drop)
+
+
 def describe_task(state: SegmenterState) -> TaskDescription:
-    """The task observed so far: :func:`world_states` and the moves of the grasp/release pairs."""
-    return TaskDescription(world_states(state), _pair_moves(state.events))
+    """The task observed so far: :func:`world_states` and the moves of the grasp/release pairs, both of the
+    :func:`confirmed_events` only (a state recorded after a dropped release is dropped)."""
+    events = confirmed_events(state)
+    kept = set(events)
+    states = [s for s in world_states(state) if s.after is None or s.after in kept]
+    states = [replace(s, index=i) for i, s in enumerate(states)]
+    return TaskDescription(tuple(states), _pair_moves(events))
 
 
 def replay_actions(task: TaskDescription) -> tuple[Action, ...]:

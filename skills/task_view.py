@@ -6,7 +6,8 @@ Per frame of the robot's held gaze over the table:
 * **The objects**: each known object is a colour blob (:mod:`skills.blobs`, the eyes' own blob features) seen by
   both eyes, triangulated by the innate head model (:func:`skills.arm_features.triangulate`, with the head's
   own joint angles) into the robot's head-base frame (x forward, y to the robot's left, z up) [m]. A blob at the
-  image border, smaller than ``min_area`` or seen by one eye only is not seen (the tracker bridges it, section
+  image border, smaller than ``min_area``, seen by one eye only or partly hidden (smaller than most of its
+  unoccluded area, :func:`full_areas`) is not seen (the tracker bridges it, section
   4.2: "our hand will occlude objects very frequently"). A blob of a colour that is not a known object is reported
   as unknown (:func:`unknown_colours`): it takes no part in the task.
 * **The hand**: skin (:mod:`skills.skin`, chapter 3's colour clustering) in each eye, the connected component that
@@ -29,8 +30,8 @@ import numpy as np
 from skills import skin
 from skills.arm_features import triangulate
 
-__all__ = ["HeadGeometry", "TaskViewConfig", "HandTrack", "head_angles", "object_positions", "unknown_colours",
-           "hand_component_uv", "hand_position"]
+__all__ = ["HeadGeometry", "TaskViewConfig", "HandTrack", "head_angles", "full_areas", "object_positions",
+           "unknown_colours", "hand_component_uv", "hand_position", "mean_uv"]
 
 HEAD_JOINTS = ("head_pan", "head_tilt", "eye_left_verge", "eye_right_verge")
 
@@ -56,13 +57,15 @@ class HeadGeometry:
 class TaskViewConfig:
     """``objects``: blob colour -> object name (the task's objects); ``ignore``: colours that are the robot's own
     markers (never objects, never unknown); ``min_area`` [px] of an object's blob in each eye; ``hand_min_area``
-    [px] of a skin component; ``hand_max_jump`` [px] farthest the hand's centroid moves between frames (else it is
-    taken anew)."""
+    [px] of a skin component; ``visible_fraction``: of an object's full area, in each eye and between the eyes,
+    for it to count as seen (:func:`object_positions`); ``hand_max_jump`` [px] farthest the hand's centroid moves
+    between frames (else it is taken anew)."""
 
     objects: Mapping[str, str] = field(default_factory=lambda: {"red": "block_red", "yellow": "block_yellow",
                                                                  "blue": "block_blue"})
     ignore: tuple[str, ...] = ("green", "cyan")
     min_area: float = 15.0
+    visible_fraction: float = 0.7
     hand_min_area: int = 40
     hand_max_jump: float = 60.0
     head: HeadGeometry = HeadGeometry()
@@ -90,15 +93,41 @@ def _best(blobs: Sequence[BlobLike], colour: str, min_area: float) -> BlobLike |
     return max(cands, key=lambda b: b.area) if cands else None
 
 
-def object_positions(left: Sequence[BlobLike], right: Sequence[BlobLike], angles: tuple[float, float, float, float],
-                     camera: tuple[float, float, float, float],
-                     config: TaskViewConfig = TaskViewConfig()) -> dict[str, tuple[float, float, float] | None]:
-    """Every known object's head-base position [m] (None: not seen by both eyes), by name."""
-    out: dict[str, tuple[float, float, float] | None] = {}
+def full_areas(full: Mapping[str, tuple[float, float]], left: Sequence[BlobLike], right: Sequence[BlobLike],
+               config: TaskViewConfig = TaskViewConfig()) -> dict[str, tuple[float, float]]:
+    """The largest blob area [px] each known object has had in each eye, ``(left, right)``, updated with this
+    frame's blobs: what the object looks like unoccluded."""
+    out = dict(full)
     for colour, name in config.objects.items():
         bl, br = _best(left, colour, config.min_area), _best(right, colour, config.min_area)
-        out[name] = None if bl is None or br is None else _stereo(angles, (bl.u, bl.v), (br.u, br.v), camera,
-                                                                  config.head)
+        a_l, a_r = out.get(name, (0.0, 0.0))
+        out[name] = (max(a_l, bl.area if bl is not None else 0.0), max(a_r, br.area if br is not None else 0.0))
+    return out
+
+
+def object_positions(left: Sequence[BlobLike], right: Sequence[BlobLike], angles: tuple[float, float, float, float],
+                     camera: tuple[float, float, float, float], config: TaskViewConfig = TaskViewConfig(),
+                     full: Mapping[str, tuple[float, float]] | None = None,
+                     ) -> dict[str, tuple[float, float, float] | None]:
+    """Every known object's head-base position [m] (None: not seen by both eyes), by name.
+
+    With ``full`` (:func:`full_areas`), a partly hidden object is not seen either: its blob in an eye smaller than
+    ``visible_fraction`` of its full area there, or the two eyes' areas differing by more than that ratio. The
+    hand hides a block from one eye before the other; the two centroids are then of different parts of it and
+    their disparity is wrong by centimetres in depth (measured: 2-11 cm while the hand hovers over a block)."""
+    out: dict[str, tuple[float, float, float] | None] = {}
+    k = config.visible_fraction
+    for colour, name in config.objects.items():
+        bl, br = _best(left, colour, config.min_area), _best(right, colour, config.min_area)
+        if bl is None or br is None:
+            out[name] = None
+            continue
+        if full is not None and name in full:
+            f_l, f_r = full[name]
+            if bl.area < k * f_l or br.area < k * f_r or min(bl.area, br.area) < k * max(bl.area, br.area):
+                out[name] = None
+                continue
+        out[name] = _stereo(angles, (bl.u, bl.v), (br.u, br.v), camera, config.head)
     return out
 
 

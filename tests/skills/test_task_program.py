@@ -29,6 +29,7 @@ from skills.task_program import (
     TaskEvent,
     TaskSegmenter,
     TrackerConfig,
+    confirmed_events,
     describe_task,
     new_state,
     relations_equal,
@@ -399,3 +400,61 @@ def test_rejects_bad_input():
         new_state(["A", "A"])
     with pytest.raises(ValueError):
         TrackerConfig(rest_frames=1)
+
+
+def test_a_hand_passing_over_a_resting_object_is_not_a_move():
+    # The hand passes over C, hiding it (a grasp by occlusion), and goes on; C reappears where it was, and is
+    # released there: the pair is dropped from the confirmed events, the moves and the chain of states.
+    state = new_state(["C"])
+    c = np.array(START["C"])
+    t = 0.0
+    for k in range(90):
+        t += DT
+        h = np.array(HOME) + (c - np.array(HOME)) * min(1.0, k / 30) + (0.0, 0.3 * max(0.0, (k - 45) / 45))
+        hidden = 30 <= k < 40
+        state, _ = update(state, Frame(t, tuple(h), {"C": None if hidden else tuple(c)}))
+    kinds = [e.kind for e in state.events]
+    assert kinds == [EventKind.GRASP, EventKind.RELEASE]  # the known limit, as segmented online
+    assert confirmed_events(state) == ()
+    task = describe_task(state)
+    assert task.moves == () and len(task.states) == 1
+
+
+def test_a_grasp_never_released_of_an_object_that_did_not_move_is_dropped():
+    state = new_state(["C"])
+    c = np.array(START["C"])
+    t = 0.0
+    for k in range(40):
+        t += DT
+        h = np.array(HOME) + (c - np.array(HOME)) * min(1.0, k / 30)
+        state, _ = update(state, Frame(t, tuple(h), {"C": None if k >= 30 else tuple(c)}))
+    assert [e.kind for e in state.events] == [EventKind.GRASP]
+    assert confirmed_events(state) == ()
+
+
+def test_the_in_hand_offset_is_the_carrys_not_the_withdrawals():
+    # Carried 3 cm from the hand, set down, then the hand withdraws upwards: until the still window is full the
+    # object is static and the hand moving; the offset kept is the one while it moved with the hand.
+    state = new_state(["A"])
+    a, t = np.array((0.4, 0.0, 0.0)), 0.0
+    off = np.array((0.0, 0.0, -0.03))
+    for k in range(60):  # at rest, the hand comes down onto it
+        t += DT
+        state, _ = update(state, Frame(t, tuple(a - off + (0, 0, 0.2 * (1 - k / 59))), {"A": tuple(a)}))
+    for k in range(30):  # carried 15 cm along y
+        t += DT
+        p = a + (0.0, 0.005 * (k + 1), 0.0)
+        state, _ = update(state, Frame(t, tuple(p - off), {"A": tuple(p)}))
+    assert state.track("A").mode is ObjectState.GRASPED
+    p = tuple(p)
+    for k in range(3):  # set down; the hand rises 1 cm per frame
+        t += DT
+        state, _ = update(state, Frame(t, tuple(np.array(p) - off + (0, 0, 0.01 * (k + 1))), {"A": p}))
+    assert np.allclose(state.track("A").offset, off, atol=1e-9)
+    for k in range(3, 30):
+        t += DT
+        state, evs = update(state, Frame(t, tuple(np.array(p) - off + (0, 0, 0.01 * (k + 1))), {"A": p}))
+        if evs:
+            break
+    (ev,) = evs
+    assert ev.kind is EventKind.RELEASE and k + 1 <= 9  # the hand 8 cm up: |offset| 3 cm + hand_away 5 cm

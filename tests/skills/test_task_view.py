@@ -121,3 +121,19 @@ def test_mean_uv() -> None:
     assert task_view.mean_uv([Blob("red", 10, 20), Blob("blue", 30, 40), Blob("green", 0, 0)], ["red", "blue"]) == \
         (20.0, 30.0)
     assert task_view.mean_uv([Blob("green", 0, 0)], ["red"]) is None
+
+
+def test_a_block_partly_hidden_in_one_eye_is_not_seen() -> None:
+    # its full areas, then a frame where the hand hides half of it from the left eye: the centroids are of
+    # different parts of it, so it is taken as not seen rather than triangulated centimetres off
+    p = np.array([0.62, -0.35, -0.55])
+    left, right = [Blob("red", *project(p, "left"), area=200.0)], [Blob("red", *project(p, "right"), area=190.0)]
+    full = task_view.full_areas({}, left, right)
+    assert full == {"block_red": (200.0, 190.0), "block_yellow": (0.0, 0.0), "block_blue": (0.0, 0.0)}
+    half = [Blob("red", left[0].u + 3, left[0].v, area=100.0)]
+    full = task_view.full_areas(full, half, right)
+    assert full["block_red"] == (200.0, 190.0)  # the largest so far
+    assert task_view.object_positions(half, right, ANGLES, CAMERA, full=full)["block_red"] is None
+    assert task_view.object_positions(half, right, ANGLES, CAMERA)["block_red"] is not None  # without: a guess
+    got = task_view.object_positions(left, right, ANGLES, CAMERA, full=full)["block_red"]
+    assert got == pytest.approx(tuple(p), abs=1e-6)
