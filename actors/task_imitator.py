@@ -158,15 +158,15 @@ class TaskImitator(Actor):
             return None
         assert frame.left.header is not None
         now = frame.left.header.sim_time
-        if st.start_s is None:
-            st.start_s = now
-        t = now - st.start_s
-        if st.last_time is not None and t <= st.last_time:
-            return None  # a replayed tick
         q = dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(), strict=True))
         angles = task_view.head_angles(q)
         if angles is None:
             return None
+        if st.start_s is None:
+            st.start_s = now  # the first frame watched
+        t = now - st.start_s
+        if st.last_time is not None and t <= st.last_time:
+            return None  # a replayed tick
         rgb_l, rgb_r = frame.left.rgb.to_numpy(), frame.right.rgb.to_numpy()
         camera = (frame.left.fx, frame.left.fy, frame.left.cx, frame.left.cy)
         found_l = [b for b in blobs.find_blobs(rgb_l, self._ranges).values() if b is not None]

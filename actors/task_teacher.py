@@ -44,7 +44,7 @@ class Lesson(Frozen):
 
 class TaskTeacherConfig(ActorConfig):
     tasks: int = Field(20, ge=1, description="tasks shown (issue 12: at least 20)")
-    seed: int = Field(100, ge=0, description="task i's seed: seed + i (placement and moves)")
+    seed: int = Field(100, ge=0, lt=2**31, description="task i's seed: seed + i (placement and moves)")
     moves_range: tuple[int, int] = Field((2, 4), description="moves per task, inclusive")
     azimuth_deg: float = Field(180.0, allow_inf_nan=False, description="the demonstrator's place (180: across)")
     distance: float | None = Field(None, gt=0, allow_inf_nan=False, description="from the table centre [m]")
@@ -55,6 +55,8 @@ class TaskTeacherConfig(ActorConfig):
         lo, hi = self.moves_range
         if not 1 <= lo <= hi <= 8:
             raise ValueError(f"moves_range must be 1 <= lo <= hi <= 8, not {self.moves_range}")
+        if self.seed + self.tasks > 2**31:
+            raise ValueError(f"seed + tasks must stay below 2**31 (placement seeds), not {self.seed} + {self.tasks}")
         return self
 
 
@@ -125,4 +127,4 @@ class TaskTeacher(Actor):
             return [(TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.END, last=last)),
                     (metric_key(self.name, "tasks"), Metric(name="tasks", value=lesson.sequence))]
         st.step, st.lesson, st.t_next = Step.PLACE, st.lesson + 1, None
-        return None
+        return self.on_clock(tick, frame)  # the next task (or done) at the end of the gap, not a tick later
