@@ -13,8 +13,13 @@ sequence:
   parallel to, with the imitator's margin).
 
 Published per task as :class:`~schemas.program.ProgramScore` on ``evaluator/program``; metrics
-``metrics/task_evaluator/{event_precision,event_recall,segmented}`` (totals so far); after the task flagged
+``metrics/task_evaluator/{event_precision,event_recall,segmentation_rate}`` (totals so far); after the task flagged
 ``last`` by the caregiver, the ``program`` report (:func:`program_report`).
+
+**The choice of what to imitate** (issue 12 section 5): each :class:`~schemas.imitation.ImitationChoice` against
+the demonstration's intent (:func:`intent`: a task is the program level; a gesture the action level with its
+script's ``intent``, full arm or free elbow), as :class:`~schemas.imitation.ChoiceScore` on ``evaluator/choice``;
+after the last demonstration, the ``metric-choice`` report (:func:`choice_report`) when there were choices.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.registry import register
 from runtime.state import ActorState
 from schemas.base import Message
+from schemas.imitation import CHOICE_KEY, CHOICE_SCORE_KEY, ArmMetric, ChoiceScore, ImitationChoice, ImitationLevel
 from schemas.learning import REPORT_KEY, ExperimentReport, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.program import (
@@ -63,6 +69,11 @@ class TaskEvaluatorState(ActorState):
     last: int | None = None
     """The sequence flagged ``last`` by the caregiver."""
     reported: bool = False
+    shown: dict[int, str] = {}
+    """What each demonstration was ("task" or the gesture script), from the caregiver's cues."""
+    choices: list[dict[str, Any]] = []
+    """Every choice scored (ChoiceScore.model_dump plus its reason and evidence)."""
+    choice_reported: bool = False
 
 
 def scripted_events(task: ScriptedTask) -> list[tp.TaskEvent]:
@@ -97,6 +108,37 @@ def score_task(task: ScriptedTask, obs: TaskObserved, max_lag_s: float, margin_m
                         relations_correct=bool(obs.states) and seen_final == true_final, relations=relations)
 
 
+def intent(shown: str) -> tuple[ImitationLevel, ArmMetric | None]:
+    """The level and metric a demonstration asks for: a task the program level; a gesture the action level with
+    its script's ``intent`` (:class:`sim.demonstrator.script.DemoScript`)."""
+    if shown == "task":
+        return ImitationLevel.PROGRAM, None
+    from sim.demonstrator.script import load_demo
+
+    script_intent = load_demo(shown).intent
+    return ImitationLevel.ACTION, None if script_intent is None else ArmMetric(script_intent)
+
+
+def score_choice(msg: ImitationChoice, shown: str) -> ChoiceScore:
+    level, metric = intent(shown)
+    correct = msg.level == level and (level != ImitationLevel.ACTION or msg.metric == metric)
+    return ChoiceScore(sequence=msg.sequence, shown=shown, level=msg.level, metric=msg.metric, intended_level=level,
+                       intended_metric=metric, correct=correct)
+
+
+def choice_report(choices: list[dict[str, Any]]) -> dict[str, Any]:
+    """The ``metric-choice`` report: per demonstration its choice; ``accuracy`` the fraction chosen as intended
+    (level, and the metric at the action level); ``level_accuracy``; ``metric_accuracy`` over the demonstrations
+    chosen and intended at the action level."""
+    ok = [c["correct"] for c in choices]
+    lv = [c["level"] == c["intended_level"] for c in choices]
+    act = [c["metric"] == c["intended_metric"] for c in choices
+           if c["level"] == ImitationLevel.ACTION.value and c["intended_level"] == ImitationLevel.ACTION.value]
+    return {"demonstrations": choices, "n": len(choices), "accuracy": float(np.mean(ok)) if ok else None,
+            "level_accuracy": float(np.mean(lv)) if lv else None,
+            "metric_accuracy": float(np.mean(act)) if act else None}
+
+
 def program_report(scores: list[dict[str, Any]]) -> dict[str, Any]:
     """The ``program`` report: per task its score; over all the event precision and recall (matched over detected
     and over scripted, pooled), the median timing error, the fraction of tasks whose moves and final relations
@@ -118,10 +160,11 @@ def program_report(scores: list[dict[str, Any]]) -> dict[str, Any]:
 @register
 class TaskEvaluator(Actor):
     name = "task_evaluator"
-    inputs = {TASK_TRUTH_KEY: "on_script", TASK_OBSERVED_KEY: "on_observed", TASK_CUE_KEY: "on_cue"}
+    inputs = {TASK_TRUTH_KEY: "on_script", TASK_OBSERVED_KEY: "on_observed", TASK_CUE_KEY: "on_cue",
+              CHOICE_KEY: "on_choice"}
     State = TaskEvaluatorState
     state: TaskEvaluatorState
-    outputs = (PROGRAM_SCORE_KEY, METRIC_KEY, REPORT_KEY)
+    outputs = (PROGRAM_SCORE_KEY, CHOICE_SCORE_KEY, METRIC_KEY, REPORT_KEY)
     Config = TaskEvaluatorConfig
 
     def __init__(self, config: TaskEvaluatorConfig | None = None) -> None:
@@ -141,9 +184,28 @@ class TaskEvaluator(Actor):
         return self._score(ScriptedTask.model_validate(script), msg)
 
     def on_cue(self, msg: TaskCue) -> Outputs:
+        if msg.shown is not None:
+            self.state.shown = {**self.state.shown, msg.sequence: msg.shown}
         if msg.last:
             self.state.last = msg.sequence
         return self._maybe_report()
+
+    def on_choice(self, msg: ImitationChoice) -> Outputs:
+        st = self.state
+        shown = st.shown.get(msg.sequence)
+        if shown is None:
+            log.warning("task_evaluator: a choice for demonstration %d, which no cue named; not scored", msg.sequence)
+            return None
+        score = score_choice(msg, shown)
+        st.choices = [*st.choices, {**score.model_dump(mode="json", exclude={"header"}), "reason": msg.reason,
+                                    "moves": msg.moves, "hand_displacement_m": msg.hand_displacement_m,
+                                    "elbow_lift_m": msg.elbow_lift_m, "elbow_frames": msg.elbow_frames}]
+        log.info("task_evaluator: demonstration %d (%s): chose %s%s, %s", msg.sequence, shown, msg.level.value,
+                 "" if msg.metric is None else f" ({msg.metric.value})", "right" if score.correct else "wrong")
+        acc = choice_report(st.choices)["accuracy"]
+        return [(CHOICE_SCORE_KEY, score), (metric_key(self.name, "choice_accuracy"),
+                                            Metric(name="choice_accuracy", value=float(acc)))] + \
+            (self._maybe_report() or [])
 
     def _score(self, task: ScriptedTask, obs: TaskObserved) -> Outputs:
         c, st = self.config, self.state
@@ -168,8 +230,15 @@ class TaskEvaluator(Actor):
 
     def _maybe_report(self) -> list[tuple[str, Message]] | None:
         st = self.state
-        if st.reported or st.last is None or not any(s["sequence"] == st.last for s in st.scores):
+        out: list[tuple[str, Message]] = []
+        if st.last is None:
             return None
-        st.reported = True
-        return [(report_key("program"), ExperimentReport(name="program",
-                                                         data_json=json.dumps(program_report(st.scores))))]
+        if not st.reported and any(s["sequence"] == st.last for s in st.scores):
+            st.reported = True
+            out.append((report_key("program"), ExperimentReport(name="program",
+                                                                data_json=json.dumps(program_report(st.scores)))))
+        if not st.choice_reported and any(c["sequence"] == st.last for c in st.choices):
+            st.choice_reported = True
+            out.append((report_key("metric-choice"), ExperimentReport(
+                name="metric-choice", data_json=json.dumps(choice_report(st.choices)))))
+        return out or None

@@ -38,6 +38,7 @@ from runtime.registry import register
 from runtime.state import ActorState
 from schemas.base import Message
 from schemas.body import EYE_KEYS, JOINTS_KEY, EyeImage, JointState, MotorCommand, command_key
+from schemas.imitation import CHOICE_KEY, ArmMetric, ImitationChoice, ImitationLevel
 from schemas.program import (
     TASK_CUE_KEY,
     TASK_OBSERVED_KEY,
@@ -50,7 +51,7 @@ from schemas.program import (
     TaskEventKind,
     TaskObserved,
 )
-from skills import blobs, skin, task_program, task_view
+from skills import blobs, imitation_choice, skin, task_program, task_view
 
 log = logging.getLogger(__name__)
 
@@ -77,8 +78,17 @@ class TaskImitatorConfig(ActorConfig):
                                                                  "below this fraction of its full area) is not seen")
     occlusion_radius_m: float = Field(0.08, gt=0)
     hand_away_m: float = Field(0.05, gt=0)
+    max_hold_offset_m: float = Field(0.10, gt=0, description="... max_hold_offset: a held block is this near the "
+                                                             "hand's centroid")
     follow_tolerance: float = Field(0.5, gt=0)
     margin_m: float = Field(0.02, ge=0, description="relations: coordinates closer than this are in no order")
+    elbow_max_px: float = Field(120.0, gt=0, description="the elbow marker is within this of the hand [px]")
+    hand_moved_m: float = Field(0.10, gt=0, description="skills.imitation_choice: the arm moved")
+    elbow_lift_m: float = Field(0.10, gt=0, description="skills.imitation_choice: the elbow's pose carries "
+                                                        "information")
+    level: ImitationLevel | None = Field(None, description="the level to imitate at, whatever the context (None: "
+                                                           "chosen from it)")
+    metric: ArmMetric | None = Field(None, description="the action level's metric (None: chosen from the elbow)")
     seed: int = Field(0, ge=0)
 
 
@@ -95,6 +105,10 @@ class TaskImitatorState(ActorState):
     hand_frames: int = 0
     unknown: list[str] = []
     last_time: float | None = None
+    hand_path: list[list[float]] = []
+    """The hand's head-base positions in this demonstration [m], where seen."""
+    elbow_z: list[float] = []
+    """The elbow marker's height near the hand, where seen [m]."""
     full_area: dict[str, list[float]] = {}
     """Each block's largest blob area in each eye so far [px] (skills.task_view.full_areas)."""
 
@@ -112,7 +126,7 @@ class TaskImitator(Actor):
     Frame = TaskImitatorFrame
     State = TaskImitatorState
     state: TaskImitatorState
-    outputs = (TASK_OBSERVED_KEY, command_key("task_imitator"))
+    outputs = (TASK_OBSERVED_KEY, CHOICE_KEY, command_key("task_imitator"))
     Config = TaskImitatorConfig
     checkpoint_on = "clock"
 
@@ -124,9 +138,11 @@ class TaskImitator(Actor):
                                               visible_fraction=c.visible_fraction, hand_min_area=c.hand_min_area)
         self._tracker = task_program.TrackerConfig(
             move_threshold=c.move_threshold_m, follow_tolerance=c.follow_tolerance, rest_velocity=c.rest_velocity_m_s,
-            rest_frames=c.rest_frames, occlusion_radius=c.occlusion_radius_m, hand_away=c.hand_away_m)
+            rest_frames=c.rest_frames, occlusion_radius=c.occlusion_radius_m, hand_away=c.hand_away_m,
+            max_hold_offset=c.max_hold_offset_m)
         self._axis = task_program.RelationAxis(axis=1, left_positive=True, margin=c.margin_m)
         self._ranges = [r for r in blobs.DEFAULT_RANGES if r.name in c.objects or r.name not in ("green", "cyan")]
+        self._choice = imitation_choice.ChoiceConfig(hand_moved_m=c.hand_moved_m, elbow_lift_m=c.elbow_lift_m)
 
     def on_start(self) -> Outputs:
         c = self.config
@@ -141,7 +157,7 @@ class TaskImitator(Actor):
             st.sequence, st.start_s, st.frames, st.hand_frames, st.unknown = msg.sequence, None, 0, 0, []
             st.segmenter = task_program.new_state(self.config.objects.values(), self._tracker, self._axis).to_dict()
             st.hand_left = st.hand_right = None
-            st.last_time, st.full_area = None, {}
+            st.last_time, st.full_area, st.hand_path, st.elbow_z = None, {}, [], []
             return None
         if st.sequence != msg.sequence:
             return None
@@ -190,6 +206,11 @@ class TaskImitator(Actor):
             hand, track = task_view.hand_position(rgb_l, rgb_r, model, track, angles, camera, start, self._view)
             st.hand_left = None if track.left is None else list(track.left)
             st.hand_right = None if track.right is None else list(track.right)
+            if hand is not None:
+                st.hand_path = [*st.hand_path, list(hand)]
+                elbow = self._elbow(rgb_l, rgb_r, track, angles, camera)
+                if elbow is not None:
+                    st.elbow_z = [*st.elbow_z, elbow[2]]
         seg = task_program.SegmenterState.from_dict(st.segmenter) if st.segmenter else \
             task_program.new_state(self.config.objects.values(), self._tracker, self._axis)
         seg, events = task_program.update(seg, task_program.Frame(time=t, hand=hand, objects=objects))
@@ -199,6 +220,17 @@ class TaskImitator(Actor):
         st.frames += 1
         st.hand_frames += hand is not None
         return None
+
+    def _elbow(self, rgb_l: np.ndarray, rgb_r: np.ndarray, track: task_view.HandTrack,
+               angles: tuple[float, float, float, float],
+               camera: tuple[float, float, float, float]) -> tuple[float, float, float] | None:
+        """The demonstrator's elbow marker next to its working hand, triangulated [m] (None: not in both eyes)."""
+        c = self.config
+        uv_l = task_view.marker_near(rgb_l, blobs.CYAN, track.left, c.elbow_max_px)
+        uv_r = task_view.marker_near(rgb_r, blobs.CYAN, track.right, c.elbow_max_px)
+        if uv_l is None or uv_r is None:
+            return None
+        return task_view.stereo_point(angles, uv_l, uv_r, camera, self._view)
 
     def _skin(self, rgb: np.ndarray) -> skin.SkinModel | None:
         st = self.state
@@ -229,12 +261,28 @@ class TaskImitator(Actor):
                               release_time=float(m.release_time or 0.0),
                               start=_p3(m.from_position if m.from_position is not None else m.to_position),
                               end=_p3(m.to_position)) for m in task.moves]
+        evidence = imitation_choice.Evidence(moves=len(moves),
+                                             hand_displacement_m=imitation_choice.displacement(st.hand_path),
+                                             elbow_lift_m=imitation_choice.lift(st.elbow_z),
+                                             elbow_frames=len(st.elbow_z))
+        c = self.config
+        choice = imitation_choice.choose(
+            evidence, self._choice, level=None if c.level is None else imitation_choice.Level(c.level.value),
+            metric=None if c.metric is None else imitation_choice.ArmMetric(c.metric.value))
         msg: Message = TaskObserved(sequence=st.sequence, start_s=st.start_s or 0.0, frames=st.frames,
-                                    hand_frames=st.hand_frames, events=events,
-                                    states=states, moves=moves, unknown=list(st.unknown))
+                                    hand_frames=st.hand_frames, hand_displacement_m=evidence.hand_displacement_m,
+                                    elbow_lift_m=evidence.elbow_lift_m, elbow_frames=evidence.elbow_frames,
+                                    events=events, states=states, moves=moves, unknown=list(st.unknown))
+        chosen = ImitationChoice(sequence=st.sequence, level=ImitationLevel(choice.level.value),
+                                 metric=None if choice.metric is None else ArmMetric(choice.metric.value),
+                                 reason=choice.reason, moves=evidence.moves,
+                                 hand_displacement_m=evidence.hand_displacement_m,
+                                 elbow_lift_m=evidence.elbow_lift_m, elbow_frames=evidence.elbow_frames)
+        log.info("task_imitator: demonstration %d: imitate at the %s level%s: %s", st.sequence, choice.level.value,
+                 "" if choice.metric is None else f" ({choice.metric.value})", choice.reason)
         log.info("task_imitator: task %d: %d events, %d moves (%s), %d/%d frames with the hand", st.sequence,
                  len(events), len(moves), ", ".join(m.object for m in moves), st.hand_frames, st.frames)
-        return [(TASK_OBSERVED_KEY, msg)]
+        return [(TASK_OBSERVED_KEY, msg), (CHOICE_KEY, chosen)]
 
 
 def _p3(p: Any) -> tuple[float, float, float]:

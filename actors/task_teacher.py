@@ -6,6 +6,8 @@ Like the :mod:`actors.gesture_teacher` it is part of the robot's world: it asks 
 placement of the task's seed, and the demonstrator moving them in a random chain of moves onto the target places
 and free spots, :func:`sim.demonstrator.task_demos.random_task`), and tells the robot when each starts and ends
 (``teacher/task``), the last one's flagged ``last``. ``metrics/task_teacher/done`` is 1 once all are shown.
+With ``gestures`` it also shows gestures (``world/gesture``) among the tasks, cued the same way: the mixed set of
+issue 12 section 5, where the robot must find out what to imitate (the cue's ``shown`` is for the evaluation).
 
 The schedule (:func:`schedule`): ``tasks`` tasks, task ``i`` with seed ``seed + i`` and ``n_moves`` drawn in
 ``moves_range`` by the teacher's own generator (its plan: the body draws the moves themselves from the seed), each
@@ -25,21 +27,25 @@ from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState
-from schemas.base import Frozen
+from schemas.base import Frozen, Message
 from schemas.body import JOINTS_KEY, JointState
+from schemas.imitation import GESTURE_KEY, GestureRequest
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.program import TASK_CUE_KEY, TASK_KEY, TaskCue, TaskCueEvent, TaskRequest
+from sim.demonstrator.script import demo_names, load_demo
 from sim.demonstrator.task_demos import TIMING
 
 
 class Lesson(Frozen):
-    """One scheduled task: ``seed``, ``n_moves`` at ``azimuth_deg``, ``duration`` [s] (the script's length)."""
+    """One scheduled demonstration: a task (``seed``, ``n_moves``) or, with ``gesture``, that gesture script, at
+    ``azimuth_deg``, ``duration`` [s] (the script's length)."""
 
     sequence: int
     seed: int
     n_moves: int
     azimuth_deg: float
     duration: float
+    gesture: str | None = None
 
 
 class TaskTeacherConfig(ActorConfig):
@@ -49,12 +55,19 @@ class TaskTeacherConfig(ActorConfig):
     azimuth_deg: float = Field(180.0, allow_inf_nan=False, description="the demonstrator's place (180: across)")
     distance: float | None = Field(None, gt=0, allow_inf_nan=False, description="from the table centre [m]")
     gap_s: float = Field(1.0, ge=0, description="after each task's script [s]")
+    gestures: list[str] = Field(default_factory=list, description="gesture scripts (sim/demos) shown too, each at "
+                                                                  "each of gesture_azimuths_deg, mixed among the "
+                                                                  "tasks (issue 12 section 5: a mixed set)")
+    gesture_azimuths_deg: list[float] = Field(default_factory=lambda: [180.0])
 
     @model_validator(mode="after")
     def _range(self) -> TaskTeacherConfig:
         lo, hi = self.moves_range
         if not 1 <= lo <= hi <= 8:
             raise ValueError(f"moves_range must be 1 <= lo <= hi <= 8, not {self.moves_range}")
+        unknown = [g for g in self.gestures if g not in demo_names()]
+        if unknown:
+            raise ValueError(f"no gesture script {', '.join(unknown)} (scripts: {', '.join(demo_names())})")
         if self.seed + self.tasks > 2**31:
             raise ValueError(f"seed + tasks must stay below 2**31 (placement seeds), not {self.seed} + {self.tasks}")
         return self
@@ -74,15 +87,22 @@ class TaskTeacherState(ActorState):
 
 
 def schedule(c: TaskTeacherConfig) -> list[Lesson]:
-    """The tasks in order; sequence numbers from 1."""
+    """The demonstrations in order; sequence numbers from 1. Without gestures, the tasks; with them, the tasks
+    and the gestures (each at each azimuth) in an order shuffled by the teacher's generator."""
     rng = np.random.default_rng(c.seed)
     lo, hi = c.moves_range
     out = []
     for i in range(c.tasks):
         n = int(rng.integers(lo, hi + 1))
-        out.append(Lesson(sequence=i + 1, seed=c.seed + i, n_moves=n, azimuth_deg=c.azimuth_deg,
+        out.append(Lesson(sequence=0, seed=c.seed + i, n_moves=n, azimuth_deg=c.azimuth_deg,
                           duration=TIMING.duration(n)))
-    return out
+    for g in c.gestures:
+        for az in c.gesture_azimuths_deg:
+            out.append(Lesson(sequence=0, seed=c.seed, n_moves=0, azimuth_deg=az, duration=load_demo(g).length,
+                              gesture=g))
+    if c.gestures:
+        out = [out[i] for i in rng.permutation(len(out))]
+    return [lesson.model_copy(update={"sequence": i + 1}) for i, lesson in enumerate(out)]
 
 
 class TaskTeacherFrame(TickFrame):
@@ -95,7 +115,7 @@ class TaskTeacher(Actor):
     Frame = TaskTeacherFrame
     State = TaskTeacherState
     state: TaskTeacherState
-    outputs = (TASK_KEY, TASK_CUE_KEY, METRIC_KEY)
+    outputs = (TASK_KEY, GESTURE_KEY, TASK_CUE_KEY, METRIC_KEY)
     Config = TaskTeacherConfig
 
     def __init__(self, config: TaskTeacherConfig | None = None) -> None:
@@ -119,12 +139,21 @@ class TaskTeacher(Actor):
         if st.step == Step.PLACE:
             # the request places the blocks and starts the script at once (the script's first second is at rest)
             st.step, st.t_next = Step.SHOWING, now + lesson.duration
-            return [(TASK_KEY, TaskRequest(sequence=lesson.sequence, seed=lesson.seed, azimuth_deg=lesson.azimuth_deg,
-                                           distance=c.distance, n_moves=lesson.n_moves)),
-                    (TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.START, last=last))]
+            shown = lesson.gesture or "task"
+            if lesson.gesture is not None:
+                request: tuple[str, Message] = (GESTURE_KEY, GestureRequest(
+                    sequence=lesson.sequence, script=lesson.gesture, azimuth_deg=lesson.azimuth_deg,
+                    distance=c.distance))
+            else:
+                request = (TASK_KEY, TaskRequest(sequence=lesson.sequence, seed=lesson.seed,
+                                                 azimuth_deg=lesson.azimuth_deg, distance=c.distance,
+                                                 n_moves=lesson.n_moves))
+            return [request, (TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.START, last=last,
+                                                    shown=shown))]
         if st.step == Step.SHOWING:
             st.step, st.t_next = Step.GAP, now + c.gap_s
-            return [(TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.END, last=last)),
+            return [(TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.END, last=last,
+                                           shown=lesson.gesture or "task")),
                     (metric_key(self.name, "tasks"), Metric(name="tasks", value=lesson.sequence))]
         st.step, st.lesson, st.t_next = Step.PLACE, st.lesson + 1, None
         return self.on_clock(tick, frame)  # the next task (or done) at the end of the gap, not a tick later

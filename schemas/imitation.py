@@ -9,6 +9,10 @@
   demonstrator's image points) or why it saw nothing, the view-point-transformed arm and the command it gave.
 * ``evaluator/imitation`` (:class:`ImitationScore`): per gesture, the evaluator's comparison of the robot's arm
   with the demonstrator's, from the simulator's truth (evaluation only).
+* ``imitator/choice`` (:class:`ImitationChoice`): after each demonstration, what the robot chose to imitate: the
+  level (program or action, or nothing) and, at the action level, the metric (full arm or free elbow), with the
+  evidence (:mod:`skills.imitation_choice`; issue 12 section 5).
+* ``evaluator/choice`` (:class:`ChoiceScore`): that choice against the demonstration's intent (evaluation only).
 """
 
 from __future__ import annotations
@@ -45,6 +49,22 @@ class VptKind(StrEnum):
     """The 3D VPT (4.1.1) and the full-arm SMM: the metric ``im_3D``."""
     TWO_D = "2d"
     """The 2D VPT (4.1.2, eq. 4.3) and the free-elbow SMM: the metric ``im_2D``."""
+
+
+class ImitationLevel(StrEnum):
+    PROGRAM = "program"
+    """The world's state changed: reproduce the task (the chain of world states, section 4.2)."""
+    ACTION = "action"
+    """The arm moved, no object did: reproduce the movement."""
+    NONE = "none"
+    """Nothing to imitate."""
+
+
+class ArmMetric(StrEnum):
+    FULL_ARM = "full_arm"
+    """The arm's posture matters: the 3D VPT and the full-arm SMM (im_3D)."""
+    FREE_ELBOW = "free_elbow"
+    """Only the hand's path matters: the 2D VPT and the free-elbow SMM (im_2D)."""
 
 
 class GestureRequest(Message):
@@ -111,7 +131,38 @@ class ImitationScore(Message):
     missing: int = Field(ge=0)
 
 
+class ImitationChoice(Message):
+    """What the robot chose to imitate of demonstration ``sequence``: ``level``, ``metric`` (at the action level),
+    ``reason`` in words; the evidence: ``moves`` objects moved, ``hand_displacement_m`` (None: the hand never seen),
+    ``elbow_lift_m`` (None: the elbow not seen) in ``elbow_frames`` frames."""
+
+    sequence: int = Field(ge=0)
+    level: ImitationLevel
+    metric: ArmMetric | None = None
+    reason: str
+    moves: int = Field(ge=0)
+    hand_displacement_m: float | None = Field(None, ge=0)
+    elbow_lift_m: float | None = Field(None, ge=0)
+    elbow_frames: int = Field(0, ge=0)
+
+
+class ChoiceScore(Message):
+    """Demonstration ``sequence`` (``shown``: "task" or the gesture script) chosen as ``level``/``metric``, against
+    its intent (``intended_level``, ``intended_metric``: a task's is the program level, a gesture's the action level
+    with its script's ``intent``); ``correct``: both agree (the metric only at the action level)."""
+
+    sequence: int = Field(ge=0)
+    shown: str
+    level: ImitationLevel
+    metric: ArmMetric | None = None
+    intended_level: ImitationLevel
+    intended_metric: ArmMetric | None = None
+    correct: bool
+
+
 GESTURE_KEY = KEYS.declare("world/gesture", GestureRequest)
 GESTURE_CUE_KEY = KEYS.declare("teacher/gesture", GestureCue)
 IMITATION_KEY = KEYS.declare("imitator/state", ImitationState)
 IMITATION_SCORE_KEY = KEYS.declare("evaluator/imitation", ImitationScore)
+CHOICE_KEY = KEYS.declare("imitator/choice", ImitationChoice)
+CHOICE_SCORE_KEY = KEYS.declare("evaluator/choice", ChoiceScore)

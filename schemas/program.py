@@ -83,11 +83,13 @@ class ScriptedTask(Message):
 
 
 class TaskCue(Message):
-    """The caregiver's word: demonstration ``sequence`` starts or ends; ``last``: no other follows."""
+    """The caregiver's word: demonstration ``sequence`` starts or ends; ``last``: no other follows. ``shown``: what
+    is shown, "task" or a gesture script's name, for the evaluation (the robot uses none of it: it finds out)."""
 
     sequence: int = Field(ge=0)
     event: TaskCueEvent
     last: bool = False
+    shown: str | None = None
 
 
 class ObservedEvent(Frozen):
@@ -136,6 +138,11 @@ class TaskObserved(Message):
     start_s: float = Field(ge=0)
     frames: int = Field(ge=0)
     hand_frames: int = Field(ge=0)
+    hand_displacement_m: float | None = Field(None, ge=0)
+    """How far the hand went from where it started (skills.imitation_choice.displacement; None: never seen)."""
+    elbow_lift_m: float | None = Field(None, ge=0)
+    """The range of the elbow marker's height near the hand (skills.imitation_choice.lift; None: never seen)."""
+    elbow_frames: int = Field(0, ge=0)
     events: list[ObservedEvent]
     states: list[ObservedState]
     moves: list[ObservedMove]

@@ -221,6 +221,9 @@ class TrackerConfig:
             the hand's).
         hand_away: how much farther than the in-hand offset the hand must be from a static grasped object for its
             release (0.05 m: an object's width; the hand opens and withdraws).
+        max_hold_offset: the farthest a held object is from the hand (0.10 m: a hand's size). An object seen
+            farther is not in the hand: its offset is not taken as the in-hand offset (it reappears from under the
+            hand that has let go and withdrawn).
     """
 
     move_threshold: float = 0.02
@@ -229,9 +232,11 @@ class TrackerConfig:
     rest_frames: int = 5
     occlusion_radius: float = 0.08
     hand_away: float = 0.05
+    max_hold_offset: float = 0.10
 
     def __post_init__(self) -> None:
-        for name in ("move_threshold", "follow_tolerance", "rest_velocity", "occlusion_radius", "hand_away"):
+        for name in ("move_threshold", "follow_tolerance", "rest_velocity", "occlusion_radius", "hand_away",
+                     "max_hold_offset"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"TrackerConfig: {name} must be positive and finite, got {v!r}")
@@ -576,11 +581,15 @@ def _step_grasped(tr: ObjectTrack, t: float, p: Vec | None, h: Vec | None,
     else:
         since, total, count = None, None, 0
     offset = tr.offset
-    (tp_, pp_) = tr.history[-1] if tr.history else (None, None)
-    moving = pp_ is None or t <= tp_ or _dist(p, pp_) > cfg.rest_velocity * (t - tp_)
-    if h is not None and since is None and moving:
-        # the in-hand offset while the object moves with the hand: not once it is set down and the hand withdraws
-        # (else the offset grows with the hand's withdrawal and the hand is never "away")
+    # the in-hand offset while the object moves with the hand: not once it is set down and the hand withdraws, nor
+    # at its first sight after it was hidden under the hand (it may have been set down meanwhile): else the offset
+    # grows with the hand's withdrawal and the hand is never "away"
+    if tr.history:
+        tp_, pp_ = tr.history[-1]
+        moving = t > tp_ and _dist(p, pp_) > cfg.rest_velocity * (t - tp_)
+    else:
+        moving = offset is None
+    if h is not None and since is None and moving and _dist(p, h) <= cfg.max_hold_offset:
         offset = _sub(p, h)
     if since is not None and h is not None:
         reach = 0.0 if offset is None else _norm(offset)

@@ -15,6 +15,9 @@ Per frame of the robot's held gaze over the table:
   nearest the objects (the hand that will act on them; the other may lie idle on the table). Its centroids in the
   two eyes, triangulated like the objects. ``None`` when either eye has no such component.
 
+* **The elbow** (for choosing the metric, :mod:`skills.imitation_choice`): the demonstrator's elbow marker
+  nearest the working hand in each eye (:func:`marker_near`), triangulated.
+
 The positions feed :mod:`skills.task_program`'s trackers (metres, its defaults).
 """
 
@@ -27,11 +30,11 @@ from typing import Protocol
 
 import numpy as np
 
-from skills import skin
+from skills import blobs, skin
 from skills.arm_features import triangulate
 
 __all__ = ["HeadGeometry", "TaskViewConfig", "HandTrack", "head_angles", "full_areas", "object_positions",
-           "unknown_colours", "hand_component_uv", "hand_position", "mean_uv"]
+           "unknown_colours", "hand_component_uv", "hand_position", "mean_uv", "marker_near", "stereo_point"]
 
 HEAD_JOINTS = ("head_pan", "head_tilt", "eye_left_verge", "eye_right_verge")
 
@@ -191,3 +194,27 @@ def mean_uv(blobs: Sequence[BlobLike], colours: Sequence[str]) -> tuple[float, f
         return None
     a = np.asarray(pts, float).mean(axis=0)
     return float(a[0]), float(a[1])
+
+
+def marker_near(rgb: np.ndarray, colour: blobs.ColorRange, near_uv: tuple[float, float] | None, max_px: float,
+                min_area: int = 8) -> tuple[float, float] | None:
+    """The centroid ``(u, v)`` [px] of the ``colour`` component (of ``min_area`` pixels or more) nearest
+    ``near_uv`` within ``max_px``, or None: the demonstrator's elbow marker next to its working hand (both elbows
+    wear one; the robot's own elbow marker is far from the demonstrator's hand)."""
+    if near_uv is None:
+        return None
+    mask = blobs.clean_mask(blobs.color_mask(blobs.rgb_to_hsv(rgb), colour))
+    _, comps = skin.skin_blobs(mask, min_area)
+    best, out = math.inf, None
+    for c in comps:
+        d = math.hypot(c.centre_uv[0] - near_uv[0], c.centre_uv[1] - near_uv[1])
+        if d < best and d <= max_px and not c.at_border:
+            best, out = d, c.centre_uv
+    return out
+
+
+def stereo_point(angles: tuple[float, float, float, float], uv_left: tuple[float, float],
+                 uv_right: tuple[float, float], camera: tuple[float, float, float, float],
+                 config: TaskViewConfig = TaskViewConfig()) -> tuple[float, float, float] | None:
+    """The head-base point [m] seen at ``uv_left`` and ``uv_right`` (None: the rays are parallel)."""
+    return _stereo(angles, uv_left, uv_right, camera, config.head)

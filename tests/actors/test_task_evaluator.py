@@ -295,3 +295,43 @@ def test_program_report_of_nothing_and_of_nothing_detected() -> None:
     rep = program_report([row])
     assert rep["event_precision"] is None and rep["event_recall"] == 0.0 and rep["timing_error_median_s"] is None
     assert rep["segmentation_rate"] == 0.0
+
+
+# ------------------------------------------------------------------------------------ the choice (section 5)
+
+
+def _choice(sequence: int, level: str, metric: str | None = None):
+    from schemas.imitation import ArmMetric, ImitationChoice, ImitationLevel
+
+    return ImitationChoice(sequence=sequence, level=ImitationLevel(level),
+                           metric=None if metric is None else ArmMetric(metric), reason="test", moves=0)
+
+
+def test_each_choice_is_scored_against_the_demonstrations_intent_and_reported_after_the_last() -> None:
+    from schemas.imitation import CHOICE_SCORE_KEY
+    from schemas.program import TaskCue as Cue
+    from schemas.program import TaskCueEvent as Ev
+
+    ev = TaskEvaluator()
+    shown = {1: "task", 2: "hover_left", 3: "lift_left", 4: "lift_left"}
+    for seq, what in shown.items():
+        ev.on_cue(Cue(sequence=seq, event=Ev.START, shown=what, last=seq == 4))
+    out = dict(ev.on_choice(_choice(1, "program")) or [])
+    assert out[CHOICE_SCORE_KEY].correct and out[CHOICE_SCORE_KEY].intended_level.value == "program"
+    out = dict(ev.on_choice(_choice(2, "action", "free_elbow")) or [])
+    assert out[CHOICE_SCORE_KEY].correct and out[CHOICE_SCORE_KEY].intended_metric.value == "free_elbow"
+    out = dict(ev.on_choice(_choice(3, "action", "free_elbow")) or [])
+    assert not out[CHOICE_SCORE_KEY].correct  # lift_left's intent is the full arm
+    assert "experiment/report/metric-choice" not in out
+    out = dict(ev.on_choice(_choice(4, "program")) or [])  # a gesture taken for a task
+    assert not out[CHOICE_SCORE_KEY].correct
+    rep = json.loads(out["experiment/report/metric-choice"].data_json)
+    assert rep["n"] == 4 and rep["accuracy"] == 0.5 and rep["level_accuracy"] == 0.75
+    assert rep["metric_accuracy"] == 0.5  # of the two chosen and intended at the action level
+    assert ev.on_cue(Cue(sequence=4, event=Ev.END, shown="lift_left", last=True)) is None  # reported once
+
+
+def test_a_choice_no_cue_named_is_not_scored(caplog) -> None:
+    ev = TaskEvaluator()
+    assert ev.on_choice(_choice(9, "none")) is None
+    assert "no cue named" in caplog.text

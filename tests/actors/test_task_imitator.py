@@ -14,6 +14,7 @@ import pytest
 from actors.task_imitator import HEAD, TaskImitator, TaskImitatorConfig, TaskImitatorFrame
 from schemas.base import Header, NDArray
 from schemas.body import EyeImage, JointState, MotorCommand
+from schemas.imitation import CHOICE_KEY, ImitationLevel
 from schemas.program import TASK_OBSERVED_KEY, TaskCue, TaskCueEvent, TaskEventKind, TaskObserved
 from skills import blobs
 from skills import task_program as tp
@@ -126,7 +127,9 @@ def watch(actor: TaskImitator, scene: Callable[[float], dict[str, np.ndarray]], 
         said += actor.on_clock(k, frame(k, k * DT, scene(k * DT))) or []
     out = actor.on_cue(TaskCue(sequence=sequence, event=TaskCueEvent.END, last=True)) or []
     obs = [m for key, m in out if key == TASK_OBSERVED_KEY]
-    assert len(out) == len(obs) <= 1
+    choices = [m for key, m in out if key == CHOICE_KEY]
+    assert len(obs) == len(choices) <= 1 and len(out) == 2 * len(obs)  # the description and the choice
+    actor.choice = choices[0] if choices else None  # type: ignore[attr-defined]
     return said, obs[0] if obs else None
 
 
@@ -185,6 +188,9 @@ def test_one_move_of_the_red_block_one_grasp_one_release_at_their_times(demonstr
     assert np.linalg.norm(np.subtract(move.start, RED_0)) < 0.02
     assert np.linalg.norm(np.subtract(move.end, RED_1)) < 0.02  # where it was put
     assert actor.state.sequence is None and actor.state.skin is not None
+    # a block moved: the program level (issue 12 section 5); the evidence is the description's
+    assert actor.choice.level is ImitationLevel.PROGRAM and actor.choice.metric is None
+    assert actor.choice.moves == 1 and obs.hand_displacement_m is not None and obs.hand_displacement_m > 0.1
 
 
 def test_the_chain_of_states_has_the_blocks_new_order(demonstration) -> None:
@@ -257,8 +263,10 @@ def test_frames_before_start_an_end_of_another_task_and_a_replayed_tick() -> Non
     actor.on_clock(6, frame(6, 6 * DT, still(0)))
     out = actor.on_cue(TaskCue(sequence=5, event=TaskCueEvent.END))
     assert out is not None
-    ((key, obs),) = out
+    ((key, obs), (ckey, choice)) = out
     assert key == TASK_OBSERVED_KEY and obs.sequence == 5 and obs.frames == 4 and obs.hand_frames == 4
+    # nothing moved, the hand stood still: nothing to imitate
+    assert ckey == CHOICE_KEY and choice.sequence == 5 and choice.level is ImitationLevel.NONE
     assert obs.start_s == pytest.approx(T0 + 3 * DT)
     assert actor.on_clock(7, frame(7, 7 * DT, still(0))) is None and actor.state.sequence is None  # after its end
     # a frame without the head's angles is skipped

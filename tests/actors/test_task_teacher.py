@@ -135,3 +135,25 @@ def test_silent_until_the_body_speaks() -> None:
     assert actor.state.t_next is None and actor.state.lesson == 0
     out = actor.on_clock(1, frame(1))
     assert out is not None and [key for key, _ in out] == [TASK_KEY, TASK_CUE_KEY]
+
+
+def test_a_mixed_set_shows_the_gestures_among_the_tasks_cued_with_what_was_shown() -> None:
+    from schemas.imitation import GESTURE_KEY, GestureRequest
+    from sim.demonstrator.script import load_demo
+
+    c = TaskTeacherConfig(**SHORT, gestures=["hover_left", "lift_left"], gesture_azimuths_deg=[170.0, 190.0])
+    lessons = schedule(c)
+    assert len(lessons) == 3 + 4 and [x.sequence for x in lessons] == list(range(1, 8))
+    gestures = [x for x in lessons if x.gesture is not None]
+    assert sorted((x.gesture, x.azimuth_deg) for x in gestures) == [
+        ("hover_left", 170.0), ("hover_left", 190.0), ("lift_left", 170.0), ("lift_left", 190.0)]
+    assert all(x.duration == load_demo(x.gesture).length for x in gestures)
+    assert [x.gesture for x in lessons] != [None] * 3 + [x.gesture for x in gestures]  # shuffled, not appended
+    assert schedule(c) == lessons
+    out = run(TaskTeacher(c), 0, total_ticks(c) + 400)
+    requests = [m for _, key, m in out if key in (TASK_KEY, GESTURE_KEY)]
+    assert [type(m) for m in requests] == [GestureRequest if x.gesture else TaskRequest for x in lessons]
+    starts = [m for _, key, m in out if key == TASK_CUE_KEY and m.event is TaskCueEvent.START]
+    assert [m.shown for m in starts] == [x.gesture or "task" for x in lessons]
+    with pytest.raises(ValidationError, match="no gesture script"):
+        TaskTeacherConfig(gestures=["juggle"])

@@ -458,3 +458,29 @@ def test_the_in_hand_offset_is_the_carrys_not_the_withdrawals():
             break
     (ev,) = evs
     assert ev.kind is EventKind.RELEASE and k + 1 <= 9  # the hand 8 cm up: |offset| 3 cm + hand_away 5 cm
+
+
+def test_carried_hidden_and_seen_again_only_after_the_hand_let_go_is_released():
+    # Hidden under the hand from the grasp to after the release (as a block carried in a closed hand): when it is
+    # seen again the hand is already 17 cm away; that is not its in-hand offset, and the release is found.
+    state = new_state(["A"])
+    a, t = np.array((0.4, 0.0, 0.0)), 0.0
+    above = np.array((0.0, 0.0, 0.07))
+    for k in range(30):  # at rest; the hand comes over it and hides it
+        t += DT
+        state, _ = update(state, Frame(t, tuple(a + above + (0.3 * (1 - k / 29), 0, 0)), {"A": tuple(a)}))
+    b = a + (0.0, 0.2, 0.0)
+    for k in range(30):  # carried, unseen
+        t += DT
+        state, _ = update(state, Frame(t, tuple(a + above + (b - a) * (k + 1) / 30), {"A": None}))
+    assert state.track("A").mode is ObjectState.GRASPED
+    for k in range(6):  # set down, the hand rises, still hiding it
+        t += DT
+        state, _ = update(state, Frame(t, tuple(b + above + (0, 0, 0.02 * (k + 1))), {"A": None}))
+    events = []
+    for k in range(20):  # seen again, the hand 17 cm away and drawing back
+        t += DT
+        state, evs = update(state, Frame(t, tuple(b + (0.0, 0.0, 0.17 + 0.005 * k)), {"A": tuple(b)}))
+        events += evs
+    assert [e.kind for e in events] == [EventKind.RELEASE]
+    assert np.allclose(events[0].position, b)
