@@ -478,9 +478,10 @@ def test_carried_hidden_and_seen_again_only_after_the_hand_let_go_is_released():
         t += DT
         state, _ = update(state, Frame(t, tuple(b + above + (0, 0, 0.02 * (k + 1))), {"A": None}))
     events = []
-    for k in range(20):  # seen again, the hand 17 cm away and drawing back
-        t += DT
-        state, evs = update(state, Frame(t, tuple(b + (0.0, 0.0, 0.17 + 0.005 * k)), {"A": tuple(b)}))
+    for k in range(20):  # seen again, the hand 17 cm away and drawing back to 19 cm; the first sights creep 2 cm
+        t += DT      # as the hand's shadow leaves it (its centroid is of the part not yet in view)
+        p = b + (0.0, -0.005 * max(0, 4 - k), 0.0)
+        state, evs = update(state, Frame(t, tuple(b + (0.0, 0.0, 0.17 + 0.005 * min(k, 4))), {"A": tuple(p)}))
         events += evs
     assert [e.kind for e in events] == [EventKind.RELEASE]
-    assert np.allclose(events[0].position, b)
+    assert np.linalg.norm(np.subtract(events[0].position, b)) < 0.005
