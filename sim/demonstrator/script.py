@@ -139,6 +139,12 @@ class DemoScript(_Model):
 
     name: str = "demo"
     description: str = ""
+    intent: Literal["full_arm", "free_elbow"] | None = None
+    """The metric a gesture's imitation is judged by (issue 12 section 5, choosing what to imitate).
+    ``full_arm``: the arm's posture is the gesture, the elbow lifted away from its hanging rest (the 3D
+    view-point transformation and the full-arm sensory-motor map, im_3D). ``free_elbow``: the hand's path is
+    the gesture, the elbow stays low near its rest (the 2D view-point transformation and the free-elbow
+    sensory-motor map, im_2D). None: a script that is not a gesture (``grasp_carry_release``)."""
     arm: Literal["right", "left", "both"] = "right"
     interpolation: Literal["minimum_jerk", "cubic"] = "minimum_jerk"
     loop: bool = False
