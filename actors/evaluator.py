@@ -39,7 +39,7 @@ from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState, Array
-from schemas.base import Message
+from schemas.base import Message, NDArray
 from schemas.grasp import (
     AFFORDANCES_KEY,
     GRASP_EVAL_KEY,
@@ -409,6 +409,7 @@ class ReachEvaluator(Actor):
         demo = imitation_score.normalise(A[:, 2:], float(L_demo), float(L_robot))
         fit = imitation_score.score_gesture(st.gesture_t, A[:, 0], A[:, 1], demo[:, 0], demo[:, 1],
                                             max_lag_s=self.config.imitation_max_lag_s)
+        overlay = imitation_score.overlay_samples(st.gesture_t, A[:, 0], A[:, 1], demo[:, 0], demo[:, 1], fit.lag_s)
         vpt = st.vpt or VptKind.THREE_D
         azimuth = next((c.azimuth_deg for c in (start, end) if c.azimuth_deg is not None),
                        GestureRequest.model_fields["azimuth_deg"].default)
@@ -417,7 +418,7 @@ class ReachEvaluator(Actor):
             azimuth_deg=float(azimuth), vpt=vpt, hand_rms_cm=100.0 * fit.hand_rms, elbow_rms_cm=100.0 * fit.elbow_rms,
             hand_rms_2d_cm=100.0 * fit.hand_rms_2d, elbow_rms_2d_cm=100.0 * fit.elbow_rms_2d,
             im=fit.im_2d if vpt == VptKind.TWO_D else fit.im_3d, lag_s=fit.lag_s, frames=st.gesture_frames[0],
-            missing=st.gesture_frames[1])
+            missing=st.gesture_frames[1], overlay=NDArray.from_numpy(overlay))
 
     def _imitation_report(self) -> tuple[str, Message]:
         """Fig. 4.9 (3D VPT, full-arm SMM) or Fig. 4.10 (2D VPT, free-elbow SMM): the gestures' scores."""
@@ -427,7 +428,9 @@ class ReachEvaluator(Actor):
         gestures = [{"sequence": s.sequence, "name": s.gesture, "azimuth_deg": s.azimuth_deg, im: s.im,
                      "hand_rms_cm": s.hand_rms_cm, "elbow_rms_cm": s.elbow_rms_cm,
                      "hand_rms_2d_cm": s.hand_rms_2d_cm, "elbow_rms_2d_cm": s.elbow_rms_2d_cm, "lag_s": s.lag_s,
-                     "frames": s.frames, "missing": s.missing} for s in st.imitation_scores]
+                     "frames": s.frames, "missing": s.missing,
+                     "overlay": None if s.overlay is None else np.round(s.overlay.to_numpy(), 4).tolist()}
+                    for s in st.imitation_scores]
         data = {"gestures": gestures, "vpt": str(vpt)}
         return (report_key(name), ExperimentReport(name=name, data_json=json.dumps(data)))
 

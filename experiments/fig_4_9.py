@@ -1,8 +1,9 @@
 """``fig-4.9`` and ``fig-4.10``: action-level imitation of arm gestures (thesis sections 4.1-4.3.2, Figs. 4.9-4.10).
 
 One run of the ``gestures`` config: the robot learns its arm maps by babbling (stage "learn"), then the caregiver
-sends the demonstrator out of view (the robot learns the empty scene) and has it play ``wave``, ``point`` and
-``arm_trajectory`` at 180, 150 and 210 deg about the table; the robot imitates each live with its own arm:
+sends the demonstrator out of view (the robot learns the empty scene) and has it play ``wave``, ``point``,
+``arm_trajectory`` and the two new ``circle`` and ``reach_up`` at 180, 150 and 210 deg about the table; the robot
+imitates each live with its own arm:
 
 * ``fig-4.9``: the 3D VPT and the full-arm SMM (the metric ``im_3D``): hand and elbow should both match;
 * ``fig-4.10``: the 2D VPT (eq. 4.3) and the free-elbow SMM (``im_2D``): the hand matches in the image plane, the
@@ -11,7 +12,8 @@ sends the demonstrator out of view (the robot learns the empty scene) and has it
 The evaluator compares the robot's hand and elbow with the demonstrator's from the truth, both relative to their
 right shoulders in their own body frames, the demonstrator's scaled by the ratio of the arms' lengths, at the lag
 that best aligns them. Targets (issue 12): hand <= 3 cm and elbow <= 5 cm RMS over the gesture (3D); for the 2D
-VPT the hand <= 3 cm in the image plane. The thesis' own check is visual (the overlay of Fig. 4.9).
+VPT the hand <= 3 cm in the image plane. The thesis' own check is visual (the overlay of Fig. 4.9): the plot draws
+it, the robot's arm on the demonstrator's at six instants of each gesture.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ class GestureResult(Report):
     lag_s: float
     frames: int
     missing: int
+    overlay: list[list[list[float]]] | None = None  #: (K, 4, 3) [m] in B: robot elbow, hand; demonstrator's
 
 
 class ImitationReport(Report):
@@ -65,7 +68,14 @@ def _summary(report: ImitationReport) -> list[str]:
 
 
 def _plot(fig: Any, report: ImitationReport, two_d: bool) -> None:
-    ax = fig.subplots()
+    at = [g for g in report.gestures if g.overlay and g.azimuth_deg == 180.0] or \
+        [g for g in report.gestures if g.overlay]
+    if at:
+        grid = fig.add_gridspec(2, max(len(at), 1), height_ratios=(1.2, 1.0))
+        ax = fig.add_subplot(grid[0, :])
+        _overlay(fig, grid, at, two_d)
+    else:
+        ax = fig.subplots()
     labels = [f"{g.name}\n{g.azimuth_deg:.0f}" for g in report.gestures]
     x = np.arange(len(labels))
     hand = [g.hand_rms_2d_cm if two_d else g.hand_rms_cm for g in report.gestures]
@@ -80,6 +90,22 @@ def _plot(fig: Any, report: ImitationReport, two_d: bool) -> None:
     ax.legend(loc="upper right", fontsize="small")
 
 
+def _overlay(fig: Any, grid: Any, gestures: list[GestureResult], two_d: bool) -> None:
+    """The thesis' Fig. 4.9 check: the robot's arm (blue) on the demonstrator's (orange, scaled to the robot's arm)
+    at a few instants of each gesture, in the frontal plane of B (y left, z up; the shoulder at the origin)."""
+    for i, g in enumerate(gestures):
+        ax = fig.add_subplot(grid[1, i])
+        for k, (re, rh, de, dh) in enumerate(np.asarray(g.overlay)):
+            a = 0.35 + 0.65 * k / max(1, len(g.overlay) - 1)
+            ax.plot([0, de[1], dh[1]], [0, de[2], dh[2]], color="tab:orange", alpha=a, lw=2.5)
+            ax.plot([0, re[1], rh[1]], [0, re[2], rh[2]], color="tab:blue", alpha=a, lw=1.2, marker=".")
+        ax.set_aspect("equal")
+        ax.set_title(f"{g.name} {g.azimuth_deg:.0f}", fontsize="small")
+        ax.tick_params(labelsize="x-small")
+        if i == 0:
+            ax.set_ylabel("z [m] (demonstrator: orange)", fontsize="x-small")
+
+
 @register
 class Fig49(Experiment[ImitationReport]):
     name = "fig-4.9"
@@ -89,7 +115,8 @@ class Fig49(Experiment[ImitationReport]):
     config = "gestures"
     all_stages = True
     default_trials = 1
-    seconds_per_trial = 900.0  # the learning stage and nine gestures
+    seconds_per_trial = 1200.0  # the learning stage and fifteen gestures
+    figsize = (11.0, 7.0)
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
         return {"learner": {"stop": "learned", "body_maps": True}, "imitator": {"vpt": "3d"},

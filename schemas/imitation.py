@@ -129,6 +129,9 @@ class ImitationScore(Message):
     lag_s: float = Field(ge=0)
     frames: int = Field(ge=0)
     missing: int = Field(ge=0)
+    overlay: NDArray | None = None
+    """The Fig. 4.9 check (:func:`skills.imitation_score.overlay_samples`): (K, 4, 3) [m] in B at K instants, the
+    robot's elbow and hand (at the lag) and the demonstrator's, scale-normalised."""
 
 
 class ImitationChoice(Message):

@@ -69,6 +69,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple
@@ -119,10 +120,14 @@ class GesturePlay(NamedTuple):
 
     def encode(self) -> np.ndarray:
         """The command log's three values (:data:`sim.command_log.MODES`) and the start time."""
-        from sim.demonstrator.script import demo_names
+        code = -1.0 if self.script is None else float(script_code(self.script))
+        return np.array([code, self.azimuth_deg, math.nan if self.distance is None else self.distance, self.start])
 
-        index = -1.0 if self.script is None else float(demo_names().index(self.script))
-        return np.array([index, self.azimuth_deg, math.nan if self.distance is None else self.distance, self.start])
+
+def script_code(name: str) -> int:
+    """A shipped script's code in the command log: the CRC-32 of its name (exact in a float64; stable when scripts
+    are added, unlike an index into :func:`sim.demonstrator.script.demo_names`)."""
+    return zlib.crc32(name.encode())
 
 
 class TaskPlay(NamedTuple):
@@ -483,10 +488,11 @@ class BodySim:
 
         row = np.full(3, math.nan)
         row[idx] = vals
-        names, k = demo_names(), int(row[0])
-        if k >= len(names):
-            raise SnapshotMismatch(f"logged gesture script {k} is not one of the {len(names)} shipped scripts")
-        self.gesture(None if k < 0 else names[k], float(row[1]), None if math.isnan(row[2]) else float(row[2]))
+        k = int(row[0])
+        by_code = {script_code(n): n for n in demo_names()}
+        if k >= 0 and k not in by_code:
+            raise SnapshotMismatch(f"logged gesture script code {k} is none of the {len(by_code)} shipped scripts'")
+        self.gesture(None if k < 0 else by_code[k], float(row[1]), None if math.isnan(row[2]) else float(row[2]))
 
     def demonstrate_task(self, seed: int, azimuth_deg: float = 180.0, distance: float | None = None,
                          n_moves: int | None = None) -> BlockTask:

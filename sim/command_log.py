@@ -25,12 +25,12 @@ MODES: tuple[str, ...] = ("position", "velocity", "place", "demo", "gesture", "t
 table at the placement of a seed (:meth:`sim.body_sim.BodySim.place_objects`), the seed in the first value.
 ``demo`` neither: a grasp demonstration started (:meth:`sim.body_sim.BodySim.demonstrate`), its spec in the first
 five values (:func:`sim.demonstrator.grasp_demos.encode_spec`). ``gesture`` neither: the demonstrator sent to
-gesture or out of view (:meth:`sim.body_sim.BodySim.gesture`), in the first three values: the script's index in
-:func:`sim.demonstrator.script.demo_names` (-1: away), the azimuth [deg] and the distance [m] (NaN: the scene's,
-so the third value is absent from :meth:`CommandLog.by_tick`'s row). ``task`` neither: a block-moving task
-demonstrated (:meth:`sim.body_sim.BodySim.demonstrate_task`), in the first four values: the seed, the azimuth [deg],
-the distance [m] and the number of moves (NaN, so absent from the row: the scene's distance, moves drawn by the
-seed)."""
+gesture or out of view (:meth:`sim.body_sim.BodySim.gesture`), in the first three values: the script's code
+(:func:`sim.body_sim.script_code`, the CRC-32 of its name; -1: away), the azimuth [deg] and the distance [m]
+(NaN: the scene's, so the third value is absent from :meth:`CommandLog.by_tick`'s row). ``task`` neither: a
+block-moving task demonstrated (:meth:`sim.body_sim.BodySim.demonstrate_task`), in the first four values: the seed,
+the azimuth [deg], the distance [m] and the number of moves (NaN, so absent from the row: the scene's distance,
+moves drawn by the seed)."""
 
 
 class CommandLog:

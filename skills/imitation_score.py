@@ -26,7 +26,7 @@ import numpy as np
 
 from skills.vpt import to_body
 
-__all__ = ["GestureFit", "body_frame_points", "normalise", "score_gesture"]
+__all__ = ["GestureFit", "body_frame_points", "normalise", "overlay_samples", "score_gesture"]
 
 _EPS = 1e-9
 _LAG_STEPS_PER_SAMPLE = 4
@@ -151,3 +151,19 @@ def score_gesture(t: np.ndarray, robot_hand: np.ndarray, robot_elbow: np.ndarray
                       elbow_rms_2d=rms(d_e2), im_3d=float(np.trapezoid(d_h + d_e, tk)),
                       im_2d=float(np.trapezoid(d_h2 + d_e2, tk)), samples=int(keep.size),
                       duration_s=float(tk[-1] - tk[0]))
+
+
+def overlay_samples(t: np.ndarray, robot_hand: np.ndarray, robot_elbow: np.ndarray, demo_hand: np.ndarray,
+                    demo_elbow: np.ndarray, lag_s: float, k: int = 6) -> np.ndarray:
+    """The thesis' Fig. 4.9 check, as numbers: at ``k`` instants evenly spread over the gesture, the robot's elbow
+    and hand (at ``t + lag_s``, interpolated as in :func:`score_gesture`) and the demonstrator's (at ``t``), in B:
+    ``(k, 4, 3)`` [m], rows robot elbow, robot hand, demonstrator elbow, demonstrator hand (the shoulder is B's
+    origin). Inputs as :func:`score_gesture`'s."""
+    t = np.asarray(t, dtype=np.float64).ravel()
+    keep, hand = _shifted(t, np.asarray(robot_hand, float), float(lag_s))
+    _, elbow = _shifted(t, np.asarray(robot_elbow, float), float(lag_s))
+    if keep.size == 0:
+        return np.zeros((0, 4, 3))
+    idx = np.unique(np.linspace(0, keep.size - 1, min(k, keep.size)).round().astype(int))
+    dh, de = np.asarray(demo_hand, float)[keep], np.asarray(demo_elbow, float)[keep]
+    return np.stack([elbow[idx], hand[idx], de[idx], dh[idx]], axis=1)
