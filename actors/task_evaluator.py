@@ -198,7 +198,8 @@ class TaskEvaluator(Actor):
             return None
         score = score_choice(msg, shown)
         st.choices = [*st.choices, {**score.model_dump(mode="json", exclude={"header"}), "reason": msg.reason,
-                                    "moves": msg.moves, "hand_displacement_m": msg.hand_displacement_m,
+                                    "moves": msg.moves, "displaced": msg.displaced,
+                                    "hand_displacement_m": msg.hand_displacement_m,
                                     "elbow_lift_m": msg.elbow_lift_m, "elbow_frames": msg.elbow_frames}]
         log.info("task_evaluator: demonstration %d (%s): chose %s%s, %s", msg.sequence, shown, msg.level.value,
                  "" if msg.metric is None else f" ({msg.metric.value})", "right" if score.correct else "wrong")

@@ -83,6 +83,10 @@ class TaskImitatorConfig(ActorConfig):
     follow_tolerance: float = Field(0.5, gt=0)
     margin_m: float = Field(0.02, ge=0, description="relations: coordinates closer than this are in no order")
     elbow_max_px: float = Field(120.0, gt=0, description="the elbow marker is within this of the hand [px]")
+    seen_frames: int = Field(10, ge=1, description="observations of a block at the start and at the end compared "
+                                                   "for its displacement (the choice of level)")
+    displaced_m: float = Field(0.04, gt=0, description="a block this far from where it was seen at the start is "
+                                                       "displaced: the world's state changed")
     hand_moved_m: float = Field(0.10, gt=0, description="skills.imitation_choice: the arm moved")
     elbow_lift_m: float = Field(0.10, gt=0, description="skills.imitation_choice: the elbow's pose carries "
                                                         "information")
@@ -109,6 +113,10 @@ class TaskImitatorState(ActorState):
     """The hand's head-base positions in this demonstration [m], where seen."""
     elbow_z: list[float] = []
     """The elbow marker's height near the hand, where seen [m]."""
+    first_seen: dict[str, list[list[float]]] = {}
+    """Each block's first ``seen_frames`` observations in this demonstration [m]."""
+    last_seen: dict[str, list[list[float]]] = {}
+    """... and its last ``seen_frames``."""
     full_area: dict[str, list[float]] = {}
     """Each block's largest blob area in each eye so far [px] (skills.task_view.full_areas)."""
 
@@ -158,6 +166,7 @@ class TaskImitator(Actor):
             st.segmenter = task_program.new_state(self.config.objects.values(), self._tracker, self._axis).to_dict()
             st.hand_left = st.hand_right = None
             st.last_time, st.full_area, st.hand_path, st.elbow_z = None, {}, [], []
+            st.first_seen, st.last_seen = {}, {}
             return None
         if st.sequence != msg.sequence:
             return None
@@ -211,6 +220,13 @@ class TaskImitator(Actor):
                 elbow = self._elbow(rgb_l, rgb_r, track, angles, camera)
                 if elbow is not None:
                     st.elbow_z = [*st.elbow_z, elbow[2]]
+        n = self.config.seen_frames
+        for name, p in objects.items():
+            if p is not None:
+                first = st.first_seen.get(name, [])
+                if len(first) < n:
+                    st.first_seen = {**st.first_seen, name: [*first, list(p)]}
+                st.last_seen = {**st.last_seen, name: [*st.last_seen.get(name, []), list(p)][-n:]}
         seg = task_program.SegmenterState.from_dict(st.segmenter) if st.segmenter else \
             task_program.new_state(self.config.objects.values(), self._tracker, self._axis)
         seg, events = task_program.update(seg, task_program.Frame(time=t, hand=hand, objects=objects))
@@ -225,12 +241,8 @@ class TaskImitator(Actor):
                angles: tuple[float, float, float, float],
                camera: tuple[float, float, float, float]) -> tuple[float, float, float] | None:
         """The demonstrator's elbow marker next to its working hand, triangulated [m] (None: not in both eyes)."""
-        c = self.config
-        uv_l = task_view.marker_near(rgb_l, blobs.CYAN, track.left, c.elbow_max_px)
-        uv_r = task_view.marker_near(rgb_r, blobs.CYAN, track.right, c.elbow_max_px)
-        if uv_l is None or uv_r is None:
-            return None
-        return task_view.stereo_point(angles, uv_l, uv_r, camera, self._view)
+        return task_view.marker_point(rgb_l, rgb_r, blobs.CYAN, track, angles, camera, self.config.elbow_max_px,
+                                      config=self._view)
 
     def _skin(self, rgb: np.ndarray) -> skin.SkinModel | None:
         st = self.state
@@ -261,7 +273,10 @@ class TaskImitator(Actor):
                               release_time=float(m.release_time or 0.0),
                               start=_p3(m.from_position if m.from_position is not None else m.to_position),
                               end=_p3(m.to_position)) for m in task.moves]
-        evidence = imitation_choice.Evidence(moves=len(moves),
+        displaced = sum(
+            float(np.linalg.norm(np.median(st.last_seen[k], axis=0) - np.median(v, axis=0))) > self.config.displaced_m
+            for k, v in st.first_seen.items() if st.last_seen.get(k))
+        evidence = imitation_choice.Evidence(moves=len(moves), displaced=displaced,
                                              hand_displacement_m=imitation_choice.displacement(st.hand_path),
                                              elbow_lift_m=imitation_choice.lift(st.elbow_z),
                                              elbow_frames=len(st.elbow_z))
@@ -275,7 +290,7 @@ class TaskImitator(Actor):
                                     events=events, states=states, moves=moves, unknown=list(st.unknown))
         chosen = ImitationChoice(sequence=st.sequence, level=ImitationLevel(choice.level.value),
                                  metric=None if choice.metric is None else ArmMetric(choice.metric.value),
-                                 reason=choice.reason, moves=evidence.moves,
+                                 reason=choice.reason, moves=evidence.moves, displaced=displaced,
                                  hand_displacement_m=evidence.hand_displacement_m,
                                  elbow_lift_m=evidence.elbow_lift_m, elbow_frames=evidence.elbow_frames)
         log.info("task_imitator: demonstration %d: imitate at the %s level%s: %s", st.sequence, choice.level.value,

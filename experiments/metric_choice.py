@@ -27,6 +27,7 @@ class ChoiceResult(Report):
     correct: bool
     reason: str
     moves: int
+    displaced: int = 0
     hand_displacement_m: float | None = None
     elbow_lift_m: float | None = None
     elbow_frames: int = 0

@@ -136,7 +136,8 @@ class ImitationScore(Message):
 
 class ImitationChoice(Message):
     """What the robot chose to imitate of demonstration ``sequence``: ``level``, ``metric`` (at the action level),
-    ``reason`` in words; the evidence: ``moves`` objects moved, ``hand_displacement_m`` (None: the hand never seen),
+    ``reason`` in words; the evidence: ``moves`` objects moved, ``displaced`` objects seen at the end away from
+    where they were at the start, ``hand_displacement_m`` (None: the hand never seen),
     ``elbow_lift_m`` (None: the elbow not seen) in ``elbow_frames`` frames."""
 
     sequence: int = Field(ge=0)
@@ -144,6 +145,7 @@ class ImitationChoice(Message):
     metric: ArmMetric | None = None
     reason: str
     moves: int = Field(ge=0)
+    displaced: int = Field(0, ge=0)
     hand_displacement_m: float | None = Field(None, ge=0)
     elbow_lift_m: float | None = Field(None, ge=0)
     elbow_frames: int = Field(0, ge=0)

@@ -8,8 +8,9 @@ within the action level, the full-arm SMM with the 3D VPT (``im_3D``) when the a
 or the free-elbow SMM with the 2D VPT (``im_2D``, Fig. 4.10-4.11) when only the hand's path is. The rules, on the
 evidence of one demonstration (:class:`Evidence`):
 
-1. **Objects changed state** (at least one move segmented, :func:`skills.task_program.confirmed_events`): the
-   program level.
+1. **Objects changed state** (at least one move segmented, :func:`skills.task_program.confirmed_events`, or an
+   object seen at the end away from where it was seen at the start, ``displaced``: a move whose release was
+   missed still changed the world): the program level.
 2. Else **the arm moved** (the hand's displacement from where it started, :func:`displacement`, at least
    ``hand_moved_m``): the action level, with
    * the full arm when **the elbow's pose carries information**: the elbow is lifted (its height over the
@@ -67,12 +68,14 @@ class ChoiceConfig:
 @dataclass(frozen=True)
 class Evidence:
     """What one demonstration showed: ``moves`` objects moved (segmented), ``hand_displacement_m`` (None: the hand
-    never seen), ``elbow_lift_m`` (None: the elbow not seen), ``elbow_frames`` the frames it was seen in."""
+    never seen), ``elbow_lift_m`` (None: the elbow not seen), ``elbow_frames`` the frames it was seen in,
+    ``displaced`` objects seen at the end away from where they were at the start."""
 
     moves: int
     hand_displacement_m: float | None
     elbow_lift_m: float | None
     elbow_frames: int = 0
+    displaced: int = 0
 
 
 @dataclass(frozen=True)
@@ -110,8 +113,8 @@ def choose(e: Evidence, config: ChoiceConfig = ChoiceConfig(), *, level: Level |
     """The level and metric for one demonstration (module docstring); ``level``/``metric`` override the rules."""
     c = config
     if level is None:
-        if e.moves > 0:
-            level, why = Level.PROGRAM, f"{e.moves} object move(s) segmented"
+        if e.moves > 0 or e.displaced > 0:
+            level, why = Level.PROGRAM, f"{e.moves} object move(s) segmented, {e.displaced} object(s) displaced"
         elif e.hand_displacement_m is not None and e.hand_displacement_m >= c.hand_moved_m:
             level, why = Level.ACTION, f"no object moved; the hand moved {e.hand_displacement_m:.2f} m"
         else:

@@ -16,7 +16,7 @@ Per frame of the robot's held gaze over the table:
   two eyes, triangulated like the objects. ``None`` when either eye has no such component.
 
 * **The elbow** (for choosing the metric, :mod:`skills.imitation_choice`): the demonstrator's elbow marker
-  nearest the working hand in each eye (:func:`marker_near`), triangulated.
+  nearest the working hand, the pair of the two eyes whose rays meet (:func:`marker_point`), triangulated.
 
 The positions feed :mod:`skills.task_program`'s trackers (metres, its defaults).
 """
@@ -31,10 +31,11 @@ from typing import Protocol
 import numpy as np
 
 from skills import blobs, skin
-from skills.arm_features import triangulate
+from skills.arm_features import closest_point, eye_rays, triangulate
 
 __all__ = ["HeadGeometry", "TaskViewConfig", "HandTrack", "head_angles", "full_areas", "object_positions",
-           "unknown_colours", "hand_component_uv", "hand_position", "mean_uv", "marker_near", "stereo_point"]
+           "unknown_colours", "hand_component_uv", "hand_position", "mean_uv", "markers_near", "marker_point",
+           "stereo_point"]
 
 HEAD_JOINTS = ("head_pan", "head_tilt", "eye_left_verge", "eye_right_verge")
 
@@ -196,21 +197,46 @@ def mean_uv(blobs: Sequence[BlobLike], colours: Sequence[str]) -> tuple[float, f
     return float(a[0]), float(a[1])
 
 
-def marker_near(rgb: np.ndarray, colour: blobs.ColorRange, near_uv: tuple[float, float] | None, max_px: float,
-                min_area: int = 8) -> tuple[float, float] | None:
-    """The centroid ``(u, v)`` [px] of the ``colour`` component (of ``min_area`` pixels or more) nearest
-    ``near_uv`` within ``max_px``, or None: the demonstrator's elbow marker next to its working hand (both elbows
-    wear one; the robot's own elbow marker is far from the demonstrator's hand)."""
+def markers_near(rgb: np.ndarray, colour: blobs.ColorRange, near_uv: tuple[float, float] | None, max_px: float,
+                 min_area: int = 8) -> list[tuple[float, float]]:
+    """The centroids ``(u, v)`` [px] of the ``colour`` components (of ``min_area`` pixels or more, not at the
+    border) within ``max_px`` of ``near_uv``, nearest first (none without ``near_uv``)."""
     if near_uv is None:
-        return None
+        return []
     mask = blobs.clean_mask(blobs.color_mask(blobs.rgb_to_hsv(rgb), colour))
     _, comps = skin.skin_blobs(mask, min_area)
-    best, out = math.inf, None
+    near = []
     for c in comps:
         d = math.hypot(c.centre_uv[0] - near_uv[0], c.centre_uv[1] - near_uv[1])
-        if d < best and d <= max_px and not c.at_border:
-            best, out = d, c.centre_uv
-    return out
+        if d <= max_px and not c.at_border:
+            near.append((d, c.centre_uv))
+    return [uv for _, uv in sorted(near)]
+
+
+def marker_point(rgb_left: np.ndarray, rgb_right: np.ndarray, colour: blobs.ColorRange, track: HandTrack,
+                 angles: tuple[float, float, float, float], camera: tuple[float, float, float, float],
+                 max_px: float, max_miss_m: float = 0.02,
+                 config: TaskViewConfig = TaskViewConfig()) -> tuple[float, float, float] | None:
+    """The demonstrator's elbow marker next to its working hand, triangulated [m], or None.
+
+    Both elbows wear a marker (and so does the robot's own): of the components within ``max_px`` of the hand in
+    each eye, the left-right pair whose two rays pass nearest each other (at most ``max_miss_m`` apart), nearest
+    the hand on ties; a pair of two different markers has rays that miss by centimetres."""
+    left = markers_near(rgb_left, colour, track.left, max_px)
+    right = markers_near(rgb_right, colour, track.right, max_px)
+    best: tuple[float, tuple[float, float, float]] | None = None
+    fx, fy, cx, cy = camera
+    for ul in left:
+        for ur in right:
+            c_l, d_l, c_r, d_r = eye_rays(*angles, np.asarray(ul), np.asarray(ur), fx, fy, cx, cy,
+                                          config.head.baseline, eye_offset=config.head.eye_offset)
+            p = closest_point(c_l, d_l, c_r, d_r)[0]
+            if not np.all(np.isfinite(p)):
+                continue
+            miss = float(np.linalg.norm(np.cross(p - c_l[0], d_l[0])) + np.linalg.norm(np.cross(p - c_r[0], d_r[0])))
+            if miss <= max_miss_m and (best is None or miss < best[0] - 1e-9):
+                best = (miss, (float(p[0]), float(p[1]), float(p[2])))
+    return None if best is None else best[1]
 
 
 def stereo_point(angles: tuple[float, float, float, float], uv_left: tuple[float, float],

@@ -60,3 +60,9 @@ def test_bad_config() -> None:
         ChoiceConfig(hand_moved_m=0.0)
     with pytest.raises(ValueError):
         ChoiceConfig(min_elbow_frames=0)
+
+
+def test_an_object_displaced_without_a_segmented_move_is_still_the_program_level() -> None:
+    # a move whose release was missed: no move in the description, but the world's state changed
+    c = choose(Evidence(moves=0, hand_displacement_m=0.3, elbow_lift_m=0.3, elbow_frames=50, displaced=1))
+    assert (c.level, c.metric) == (Level.PROGRAM, None) and "1 object(s) displaced" in c.reason

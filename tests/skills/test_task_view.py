@@ -137,3 +137,27 @@ def test_a_block_partly_hidden_in_one_eye_is_not_seen() -> None:
     assert task_view.object_positions(half, right, ANGLES, CAMERA)["block_red"] is not None  # without: a guess
     got = task_view.object_positions(left, right, ANGLES, CAMERA, full=full)["block_red"]
     assert got == pytest.approx(tuple(p), abs=1e-6)
+
+
+def test_the_elbow_marker_is_the_stereo_pair_whose_rays_meet_not_the_nearest_blob_in_each_eye() -> None:
+    from skills.blobs import CYAN
+
+    elbow = np.array([0.68, -0.32, -0.47])  # the working arm's elbow
+    other = np.array([0.72, -0.10, -0.47])  # the other arm's
+    hand = np.array([0.62, -0.25, -0.50])
+
+    def draw(eye: str) -> np.ndarray:
+        img = np.full((240, 320, 3), (200, 200, 195), np.uint8)
+        for p in (elbow, other):
+            u, v = (round(x) for x in project(p, eye))
+            cv2.circle(img, (u, v), 5, (0, 255, 255), -1)
+        return img
+
+    track = task_view.HandTrack(project(hand, "left"), project(hand, "right"))
+    got = task_view.marker_point(draw("left"), draw("right"), CYAN, track, ANGLES, CAMERA, max_px=400.0)
+    assert got is not None and np.linalg.norm(np.asarray(got) - elbow) < 0.03
+    # the components near the hand, nearest first: the working elbow before the other one
+    near = task_view.markers_near(draw("left"), CYAN, track.left, 400.0)
+    assert len(near) == 2 and np.hypot(*np.subtract(near[0], project(elbow, "left"))) < 1.5
+    assert task_view.marker_point(draw("left"), draw("right"), CYAN, task_view.HandTrack(), ANGLES, CAMERA,
+                                  max_px=400.0) is None  # no hand, no elbow
