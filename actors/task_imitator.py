@@ -105,6 +105,8 @@ class TaskImitatorState(ActorState):
     segmenter: dict[str, Any] | None = None
     hand_left: list[float] | None = None
     hand_right: list[float] | None = None
+    hand_lost: list[int] = [0, 0]
+    """Frames since the hand was last found in each eye."""
     frames: int = 0
     hand_frames: int = 0
     unknown: list[str] = []
@@ -165,6 +167,7 @@ class TaskImitator(Actor):
             st.sequence, st.start_s, st.frames, st.hand_frames, st.unknown = msg.sequence, None, 0, 0, []
             st.segmenter = task_program.new_state(self.config.objects.values(), self._tracker, self._axis).to_dict()
             st.hand_left = st.hand_right = None
+            st.hand_lost = [0, 0]
             st.last_time, st.full_area, st.hand_path, st.elbow_z = None, {}, [], []
             st.first_seen, st.last_seen = {}, {}
             return None
@@ -209,17 +212,20 @@ class TaskImitator(Actor):
         model = self._skin(rgb_l)
         if model is not None:
             track = task_view.HandTrack(None if st.hand_left is None else tuple(st.hand_left),  # type: ignore[arg-type]
-                                        None if st.hand_right is None else tuple(st.hand_right))  # type: ignore[arg-type]
+                                        None if st.hand_right is None else tuple(st.hand_right),  # type: ignore[arg-type]
+                                        st.hand_lost[0], st.hand_lost[1])
             colours = list(self.config.objects)
             start = (task_view.mean_uv(found_l, colours), task_view.mean_uv(found_r, colours))
             hand, track = task_view.hand_position(rgb_l, rgb_r, model, track, angles, camera, start, self._view)
             st.hand_left = None if track.left is None else list(track.left)
             st.hand_right = None if track.right is None else list(track.right)
+            st.hand_lost = [track.lost_left, track.lost_right]
             if hand is not None:
                 st.hand_path = [*st.hand_path, list(hand)]
-                elbow = self._elbow(rgb_l, rgb_r, track, angles, camera)
-                if elbow is not None:
-                    st.elbow_z = [*st.elbow_z, elbow[2]]
+            # the elbow near the hand, or where the hand was last seen (a raised hand may leave the view first)
+            elbow = self._elbow(rgb_l, rgb_r, track, angles, camera)
+            if elbow is not None:
+                st.elbow_z = [*st.elbow_z, elbow[2]]
         n = self.config.seen_frames
         for name, p in objects.items():
             if p is not None:

@@ -63,7 +63,7 @@ class TaskViewConfig:
     markers (never objects, never unknown); ``min_area`` [px] of an object's blob in each eye; ``hand_min_area``
     [px] of a skin component; ``visible_fraction``: of an object's full area, in each eye and between the eyes,
     for it to count as seen (:func:`object_positions`); ``hand_max_jump`` [px] farthest the hand's centroid moves
-    between frames (else it is taken anew)."""
+    between frames; ``hand_reacquire_frames`` frames lost before it is taken anew."""
 
     objects: Mapping[str, str] = field(default_factory=lambda: {"red": "block_red", "yellow": "block_yellow",
                                                                  "blue": "block_blue"})
@@ -72,6 +72,7 @@ class TaskViewConfig:
     visible_fraction: float = 0.7
     hand_min_area: int = 40
     hand_max_jump: float = 60.0
+    hand_reacquire_frames: int = 15
     head: HeadGeometry = HeadGeometry()
 
 
@@ -147,10 +148,13 @@ def unknown_colours(left: Sequence[BlobLike], right: Sequence[BlobLike],
 
 @dataclass(frozen=True)
 class HandTrack:
-    """The hand's centroid in each eye at the last frame it was found [px] (None: not yet)."""
+    """The hand's centroid in each eye at the last frame it was found [px] (None: not yet), and the frames since
+    (``lost_left``, ``lost_right``)."""
 
     left: tuple[float, float] | None = None
     right: tuple[float, float] | None = None
+    lost_left: int = 0
+    lost_right: int = 0
 
 
 def hand_component_uv(rgb: np.ndarray, model: skin.SkinModel, near_uv: tuple[float, float] | None,
@@ -173,16 +177,20 @@ def hand_position(rgb_left: np.ndarray, rgb_right: np.ndarray, model: skin.SkinM
     """The working hand's head-base position [m] (None: not found in both eyes) and the updated track.
 
     The component nearest the track's last centroid per eye (within ``hand_max_jump``), else, with no track in that
-    eye, the one nearest ``objects_uv`` (the objects' mean centroid in that eye; None: the largest)."""
-    uvs = []
-    for rgb, last, start in ((rgb_left, track.left, objects_uv[0]), (rgb_right, track.right, objects_uv[1])):
+    eye or the track lost for ``hand_reacquire_frames``, the one nearest ``objects_uv`` (the objects' mean centroid
+    in that eye; None: the largest). A hand lost for fewer frames (out of view, hidden) keeps its track rather than
+    jump to the other hand lying idle."""
+    uvs, lost = [], []
+    for rgb, last, n_lost, start in ((rgb_left, track.left, track.lost_left, objects_uv[0]),
+                                     (rgb_right, track.right, track.lost_right, objects_uv[1])):
         uv = None
         if last is not None:
             uv = hand_component_uv(rgb, model, last, config.hand_min_area, config.hand_max_jump)
-        if uv is None:
+        if uv is None and (last is None or n_lost + 1 >= config.hand_reacquire_frames):
             uv = hand_component_uv(rgb, model, start, config.hand_min_area, None)
         uvs.append(uv)
-    new = HandTrack(left=uvs[0] or track.left, right=uvs[1] or track.right)
+        lost.append(0 if uv is not None else n_lost + 1)
+    new = HandTrack(left=uvs[0] or track.left, right=uvs[1] or track.right, lost_left=lost[0], lost_right=lost[1])
     if uvs[0] is None or uvs[1] is None:
         return None, new
     return _stereo(angles, uvs[0], uvs[1], camera, config.head), new
