@@ -161,3 +161,19 @@ def test_the_elbow_marker_is_the_stereo_pair_whose_rays_meet_not_the_nearest_blo
     assert len(near) == 2 and np.hypot(*np.subtract(near[0], project(elbow, "left"))) < 1.5
     assert task_view.marker_point(draw("left"), draw("right"), CYAN, task_view.HandTrack(), ANGLES, CAMERA,
                                   max_px=400.0) is None  # no hand, no elbow
+
+
+def test_a_hand_lost_for_a_few_frames_keeps_its_track_and_is_taken_anew_after_that() -> None:
+    model = skin_model()
+    hand, idle = np.array([0.58, -0.25, -0.50]), np.array([0.72, -0.10, -0.47])  # both in view, 85 px apart
+    both = [image_with_hands([tuple(map(round, project(p, e))) for p in (hand, idle)]) for e in ("left", "right")]
+    only_idle = [image_with_hands([tuple(map(round, project(idle, e)))]) for e in ("left", "right")]
+    cfg = task_view.TaskViewConfig(hand_reacquire_frames=3)
+    near = (project(hand, "left"), project(hand, "right"))
+    _, track = task_view.hand_position(*both, model, task_view.HandTrack(), ANGLES, CAMERA, near, cfg)
+    kept = track.left
+    for k in range(2):  # the working hand out of view: no hand, and the track stays where it was
+        p, track = task_view.hand_position(*only_idle, model, track, ANGLES, CAMERA, config=cfg)
+        assert p is None and track.left == kept and track.lost_left == k + 1
+    p, track = task_view.hand_position(*only_idle, model, track, ANGLES, CAMERA, config=cfg)  # the third: anew
+    assert p is not None and np.linalg.norm(np.asarray(p) - idle) < 0.03 and track.lost_left == 0
