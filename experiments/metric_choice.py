@@ -56,17 +56,18 @@ class MetricChoice(Experiment[ChoiceReport]):
 
     def plot(self, fig: Any, report: ChoiceReport) -> None:
         ax1, ax2 = fig.subplots(1, 2)
+        palette = iter(["tab:orange", "tab:purple", "tab:red", "tab:brown", "tab:pink", "tab:olive"])
         colours = {"task": "tab:green"}
         for d in report.demonstrations:
-            c = colours.setdefault(d.shown, f"C{len(colours)}")
+            c = colours.setdefault(d.shown, next(palette, "tab:gray"))
             marker = "o" if d.correct else "x"
-            ax1.scatter(d.moves + np.random.default_rng(d.sequence).uniform(-0.15, 0.15),
+            ax1.scatter(d.moves + d.displaced + np.random.default_rng(d.sequence).uniform(-0.15, 0.15),
                         d.hand_displacement_m or 0.0, color=c, marker=marker)
             if d.elbow_lift_m is not None:
                 ax2.scatter(d.hand_displacement_m or 0.0, d.elbow_lift_m, color=c, marker=marker)
         for name, c in colours.items():
             ax1.scatter([], [], color=c, label=name)
-        ax1.set(xlabel="object moves segmented", ylabel="hand displacement [m]", title="level")
+        ax1.set(xlabel="object moves segmented + objects displaced", ylabel="hand displacement [m]", title="level")
         ax2.set(xlabel="hand displacement [m]", ylabel="elbow lift [m]", title="metric (action level)")
         ax1.legend(fontsize="small")
         fig.suptitle(f"Choosing what to imitate: {pct(report.accuracy)} as intended (x: wrong)")
