@@ -59,7 +59,9 @@ class MetricChoice(Experiment[ChoiceReport]):
         palette = iter(["tab:orange", "tab:purple", "tab:red", "tab:brown", "tab:pink", "tab:olive"])
         colours = {"task": "tab:green"}
         for d in report.demonstrations:
-            c = colours.setdefault(d.shown, next(palette, "tab:gray"))
+            if d.shown not in colours:
+                colours[d.shown] = next(palette, "tab:gray")
+            c = colours[d.shown]
             marker = "o" if d.correct else "x"
             ax1.scatter(d.moves + d.displaced + np.random.default_rng(d.sequence).uniform(-0.15, 0.15),
                         d.hand_displacement_m or 0.0, color=c, marker=marker)
