@@ -71,6 +71,10 @@ class TaskImitatorConfig(ActorConfig):
                                     description="blob colour -> object name: the blocks the robot knows")
     min_area: float = Field(15.0, gt=0, description="an object's blob in each eye [px]")
     hand_min_area: int = Field(40, ge=1, description="a skin component [px]")
+    hand_reacquire_frames: int = Field(1, ge=1, description="frames the working hand may be lost before the skin "
+                                                            "component nearest the blocks is taken instead (1: at "
+                                                            "once; more keeps its track while a raised hand is out "
+                                                            "of view, but loses a hand that moved fast)")
     move_threshold_m: float = Field(0.02, gt=0, description="skills.task_program.TrackerConfig.move_threshold")
     rest_velocity_m_s: float = Field(0.1, gt=0, description="... rest_velocity: a block set down is still")
     rest_frames: int = Field(5, ge=2, description="... rest_frames (at the body's frame rate)")
@@ -145,7 +149,8 @@ class TaskImitator(Actor):
         self.config: TaskImitatorConfig
         c = self.config
         self._view = task_view.TaskViewConfig(objects=dict(c.objects), min_area=c.min_area,
-                                              visible_fraction=c.visible_fraction, hand_min_area=c.hand_min_area)
+                                              visible_fraction=c.visible_fraction, hand_min_area=c.hand_min_area,
+                                              hand_reacquire_frames=c.hand_reacquire_frames)
         self._tracker = task_program.TrackerConfig(
             move_threshold=c.move_threshold_m, follow_tolerance=c.follow_tolerance, rest_velocity=c.rest_velocity_m_s,
             rest_frames=c.rest_frames, occlusion_radius=c.occlusion_radius_m, hand_away=c.hand_away_m,

@@ -63,7 +63,7 @@ class TaskViewConfig:
     markers (never objects, never unknown); ``min_area`` [px] of an object's blob in each eye; ``hand_min_area``
     [px] of a skin component; ``visible_fraction``: of an object's full area, in each eye and between the eyes,
     for it to count as seen (:func:`object_positions`); ``hand_max_jump`` [px] farthest the hand's centroid moves
-    between frames; ``hand_reacquire_frames`` frames lost before it is taken anew."""
+    between frames; ``hand_reacquire_frames`` frames lost before it is taken anew (1: at once)."""
 
     objects: Mapping[str, str] = field(default_factory=lambda: {"red": "block_red", "yellow": "block_yellow",
                                                                  "blue": "block_blue"})
@@ -72,7 +72,7 @@ class TaskViewConfig:
     visible_fraction: float = 0.7
     hand_min_area: int = 40
     hand_max_jump: float = 60.0
-    hand_reacquire_frames: int = 15
+    hand_reacquire_frames: int = 1
     head: HeadGeometry = HeadGeometry()
 
 
