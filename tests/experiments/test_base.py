@@ -13,25 +13,28 @@ STAGE2 = ["near-space"]
 GRASPING = ["affordances", "fig-3.2"]
 RECOGNITION = ["table-3.2"]
 IMITATION = ["fig-4.9", "fig-4.10"]
+PROGRAM = ["program", "metric-choice"]
 
 
 def test_every_experiment_is_registered_with_its_reporter_and_config():
-    assert sorted(names()) == sorted(STAGE1 + SERVO + STAGE2 + GRASPING + RECOGNITION + IMITATION)
+    assert sorted(names()) == sorted(STAGE1 + SERVO + STAGE2 + GRASPING + RECOGNITION + IMITATION + PROGRAM)
     reporters = {n: lookup(n).reporter for n in names()}
     assert reporters == {"fig-2.7": "learner", "fig-2.8": "reacher", "hand-map": "learner",
                          "learning-curve": "learner", "reach": "evaluator", "table-2.1": "learner",
                          "fig-2.11": "servo", "fig-2.13": "servo", "fig-2.14": "servo", "near-space": "evaluator",
                          "affordances": "evaluator", "fig-3.2": "evaluator", "table-3.2": "recogniser",
-                         "fig-4.9": "evaluator", "fig-4.10": "evaluator"}
+                         "fig-4.9": "evaluator", "fig-4.10": "evaluator", "program": "task_evaluator",
+                         "metric-choice": "task_evaluator"}
     assert {n: lookup(n).config for n in names()} == {**{n: "stage1" for n in STAGE1}, **{n: "servo" for n in SERVO},
                                                       "near-space": "near_space",
                                                       **{n: "grasping" for n in GRASPING},
                                                       "table-3.2": "recognition",
-                                                      **{n: "gestures" for n in IMITATION}}
+                                                      **{n: "gestures" for n in IMITATION},
+                                                      "program": "program", "metric-choice": "metric_choice"}
     assert all(lookup(n).variants(0) for n in SERVO + STAGE2)
     assert not any(lookup(n).variants(0) for n in STAGE1 + GRASPING)
     assert all(lookup(n).all_stages for n in GRASPING + RECOGNITION + IMITATION)
-    assert not any(lookup(n).all_stages for n in STAGE1 + SERVO)
+    assert not any(lookup(n).all_stages for n in STAGE1 + SERVO + PROGRAM)  # one stage: watch
     assert [label for label, _ in lookup("near-space").variants(3, seed=7)] == ["7", "8", "9"]
     for n in names():
         exp = lookup(n)
