@@ -101,6 +101,8 @@ class TaskImitatorConfig(ActorConfig):
 
 
 class TaskImitatorState(ActorState):
+    held: bool = False
+    """The gaze and the arm's rest commanded from a tick (:meth:`TaskImitator.on_clock`)."""
     skin: dict[str, Any] | None = None
     """The skin model (skills.skin.SkinModel's fields), fitted on the first frame watched."""
     sequence: int | None = None
@@ -185,6 +187,16 @@ class TaskImitator(Actor):
     # ------------------------------------------------------------------------------------------ frames
 
     def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        st = self.state
+        hold = None
+        if not st.held:
+            # on_start's command is lost when the body is not yet listening (both start with the run, in either
+            # order; measured: the arm left over the table knocked the blocks from under the demonstrator's hand);
+            # a tick's output reaches it, so the gaze and the arm are held from the first tick, the same every run
+            st.held, hold = True, self.on_start()
+        return self._watch(frame) or hold
+
+    def _watch(self, frame: TickFrame) -> Outputs:
         assert isinstance(frame, TaskImitatorFrame)
         st = self.state
         if st.sequence is None or frame.left is None or frame.right is None or frame.joints is None:

@@ -171,7 +171,9 @@ def test_holds_its_gaze_over_the_table_and_its_arm_at_rest() -> None:
 
 def test_one_move_of_the_red_block_one_grasp_one_release_at_their_times(demonstration) -> None:
     actor, said, obs = demonstration
-    assert said == []  # nothing published while watching
+    # nothing published while watching but the gaze and arm held on the first tick (on_start's may be lost)
+    ((key, cmd),) = said
+    assert key == "body/command/task_imitator" and cmd.names[:2] == ["head_pan", "head_tilt"]
     assert obs.sequence == 1 and obs.start_s == pytest.approx(T0)
     assert obs.frames == int(round(T_END / DT)) + 1 and obs.hand_frames == obs.frames  # the hand always in view
     assert obs.unknown == []
@@ -249,7 +251,9 @@ def test_without_skin_in_view_no_hand_and_no_crash() -> None:
 
 def test_frames_before_start_an_end_of_another_task_and_a_replayed_tick() -> None:
     actor = TaskImitator(TaskImitatorConfig())
-    for k in range(3):  # before any START: not watched
+    ((key, _),) = actor.on_clock(0, frame(0, 0.0, still(0)))  # the first tick holds the gaze and the arm, once
+    assert key == "body/command/task_imitator" and actor.state.held
+    for k in range(1, 3):  # before any START: not watched
         assert actor.on_clock(k, frame(k, k * DT, still(0))) is None
     assert actor.state.frames == 0 and actor.state.skin is None and actor.state.start_s is None
     assert actor.on_cue(TaskCue(sequence=4, event=TaskCueEvent.END)) is None  # nothing being watched
