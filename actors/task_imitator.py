@@ -74,7 +74,7 @@ class TaskImitatorConfig(ActorConfig):
     hand_reacquire_frames: int = Field(1, ge=1, description="frames the working hand may be lost before the skin "
                                                             "component nearest the blocks is taken instead (1: at "
                                                             "once; more keeps its track while a raised hand is out "
-                                                            "of view, but loses a hand that moved fast)")
+                                                            "of view)")
     move_threshold_m: float = Field(0.02, gt=0, description="skills.task_program.TrackerConfig.move_threshold")
     rest_velocity_m_s: float = Field(0.1, gt=0, description="... rest_velocity: a block set down is still")
     rest_frames: int = Field(5, ge=2, description="... rest_frames (at the body's frame rate)")
