@@ -18,8 +18,8 @@ from schemas.imitation import CHOICE_KEY, ImitationLevel
 from schemas.program import TASK_OBSERVED_KEY, TaskCue, TaskCueEvent, TaskEventKind, TaskObserved
 from skills import blobs
 from skills import task_program as tp
-from skills.rotations import rot_y, rot_z
 from skills.task_view import HeadGeometry
+from tests import head_model
 
 CAMERA = (277.0, 277.0, 160.0, 120.0)
 ANGLES = (0.45, -1.0, 0.05, 0.05)
@@ -45,17 +45,8 @@ T_REACH, T_GRASP, T_RELEASE, T_LET_GO, T_AWAY, T_END = 0.4, 1.0, 2.0, 2.2, 2.7, 
 
 
 def project(p: np.ndarray, eye: str, angles=ANGLES, camera=CAMERA, head=GEOMETRY) -> tuple[float, float]:
-    """The innate head model's pixel of head-base point ``p`` in one eye (the inverse of
-    skills.arm_features.eye_rays)."""
-    pan, tilt, vl, vr = angles
-    fx, fy, cx, cy = camera
-    r_pan = rot_z(np.array([-pan]))[0]
-    r_h = r_pan @ rot_y(np.array([-tilt]))[0]
-    sign, v = (1.0, -vl) if eye == "left" else (-1.0, vr)
-    c = r_pan @ np.array([head.eye_offset, 0, 0]) + r_h @ np.array([0, sign * head.baseline / 2, 0])
-    r_e = r_h @ rot_z(np.array([v]))[0]
-    d = r_e.T @ (np.asarray(p, float) - c)
-    return cx - fx * d[1] / d[0], cy - fy * d[2] / d[0]
+    """The innate head model's pixel of head-base point ``p`` in one eye (:func:`tests.head_model.project`)."""
+    return head_model.project(p, eye, angles, camera, head)
 
 
 def _span(c: float, half: int) -> tuple[int, int]:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from skills import skin, task_view
-from skills.rotations import rot_y, rot_z
+from tests import head_model
 
 CAMERA = (277.0, 277.0, 160.0, 120.0)
 ANGLES = (0.45, -1.0, 0.05, 0.05)
@@ -17,16 +17,8 @@ HEAD = task_view.HeadGeometry()
 
 
 def project(p: np.ndarray, eye: str, angles=ANGLES, camera=CAMERA, head=HEAD) -> tuple[float, float]:
-    """The innate head model's pixel of head-base point ``p`` in one eye (the inverse of its rays)."""
-    pan, tilt, vl, vr = angles
-    fx, fy, cx, cy = camera
-    r_pan = rot_z(np.array([-pan]))[0]
-    r_h = r_pan @ rot_y(np.array([-tilt]))[0]
-    sign, v = (1.0, -vl) if eye == "left" else (-1.0, vr)
-    c = r_pan @ np.array([head.eye_offset, 0, 0]) + r_h @ np.array([0, sign * head.baseline / 2, 0])
-    r_e = r_h @ rot_z(np.array([v]))[0]
-    d = r_e.T @ (p - c)
-    return cx - fx * d[1] / d[0], cy - fy * d[2] / d[0]
+    """The innate head model's pixel of head-base point ``p`` in one eye (:func:`tests.head_model.project`)."""
+    return head_model.project(p, eye, angles, camera, head)
 
 
 @dataclass
