@@ -34,8 +34,7 @@ from skills import blobs, skin
 from skills.arm_features import closest_point, eye_rays, triangulate
 
 __all__ = ["HeadGeometry", "TaskViewConfig", "HandTrack", "head_angles", "full_areas", "object_positions",
-           "unknown_colours", "hand_component_uv", "hand_position", "mean_uv", "markers_near", "marker_point",
-           "stereo_point"]
+           "unknown_colours", "hand_component_uv", "hand_position", "mean_uv", "markers_near", "marker_point"]
 
 HEAD_JOINTS = ("head_pan", "head_tilt", "eye_left_verge", "eye_right_verge")
 
@@ -245,10 +244,3 @@ def marker_point(rgb_left: np.ndarray, rgb_right: np.ndarray, colour: blobs.Colo
             if miss <= max_miss_m and (best is None or miss < best[0] - 1e-9):
                 best = (miss, (float(p[0]), float(p[1]), float(p[2])))
     return None if best is None else best[1]
-
-
-def stereo_point(angles: tuple[float, float, float, float], uv_left: tuple[float, float],
-                 uv_right: tuple[float, float], camera: tuple[float, float, float, float],
-                 config: TaskViewConfig = TaskViewConfig()) -> tuple[float, float, float] | None:
-    """The head-base point [m] seen at ``uv_left`` and ``uv_right`` (None: the rays are parallel)."""
-    return _stereo(angles, uv_left, uv_right, camera, config.head)
