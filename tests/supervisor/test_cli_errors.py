@@ -26,13 +26,16 @@ def _isolated(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]
     root.setLevel(level)
 
 
-def one_error_line(capsys: pytest.CaptureFixture[str], argv: list[str], *words: str) -> str:
+def one_error_line(capsys: pytest.CaptureFixture[str], argv: list[str], *words: str, quiet: bool = False) -> str:
+    """Exit 2 and one ``baltazar: error:`` line naming ``words``; ``quiet``: no traceback and nothing on stdout."""
     code = main(argv)
     captured = capsys.readouterr()
     assert code == 2, (code, captured)
     lines = captured.err.splitlines()
     assert len(lines) == 1, captured.err
     assert lines[0].startswith("baltazar: error: "), lines[0]
+    if quiet:
+        assert "Traceback" not in captured.err and captured.out == ""
     for word in words:
         assert word in lines[0], f"{word!r} not in {lines[0]!r}"
     return lines[0]

@@ -8,9 +8,7 @@ Only the last test starts a router and processes; the others reach neither.
 from __future__ import annotations
 
 import json
-import logging
 import signal
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -20,32 +18,15 @@ from supervisor.cli import UserError, main, run_config
 from supervisor.config import CONFIG_DIR, ConfigError, load_config, stage_index, with_run
 from supervisor.supervisor import Options, Supervisor, SupervisorError
 from tests.supervisor.conftest import Run, write_config
+from tests.supervisor.test_cli_errors import _isolated  # noqa: F401 - the autouse fixture: an empty folder
+from tests.supervisor.test_cli_errors import one_error_line as cli_one_error_line
 
 STAGE1 = ["stage-1", "stage-2", "stage-2-recognition", "stage-3"]
 
 
-@pytest.fixture(autouse=True)
-def _isolated(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
-    """Run in an empty folder (so a bare name means a shipped config) and keep the root logger as it was."""
-    monkeypatch.chdir(tmp_path)
-    root = logging.getLogger()
-    handlers, level = list(root.handlers), root.level
-    yield
-    root.handlers[:] = handlers
-    root.setLevel(level)
-
-
 def one_error_line(capsys: pytest.CaptureFixture[str], argv: list[str], *words: str) -> str:
-    code = main(argv)
-    captured = capsys.readouterr()
-    assert code == 2, (code, captured)
-    lines = captured.err.splitlines()
-    assert len(lines) == 1, captured.err
-    assert lines[0].startswith("baltazar: error: "), lines[0]
-    assert "Traceback" not in captured.err and captured.out == ""
-    for word in words:
-        assert word in lines[0], f"{word!r} not in {lines[0]!r}"
-    return lines[0]
+    """The CLI tests' check (one ``baltazar: error:`` line, exit 2, naming ``words``), with no traceback or output."""
+    return cli_one_error_line(capsys, argv, *words, quiet=True)
 
 
 # ---------------------------------------------------------------- the command line
