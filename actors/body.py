@@ -349,12 +349,12 @@ class Body(Actor):
         try:
             spec = GraspDemoSpec(object=demo.object, grasp=demo.grasp, azimuth_deg=demo.azimuth_deg,
                                  place_seed=demo.place_seed, variation_seed=demo.variation_seed)
-            sim.demonstrate(spec)
+            sim.demonstrate(spec, mirror=demo.mirror)
         except (KeyError, ValueError) as e:  # no demonstrator, an object the scene lacks, a reach out of range
             log.warning("body rejected demonstration %d from %s: %s", demo.sequence, src, e)
             return
-        log.info("body: demonstration %d (%s %s at %.0f deg) from tick %d", demo.sequence, demo.grasp, demo.object,
-                 demo.azimuth_deg, tick)
+        log.info("body: demonstration %d (%s %s at %.0f deg%s) from tick %d", demo.sequence, demo.grasp, demo.object,
+                 demo.azimuth_deg, ", the hand mirroring the robot's" if demo.mirror else "", tick)
 
     def _gesture(self, req: GestureRequest, tick: int) -> None:
         sim = self.sim

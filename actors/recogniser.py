@@ -9,8 +9,18 @@ The robot watches the demonstrator grasp (the teacher's demonstrations, ``teache
    object, its bounding box from the projections, the scale-normalised crop (``crop_size`` pixels). Only a hand at
    the object counts (its nearest pixel within the object's blob radius plus ``near_px``): the grasp, not the reach.
    No hand, no posterior (no guessing).
+   With ``frames`` = ``held``, a frame counts only while the object is lifted, ``lift_m`` above where it lay (its
+   height from both eyes' blobs, :func:`skills.task_view.object_positions`): the hand holds it, so the frames are
+   of the grasp and not of the reach, the put-down or the open hand letting go.
 3. **Features**: ``visual`` (PCA of the crops, ``components``) or ``motor``: the hand motors that the visuo-motor map
-   learned by self-observation (``learner/model/hand_map``, section 2.2) reads off the crop (mirror neurons).
+   reads off the crop (mirror neurons). The map (``hand_map``) is the learner's, learned by self-observation of the
+   robot's own hand (``learner/model/hand_map``, section 2.2), or (``mirror``) the one this actor learns in the
+   caregiver's mirror game (the teacher's ``mirror`` demonstrations): the demonstrator reaches for the object with
+   its hand copying the robot's, the robot's hand takes a new shape (``mirror_shapes``) every
+   ``mirror_hold_ticks``, its arm held out of view (``mirror_rest``), and every crop of the other's hand is
+   labelled with the robot's own hand motors (proprioception, ``body/motors``); the map is fitted when the first
+   labelled or test demonstration starts, on all but a held-out ``mirror_heldout`` fraction, whose RMSE per motor
+   is the map's report.
 4. **Decision** (:class:`skills.grasp_bayes.GraspRecogniser`): the prior ``p(G | O)`` is the robot's own
    affordance table (``grasp/affordances``, canonical neurons; an object it never tried gets the uniform prior),
    the likelihood ``p(F | G, O)`` an adaptive Gaussian mixture per grasp and object, fitted on the labelled
@@ -37,12 +47,13 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
+from actors.babbler import HAND, HandShapeBox
 from runtime.actor import Actor, ActorConfig, Outputs
 from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState, Array
 from schemas.base import Frozen, Message, NDArray
-from schemas.body import EYE_KEYS, EyeImage
+from schemas.body import EYE_KEYS, JOINTS_KEY, MOTORS_KEY, EyeImage, JointState, MotorCommand, MotorState, command_key
 from schemas.grasp import AFFORDANCES_KEY, Affordances, GraspType
 from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, REPORT_KEY, ExperimentReport, GazeGoal, ModelMessage, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
@@ -61,7 +72,7 @@ from schemas.recognition import (
 )
 from schemas.vision import BLOBS_KEY, BlobFeatures
 from schemas.world import ATTEND_KEY, AttendGoal
-from skills import grasp_bayes, grasp_protocols, skin
+from skills import grasp_bayes, grasp_protocols, skin, task_view
 from skills.hand_map import HandMap, HandPCA
 
 log = logging.getLogger(__name__)
@@ -70,6 +81,28 @@ log = logging.getLogger(__name__)
 class FeatureSpace(StrEnum):
     VISUAL = "visual"
     MOTOR = "motor"
+
+
+class HandMapSource(StrEnum):
+    """Where the motor features' visuo-motor map comes from."""
+
+    SELF = "self"  #: the learner's, from the robot's own hand (section 2.2's self-observation)
+    MIRROR = "mirror"  #: this actor's, from the mirror game: the other's hand labelled with the robot's own motors
+
+
+class FrameRule(StrEnum):
+    """Which frames of a demonstration count."""
+
+    NEAR = "near"  #: the hand at the object
+    HELD = "held"  #: the hand at the object and the object lifted: the grasp held
+
+
+def _mirror_shapes() -> list[HandShapeBox]:
+    # the robot's own grasps' closures (the recognition config's babbling shapes), the open hand and anything
+    return [HandShapeBox(lower=[0.8, 1.2, 0.4, 0.9], upper=[1.57, 1.57, 1.57, 1.57]),
+            HandShapeBox(lower=[0.4, 1.2, 0.2, 0.0], upper=[1.1, 1.57, 1.0, 0.35]),
+            HandShapeBox(lower=[0.0, 0.0, 0.0, 0.0], upper=[0.3, 0.5, 0.3, 0.3]),
+            HandShapeBox(lower=[0.0, 0.0, 0.0, 0.0], upper=[1.57, 1.57, 1.57, 1.57])]
 
 
 class RecogniserConfig(ActorConfig):
@@ -95,6 +128,24 @@ class RecogniserConfig(ActorConfig):
     prior_floor: float = Field(0.0, ge=0, description="epsilon of skills.grasp_bayes.prior (0: a grasp the robot "
                                                       "never achieved on an object is not recognised on it)")
     table: bool = Field(False, description="keep every demonstration and report table-3.2 after the last")
+    frames: FrameRule = Field(FrameRule.NEAR, description="which frames count: the hand at the object, or also the "
+                                                           "object lifted (held)")
+    lift_m: float = Field(0.03, gt=0, description="frames 'held': the object this far above where it lay [m]")
+    rest_frames: int = Field(5, ge=1, description="frames 'held': stereo sightings of the object at a "
+                                                  "demonstration's start whose median height is where it lies")
+    hand_map: HandMapSource = Field(HandMapSource.SELF, description="the motor features' visuo-motor map")
+    hand_motors: list[str] = Field(default_factory=lambda: list(HAND), description="the map's outputs")
+    mirror_shapes: list[HandShapeBox] = Field(default_factory=_mirror_shapes,
+                                              description="the mirror game: boxes of hand motor targets [rad] "
+                                                          "the robot's hand takes, one box at random per shape")
+    mirror_hold_ticks: int = Field(10, ge=1, description="the mirror game: ticks per hand shape")
+    mirror_rest: dict[str, float] = Field(
+        default_factory=lambda: {"arm_1": -0.785, "arm_2": -1.3, "arm_3": -0.84, "arm_4": -1.2, "arm_5": -0.813,
+                                 "arm_6": 0.067},
+        description="the mirror game: the arm out to the side, its hand out of the eyes' view (the grasper's rest)")
+    mirror_components: int = Field(15, ge=1, description="the mirror map's PCA components (section 2.2: 15)")
+    mirror_hidden: int = Field(5, ge=1, description="the mirror map's hidden units per motor")
+    mirror_heldout: float = Field(0.2, ge=0, lt=1, description="the mirror crops held out for the map's RMSE")
     seed: int = Field(0, ge=0)
 
 
@@ -132,11 +183,23 @@ class RecogniserState(ActorState):
     fitted_on: int = 0
     """Training sequences the model was fitted on (refit when more have come)."""
     reported: bool = False
+    mirror_crops: Array = np.zeros((0, 256), dtype=np.float16)
+    """The mirror game's crops of the other's hand ..."""
+    mirror_motors: Array = np.zeros((0, 4), dtype=np.float32)
+    """... and the robot's own hand motors [rad] at each (the labels)."""
+    mirror_fitted_on: int = 0
+    """Mirror crops the map in ``vmm`` was fitted on (0: none)."""
+    rest_z: list[float] = []
+    """Frames 'held': the object's heights [m, head-base frame] seen at the demonstration's start."""
+    lifted: bool = False
+    """Frames 'held': the object was lifted at its last stereo sighting."""
 
 
 class RecogniserFrame(TickFrame):
     left: EyeImage | None = port(EYE_KEYS["left"])
     blobs: BlobFeatures | None = port(BLOBS_KEY)
+    joints: JointState | None = port(JOINTS_KEY)
+    motors: MotorState | None = port(MOTORS_KEY)
 
 
 @register
@@ -147,7 +210,8 @@ class Recogniser(Actor):
     Frame = RecogniserFrame
     State = RecogniserState
     state: RecogniserState
-    outputs = (ATTEND_KEY, GAZE_GOAL_KEY, POSTERIOR_KEY, RECOGNISED_KEY, LIKELIHOOD_KEY, METRIC_KEY, REPORT_KEY)
+    outputs = (ATTEND_KEY, GAZE_GOAL_KEY, POSTERIOR_KEY, RECOGNISED_KEY, LIKELIHOOD_KEY, METRIC_KEY, REPORT_KEY,
+               command_key("recogniser"))
     Config = RecogniserConfig
     checkpoint_on = "clock"
 
@@ -156,6 +220,11 @@ class Recogniser(Actor):
         self.config: RecogniserConfig
         c = self.config
         self.state.crops = np.zeros((0, c.crop_size[0] * c.crop_size[1]), dtype=np.float16)
+        self.state.mirror_crops = np.zeros((0, c.crop_size[0] * c.crop_size[1]), dtype=np.float16)
+        self.state.mirror_motors = np.zeros((0, len(c.hand_motors)), dtype=np.float32)
+        if any(len(b.lower) != len(c.hand_motors) or len(b.upper) != len(c.hand_motors) for b in c.mirror_shapes):
+            raise ValueError(f"recogniser: every mirror shape needs {len(c.hand_motors)} lower and upper values "
+                             f"({', '.join(c.hand_motors)})")
         self._rec: grasp_bayes.GraspRecogniser | None = None
         self._vmm: HandMap | None = None
 
@@ -168,6 +237,8 @@ class Recogniser(Actor):
         return None
 
     def on_model(self, msg: ModelMessage) -> Outputs:
+        if self.config.hand_map == HandMapSource.MIRROR:
+            return None  # its own map, from the mirror game
         if msg.map == "hand_map" and msg.kind == "hand_map":
             self.state.vmm = json.loads(msg.params_json)
             self.state.vmm_motors = list(msg.outputs)
@@ -176,6 +247,8 @@ class Recogniser(Actor):
 
     def on_hand_map_report(self, msg: ExperimentReport) -> Outputs:
         """The learner's held-out RMSE of the visuo-motor map, per motor [rad], for the table's report."""
+        if self.config.hand_map == HandMapSource.MIRROR:
+            return None
         self.state.vmm_rmse_rad = {str(k): float(v) for k, v in json.loads(msg.data_json).get("rmse_rad", {}).items()}
         return None
 
@@ -183,19 +256,25 @@ class Recogniser(Actor):
         st = self.state
         if msg.event == CueEvent.START:
             st.current = SequenceInfo(sequence=msg.sequence, phase=msg.phase, view=msg.view, grasp=msg.grasp)
-            st.seen, st.last_object, st.unseen = 0, None, 0
+            st.seen, st.last_object, st.unseen, st.rest_z, st.lifted = 0, None, 0, [], False
             st.start_tick = msg.header.tick if msg.header is not None and msg.header.tick is not None else -1
+            if msg.phase != DemoPhase.MIRROR:
+                self._fit_mirror_map()
             if self._recogniser_ready(msg.phase):
                 assert self._rec is not None
                 self._rec.reset()
             pan, tilt, verge = self.config.look_at  # look at the table until the object is in view
-            return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=verge))]
+            out: list[tuple[str, Message]] = [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt,
+                                                                       vergence=verge))]
+            if msg.phase == DemoPhase.MIRROR:
+                out.append(self._mirror_shape(msg.sequence, 0))
+            return out
         cur = st.current
         if cur is None or cur.sequence != msg.sequence:
             return None
         st.current = None
         st.sequences = [*st.sequences, cur]
-        out: list[tuple[str, Message]] = [(metric_key(self.name, "demonstrations"),
+        out = [(metric_key(self.name, "demonstrations"),
                                            Metric(name="demonstrations", value=len(st.sequences)))]
         if cur.phase == DemoPhase.TEST and not self.config.table:
             out.append((RECOGNISED_KEY, self._recognised(cur)))
@@ -220,6 +299,9 @@ class Recogniser(Actor):
         if cur is None or frame.left is None or tick <= st.start_tick:
             return None
         out: list[tuple[str, Message]] = []
+        k = tick - st.start_tick - 1  # ticks since the demonstration began
+        if cur.phase == DemoPhase.MIRROR and k > 0 and k % c.mirror_hold_ticks == 0:
+            out.append(self._mirror_shape(cur.sequence, k // c.mirror_hold_ticks))
         obj = self._object_blob(frame.blobs)
         if cur.object is None and obj is not None:  # found it: fixate it
             st.current = cur = cur.model_copy(update={"object": obj[0]})
@@ -231,6 +313,8 @@ class Recogniser(Actor):
             obj = (cur.object or "", (st.last_object[0], st.last_object[1]), st.last_object[2])
         else:
             return out
+        if c.frames == FrameRule.HELD and cur.phase != DemoPhase.MIRROR and not self._held(frame, cur.object):
+            return out
         rgb = frame.left.rgb.to_numpy()
         if st.skin is None:
             model = skin.fit_skin_model(rgb, seed=c.seed)
@@ -240,6 +324,12 @@ class Recogniser(Actor):
         det = skin.find_hand(rgb, skin.SkinModel.from_dict(st.skin), near_uv=obj[1], size=c.crop_size,
                              min_area=c.min_hand_area, max_distance=obj[2] + c.near_px)
         if det is None:
+            return out
+        if cur.phase == DemoPhase.MIRROR:
+            motors = self._hand_motors(frame.motors)
+            if motors is not None:  # the other's hand, labelled with the robot's own
+                st.mirror_crops = np.concatenate([st.mirror_crops, det.vector[None].astype(np.float16)])
+                st.mirror_motors = np.concatenate([st.mirror_motors, motors[None].astype(np.float32)])
             return out
         st.seen += 1
         if (st.seen - 1) % c.keep_every == 0:
@@ -257,6 +347,69 @@ class Recogniser(Actor):
                                                       feature=NDArray.from_numpy(np.asarray(f, np.float64)),
                                                       crop=NDArray.from_numpy(crop))))
         return out
+
+    def _held(self, frame: RecogniserFrame, colour: str | None) -> bool:
+        """Frames 'held': is the object lifted ``lift_m`` above where it lay at the demonstration's start? Its
+        height from both eyes' blobs; while it is not seen by both (the hand hides it), the last answer."""
+        st, c = self.state, self.config
+        if frame.joints is None or frame.blobs is None or frame.left is None or colour is None:
+            return st.lifted
+        angles = task_view.head_angles(dict(zip(frame.joints.names, frame.joints.q.to_numpy().tolist(),
+                                                strict=True)))
+        if angles is None:
+            return st.lifted
+        camera = (frame.left.fx, frame.left.fy, frame.left.cx, frame.left.cy)
+        view = task_view.TaskViewConfig(objects={colour: colour}, min_area=15.0)
+        p = task_view.object_positions(frame.blobs.left, frame.blobs.right, angles, camera, view).get(colour)
+        if p is None:
+            return st.lifted
+        if len(st.rest_z) < c.rest_frames:
+            st.rest_z = [*st.rest_z, p[2]]
+            return False
+        st.lifted = p[2] - float(np.median(st.rest_z)) >= c.lift_m
+        return st.lifted
+
+    def _hand_motors(self, motors: MotorState | None) -> np.ndarray | None:
+        """The robot's own hand motor positions [rad] (``hand_motors`` order), None if one is missing."""
+        if motors is None:
+            return None
+        pos = dict(zip(motors.names, motors.position.to_numpy().tolist(), strict=True))
+        if any(m not in pos for m in self.config.hand_motors):
+            return None
+        return np.array([pos[m] for m in self.config.hand_motors], dtype=np.float64)
+
+    def _mirror_shape(self, sequence: int, k: int) -> tuple[str, Message]:
+        """The mirror game's ``k``-th hand shape of demonstration ``sequence`` (seeded by both: a replayed tick
+        commands the same), with the arm held at ``mirror_rest``."""
+        c = self.config
+        rng = np.random.default_rng([c.seed, sequence, k])
+        box = c.mirror_shapes[int(rng.integers(len(c.mirror_shapes)))]
+        lo, hi = np.asarray(box.lower), np.asarray(box.upper)
+        hand = lo + rng.random(len(lo)) * (hi - lo)
+        names = list(c.mirror_rest) + list(c.hand_motors)
+        return command_key(self.name), MotorCommand(mode="position", names=names,
+                                                    values=[*c.mirror_rest.values(), *map(float, hand)])
+
+    def _fit_mirror_map(self) -> None:
+        """The mirror game's map (``hand_map`` mirror): fitted on the crops gathered so far, once more came since
+        the last fit; its held-out RMSE per motor is the map's report."""
+        st, c = self.state, self.config
+        n = len(st.mirror_crops)
+        if c.hand_map != HandMapSource.MIRROR or n < 10 or n == st.mirror_fitted_on:
+            return
+        X, Y = st.mirror_crops.astype(np.float64), st.mirror_motors.astype(np.float64)
+        order = np.random.default_rng(c.seed).permutation(n)
+        n_test = int(round(c.mirror_heldout * n))
+        test, train = order[:n_test], order[n_test:]
+        vmm = HandMap(size=c.crop_size, n_components=min(c.mirror_components, len(train) - 1),
+                      n_hidden=c.mirror_hidden, seed=c.seed).fit(X[train], Y[train])
+        if n_test:
+            rmse = np.sqrt(((vmm.predict(X[test]) - Y[test]) ** 2).mean(axis=0))
+            st.vmm_rmse_rad = {m: float(r) for m, r in zip(c.hand_motors, rmse, strict=True)}
+        st.vmm, st.vmm_motors, st.mirror_fitted_on, self._vmm = vmm.to_dict(), list(c.hand_motors), n, vmm
+        self._rec, st.model, st.fitted_on = None, None, 0  # a new map: the likelihood is refitted in its features
+        log.info("recogniser: hand map fitted on %d mirror-game crops (held-out RMSE %s)", len(train),
+                 {m: round(v, 3) for m, v in st.vmm_rmse_rad.items()})
 
     def _object_blob(self, blobs: BlobFeatures | None) -> tuple[str, tuple[float, float], float] | None:
         """(colour, (u, v), radius [px]) of the largest object-coloured blob of the left eye, or None."""

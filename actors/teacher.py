@@ -11,8 +11,12 @@ The schedule (:func:`schedule`): the demonstrator's places are the views of
 :data:`sim.demonstrator.grasp_demos.AZIMUTHS`; for every (object, grasp) pair the demonstrations allow
 (:data:`~sim.demonstrator.grasp_demos.ALLOWED`, optionally only some objects), ``train_per_view`` demonstrations at
 each of ``train_views`` and ``test_per_view`` at each of ``test_views``, in a seeded random order within each phase,
-the training ones first. Each lasts the script's duration plus ``gap_s`` of rest; the teacher counts simulated time
-from the body's proprioception (a lockstep participant: the same seed gives the same lessons).
+the training ones first. Before them come the mirror game's (``mirror_per_view`` at each of ``mirror_views``, phase
+``mirror``): the demonstrator reaches for, lifts and puts down the object while its hand copies the robot's hand
+shape (the caregiver imitating the robot, :meth:`sim.body_sim.BodySim.demonstrate` with ``mirror``), so that the
+robot's recogniser can learn its hand map from the other's hand. Each lasts the script's duration plus ``gap_s`` of
+rest; the teacher counts simulated time from the body's proprioception (a lockstep participant: the same seed gives
+the same lessons).
 """
 
 from __future__ import annotations
@@ -60,6 +64,10 @@ class TeacherConfig(ActorConfig):
     test_per_view: int = Field(2, ge=0, description="test demonstrations per (object, grasp) pair and view")
     per_object: dict[str, int] = Field(default_factory=dict, description="training demonstrations per pair and "
                                        "view for these objects instead of train_per_view (table-3.2: more of the box)")
+    mirror_views: list[int] = Field(default_factory=lambda: list(range(len(AZIMUTHS))),
+                                    description="the mirror game's places (indices into AZIMUTHS): all six")
+    mirror_per_view: int = Field(0, ge=0, description="mirror-game demonstrations per (object, grasp) pair and view, "
+                                                      "before the labelled ones (0: none)")
     all_labelled: bool = Field(False, description="every demonstration is a labelled one (a data set for the "
                                                   "table-3.2 experiment, which splits it by view itself)")
     seed: int = Field(0, ge=0)
@@ -87,18 +95,22 @@ def schedule(c: TeacherConfig) -> list[Lesson]:
     """The lessons in order (see the module docstring); sequence numbers from 0."""
     rng = np.random.default_rng(c.seed)
     pairs = [(o, g) for o in c.objects for g in ALLOWED[o]]
-    out: list[Lesson] = []
-    for phase, views, per in ((DemoPhase.TRAIN, c.train_views, c.train_per_view),
-                              (DemoPhase.TEST, c.test_views, c.test_per_view)):
+    phases = [(DemoPhase.TRAIN, c.train_views, c.train_per_view), (DemoPhase.TEST, c.test_views, c.test_per_view)]
+    if c.mirror_per_view:  # drawn after the others: adding the mirror game leaves their seeds as they were
+        phases.append((DemoPhase.MIRROR, c.mirror_views, c.mirror_per_view))
+    drawn: dict[DemoPhase, list[Lesson]] = {}
+    for phase, views, per in phases:
         todo = [(o, g, v) for o, g in pairs for v in views
                 for _ in range(c.per_object.get(o, per) if phase == DemoPhase.TRAIN else per)]
+        drawn[phase] = []
         for k in rng.permutation(len(todo)):
             o, g, v = todo[int(k)]
             spec = GraspDemoSpec(object=o, grasp=g, azimuth_deg=AZIMUTHS[v],
                                  place_seed=int(rng.integers(0, 2**31)), variation_seed=int(rng.integers(0, 2**31)))
-            out.append(Lesson(sequence=len(out), spec=spec, phase=DemoPhase.TRAIN if c.all_labelled else phase,
-                              view=v))
-    return out
+            label = DemoPhase.TRAIN if c.all_labelled and phase != DemoPhase.MIRROR else phase
+            drawn[phase].append(Lesson(sequence=0, spec=spec, phase=label, view=v))
+    ordered = drawn.get(DemoPhase.MIRROR, []) + drawn[DemoPhase.TRAIN] + drawn[DemoPhase.TEST]
+    return [lesson.model_copy(update={"sequence": i}) for i, lesson in enumerate(ordered)]
 
 
 class TeacherFrame(TickFrame):
@@ -118,7 +130,7 @@ class Teacher(Actor):
     def __init__(self, config: TeacherConfig | None = None) -> None:
         super().__init__(config)
         self.config: TeacherConfig
-        for v in self.config.train_views + self.config.test_views:
+        for v in self.config.train_views + self.config.test_views + self.config.mirror_views:
             if not 0 <= v < len(AZIMUTHS):
                 raise ValueError(f"teacher: view {v} is not one of the {len(AZIMUTHS)} places (0..{len(AZIMUTHS) - 1})")
         unknown = sorted(set(self.config.objects) - set(ALLOWED))
@@ -150,7 +162,8 @@ class Teacher(Actor):
             st.step, st.t_next = Step.SHOWING, now + TIMING.duration
             return [(DEMONSTRATE_KEY, DemonstrationRequest(
                         sequence=lesson.sequence, object=s.object, grasp=s.grasp, azimuth_deg=s.azimuth_deg,
-                        place_seed=s.place_seed, variation_seed=s.variation_seed)),
+                        place_seed=s.place_seed, variation_seed=s.variation_seed,
+                        mirror=lesson.phase == DemoPhase.MIRROR)),
                     (CUE_KEY, self._cue(lesson, CueEvent.START))]
         st.step, st.t_next, st.lesson = Step.WAIT, now + c.gap_s, st.lesson + 1
         out: list = [(CUE_KEY, self._cue(lesson, CueEvent.END)),

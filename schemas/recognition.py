@@ -26,10 +26,13 @@ from schemas.registry import KEYS
 
 
 class DemoPhase(StrEnum):
-    """What a demonstration is for: ``train`` (labelled, the likelihood learns from it) or ``test`` (recognised)."""
+    """What a demonstration is for: ``train`` (labelled, the likelihood learns from it), ``test`` (recognised) or
+    ``mirror`` (the caregiver's mirror game: the demonstrator reaches for the object with its hand copying the
+    robot's, and the robot learns its hand map from the other's hand labelled with its own motors)."""
 
     TRAIN = "train"
     TEST = "test"
+    MIRROR = "mirror"
 
 
 class CueEvent(StrEnum):
@@ -41,7 +44,9 @@ class DemonstrationRequest(Message):
     """One grasp demonstration (:class:`sim.demonstrator.grasp_demos.GraspDemoSpec` as a message): the demonstrator
     sits at ``azimuth_deg`` about the table centre (180: across the table, facing the robot), the caregiver puts
     ``object`` (a scene object) alone on the table (placement seed ``place_seed``), and the demonstrator grasps it
-    with ``grasp``, its approach and hand orientation drawn from ``variation_seed``."""
+    with ``grasp``, its approach and hand orientation drawn from ``variation_seed``. ``mirror``: the caregiver's
+    mirror game: the demonstrator's hand copies the robot's hand shape, whatever the script's grasp, while its arm
+    reaches, lifts and puts the object down as in the script."""
 
     sequence: int = Field(ge=0)
     object: str
@@ -49,6 +54,7 @@ class DemonstrationRequest(Message):
     azimuth_deg: float = Field(allow_inf_nan=False)
     place_seed: int = Field(ge=0, lt=2**31)
     variation_seed: int = Field(ge=0, lt=2**31)
+    mirror: bool = False
 
 
 class DemonstrationCue(Message):

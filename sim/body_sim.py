@@ -349,6 +349,8 @@ class BodySim:
         """The last grasp demonstration started (:meth:`demonstrate`), None before any."""
         self.demo_start: float | None = None
         """Sim time [s] it started at."""
+        self.demo_mirror = False
+        """The grasp demonstration playing is the mirror game: the demonstrator's hand copies the robot's."""
         self.last_gesture: GesturePlay | None = None
         """The last :meth:`gesture` (None before any)."""
         self.last_task: BlockTask | None = None
@@ -406,13 +408,16 @@ class BodySim:
         self._log.append(self.tick, "place", [0, 1], np.array([float(seed), mask]))
         self.world.reset(int(seed), None if only is None else [n for n in names if n in only])
 
-    def demonstrate(self, spec: GraspDemoSpec) -> DemoScript:
+    def demonstrate(self, spec: GraspDemoSpec, mirror: bool = False) -> DemoScript:
         """Start a grasp demonstration (:mod:`sim.demonstrator.grasp_demos`): the demonstrator lets go of what it
         holds and takes its rest posture, the spec's object is put alone on the table (the others put away) where
         ``spec.place_seed`` puts it (:func:`~sim.demonstrator.grasp_demos.demo_placement`), the demonstrator moves
         to ``spec.azimuth_deg`` and plays :func:`~sim.demonstrator.grasp_demos.grasp_demo_script` from the current
-        sim time (its first motion in the physics steps of the next tick). Logged (the spec as five numbers), so a
-        restore replays it. Returns the script. Raises ValueError without a demonstrator, KeyError for an object
+        sim time (its first motion in the physics steps of the next tick). ``mirror``: the caregiver's mirror game
+        (issue 11): while the script plays, the demonstrator's working hand copies the robot's hand joints at the
+        end of every control tick (:meth:`step_control`), whatever the script's grasp; the arm reaches, lifts and
+        puts down as scripted. Logged (the spec as five numbers, the mirror flag a sixth), so a restore replays it.
+        Returns the script. Raises ValueError without a demonstrator, KeyError for an object
         the scene lacks (nothing done, nothing logged)."""
         from sim.demonstrator.grasp_demos import encode_spec, grasp_demo_script
 
@@ -421,9 +426,10 @@ class BodySim:
         if spec.object not in self.world.objects:
             raise KeyError(f"no object '{spec.object}' in the scene (objects: {', '.join(self.world.objects)})")
         script = grasp_demo_script(spec, self.scene_config)
-        values = encode_spec(spec)
+        values = np.append(encode_spec(spec), 1.0) if mirror else encode_spec(spec)
         self._log.append(self.tick, "demo", range(len(values)), values)
         self._start_demo(spec, script)
+        self.demo_mirror = bool(mirror)
         return script
 
     def _start_demo(self, spec: GraspDemoSpec, script: DemoScript) -> None:
@@ -473,6 +479,7 @@ class BodySim:
         demo = self.demonstrator
         assert demo is not None
         demo.reset()
+        self.demo_mirror = False
         if script is None:
             demo.set_azimuth(play.azimuth_deg, distance=AWAY_DISTANCE)
         else:
@@ -528,6 +535,7 @@ class BodySim:
         self._log.append(self.tick, "task", range(len(values)), values)
         demo = self.demonstrator
         demo.reset()
+        self.demo_mirror = False
         self.world.reset(play.seed)
         distance = play.distance if play.distance is not None else self.scene_config.demonstrator.distance
         demo.set_azimuth(play.azimuth_deg, distance=distance)
@@ -593,6 +601,18 @@ class BodySim:
         self._touch = self._touch_impulse / c.control_dt
         self.tick += 1
         self.sim_time = self._steps * dt
+        if self.demo_mirror and self.demo_playing:
+            self._mirror_hand()
+
+    def _mirror_hand(self) -> None:
+        """The mirror game: the demonstrator's working hand takes the robot's hand joints (the same finger
+        structure and joint names), so the rendered images of this tick show the other's hand in the shape the
+        robot's proprioception reports."""
+        demo = self.demonstrator
+        assert demo is not None
+        side = (self.demo_spec.arm if self.demo_spec is not None else "right")[0]
+        q = self.qpos()
+        demo.set_joint_positions({f"{side}_{j}": q[j] for j in rb.HAND_JOINTS})
 
     def _apply_drive_targets(self) -> None:
         jt = self.joint_target
@@ -735,9 +755,9 @@ class BodySim:
                     self.place_objects(int(vals[0]), None if mask < 0 else
                                        [n for i, n in enumerate(names) if mask >> i & 1])
                 elif mode == "demo":
-                    from sim.demonstrator.grasp_demos import decode_spec
+                    from sim.demonstrator.grasp_demos import SPEC_VALUES, decode_spec
 
-                    self.demonstrate(decode_spec(vals))
+                    self.demonstrate(decode_spec(vals[:SPEC_VALUES]), mirror=len(vals) > SPEC_VALUES and vals[-1] > 0)
                 elif mode == "gesture":
                     self._replay_gesture(idx, vals)
                 elif mode == "task":

@@ -8,10 +8,19 @@ import json
 import cv2
 import numpy as np
 
-from actors.recogniser import FeatureSpace, Recogniser, RecogniserConfig, RecogniserFrame, RecogniserState
+from actors.recogniser import (
+    FeatureSpace,
+    FrameRule,
+    HandMapSource,
+    Recogniser,
+    RecogniserConfig,
+    RecogniserFrame,
+    RecogniserState,
+)
 from schemas.base import NDArray
-from schemas.body import EyeImage
+from schemas.body import EyeImage, JointState, MotorCommand, MotorState, command_key
 from schemas.grasp import Affordances, GraspCount, ObjectAffordance
+from schemas.learning import ExperimentReport
 from schemas.recognition import (
     LIKELIHOOD_KEY,
     POSTERIOR_KEY,
@@ -28,13 +37,15 @@ SKIN = np.array([0.87, 0.66, 0.53])
 OBJ_UV = (170.0, 150.0)
 
 
-def image(grasp: str | None, rng: np.random.Generator, light: float = 1.0) -> np.ndarray:
-    """320 x 240: floor, table, the blue object, and (unless None) the hand at it: precision = two thin fingers
-    meeting on the object's top; power = a broad palm with fingers wrapped round it."""
+def image(grasp: str | None, rng: np.random.Generator, light: float = 1.0,
+          uv: tuple[float, float] = OBJ_UV, fingers: float = 1.57) -> np.ndarray:
+    """320 x 240: floor, table, the blue object (at ``uv``), and (unless None) the hand at it: precision = two thin
+    fingers meeting on the object's top; power = a broad palm with fingers wrapped round it, as long as the
+    ``fingers`` closure [rad] makes them (1.57: round the object)."""
     img = np.zeros((240, 320, 3), np.uint8)
     img[:] = (89, 89, 94)
     img[110:] = (200, 200, 195)
-    u, v = int(OBJ_UV[0]), int(OBJ_UV[1])
+    u, v = int(uv[0]), int(uv[1])
     cv2.circle(img, (u, v), 16, (25, 75, 225), -1)
     skin = tuple(int(min(255, c * 255 * light)) for c in SKIN)
     du, dv = rng.integers(-3, 4, size=2)
@@ -44,8 +55,9 @@ def image(grasp: str | None, rng: np.random.Generator, light: float = 1.0) -> np
         cv2.line(img, (u - 30 + du, v - 32 + dv), (u - 2, v - 14), skin, 3)  # thumb
     elif grasp == "power":
         cv2.ellipse(img, (u + du, v - 24 + dv), (30, 16), 0, 0, 360, skin, -1)  # the palm over the object
+        length = int(26 * fingers / 1.57)
         for k in range(4):
-            cv2.rectangle(img, (u - 24 + 12 * k + du, v - 16), (u - 18 + 12 * k + du, v + 10), skin, -1)
+            cv2.rectangle(img, (u - 24 + 12 * k + du, v - 16), (u - 18 + 12 * k + du, v - 16 + length), skin, -1)
     return img
 
 
@@ -179,3 +191,103 @@ def test_frames_from_before_the_demonstration_are_not_watched() -> None:
     assert ("eyes/attend", "blue") in [(k, getattr(m, "colour", None)) for k, m in got]
     assert actor.state.current is not None and actor.state.current.object == "blue"
     assert len(actor.state.crops) == 1
+
+
+HAND = ["m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"]
+
+
+def motor_state(tick: int, hand: list[float]) -> MotorState:
+    v = NDArray.from_numpy(np.asarray(hand, np.float64))
+    return MotorState(tick=tick, names=HAND, position=v, target=v, effort=NDArray.from_numpy(np.zeros(4)))
+
+
+def test_the_mirror_game_teaches_the_hand_map_from_the_others_hand_labelled_with_its_own_motors() -> None:
+    """The demonstrator's hand copies the robot's: the robot changes its hand shape, sees the other's fingers
+    follow, and learns the map from those crops and its own motor positions (hand_map mirror)."""
+    rng = np.random.default_rng(6)
+    c = RecogniserConfig(hand_map=HandMapSource.MIRROR, keep_every=1, mirror_hold_ticks=4, mirror_components=6,
+                         mirror_hidden=3, mirror_heldout=0.25)
+    actor = Recogniser(c)
+    out = list(actor.on_cue(DemonstrationCue(sequence=0, event=CueEvent.START, phase=DemoPhase.MIRROR, view=0)))
+    commands = [m for k, m in out if k == command_key("recogniser")]
+    hand = None
+    for tick in range(160):
+        if commands:  # the body: the robot's hand takes the last shape commanded, the other's hand copies it
+            cmd = commands[-1]
+            assert isinstance(cmd, MotorCommand)
+            hand = dict(zip(cmd.names, cmd.values, strict=True))
+        assert hand is not None
+        f = frame(tick, image("power", rng, fingers=hand["m_fingers"]))
+        f = f.model_copy(update={"motors": motor_state(tick, [hand[m] for m in HAND])})
+        got = actor.on_clock(tick, f) or []
+        commands += [m for k, m in got if k == command_key("recogniser")]
+        assert not [k for k, _ in got if k in (POSTERIOR_KEY, RECOGNISED_KEY)]  # nothing to recognise
+    actor.on_cue(DemonstrationCue(sequence=0, event=CueEvent.END, phase=DemoPhase.MIRROR, view=0))
+    # a new shape every 4 ticks, the arm held out of view; each within one of the shape boxes
+    assert len(commands) == 40
+    assert all(cmd.names == list(c.mirror_rest) + HAND for cmd in commands)
+    assert all(cmd.values[:6] == list(c.mirror_rest.values()) for cmd in commands)
+    assert len({tuple(cmd.values) for cmd in commands}) == 40
+    st = actor.state
+    assert len(st.mirror_crops) == 160 and st.mirror_motors.shape == (160, 4)
+    assert len(st.crops) == 0 and st.vmm is None  # not a demonstration's frames; no map yet
+    # the learner's map does not replace the mirror game's
+    actor.on_hand_map_report(ExperimentReport(name="hand-map", data_json=json.dumps({"rmse_rad": {"m_index": 9.0}})))
+    assert st.vmm_rmse_rad == {}
+    # the next labelled demonstration's start fits the map: it reads the fingers' closure off the other's hand
+    actor.on_cue(DemonstrationCue(sequence=1, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
+    assert st.vmm is not None and st.vmm_motors == HAND and st.mirror_fitted_on == 160
+    assert set(st.vmm_rmse_rad) == set(HAND)
+    spread = float(np.std(st.mirror_motors[:, 3]))
+    assert st.vmm_rmse_rad["m_fingers"] < 0.5 * spread  # better than the mean by far
+    vmm = actor._vmm_map()
+    assert vmm is not None
+    open_hand, closed = (skin_crop(image("power", rng, fingers=x)) for x in (0.1, 1.5))
+    assert vmm.predict(closed[None])[0][3] - vmm.predict(open_hand[None])[0][3] > 0.6
+
+
+def skin_crop(rgb: np.ndarray) -> np.ndarray:
+    from skills import skin
+
+    model = skin.fit_skin_model(rgb, seed=0)
+    assert model is not None
+    det = skin.find_hand(rgb, model, near_uv=OBJ_UV, size=(16, 16), min_area=30, max_distance=16 + 12)
+    assert det is not None
+    return det.vector.astype(np.float64)
+
+
+def test_frames_held_count_only_while_the_object_is_lifted() -> None:
+    """frames 'held': the object's height from both eyes' blobs against where it lay at the start; the reach and
+    the put-down are not the grasp."""
+    import math
+
+    from tests.head_model import project
+
+    camera, angles = (207.8, 207.8, 160.0, 120.0), (math.atan2(-0.1, 0.5), -0.8, 0.06, 0.06)
+    rest = np.array([0.5, -0.1, -0.55])
+    heights = [0.0] * 8 + [0.02] * 3 + [0.08] * 10 + [0.0] * 6  # at rest, nudged, lifted, put down
+    joints = JointState(tick=0, names=["head_pan", "head_tilt", "eye_left_verge", "eye_right_verge"],
+                        q=NDArray.from_numpy(np.array(angles)), dq=NDArray.from_numpy(np.zeros(4)))
+    rng = np.random.default_rng(7)
+    actor = Recogniser(RecogniserConfig(features=FeatureSpace.VISUAL, keep_every=1, frames=FrameRule.HELD))
+    actor.on_cue(DemonstrationCue(sequence=0, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
+    kept = []
+    for tick, h in enumerate(heights):
+        p = rest + [0.0, 0.0, h]
+        (ul, vl), (ur, vr) = project(p, "left", angles, camera), project(p, "right", angles, camera)
+        area = float(np.pi * 16**2)
+        blobs = BlobFeatures(tick=tick, left=[BlobObservation(name="blue", u=ul, v=vl, area=area, theta=0.0,
+                                                              at_border=False)],
+                             right=[BlobObservation(name="blue", u=ur, v=vr, area=area, theta=0.0, at_border=False)])
+        eye = EyeImage(tick=tick, eye="left", rgb=NDArray.from_numpy(image("power", rng, uv=(ul, vl))),
+                       fx=camera[0], fy=camera[1], cx=camera[2], cy=camera[3])
+        before = len(actor.state.crops)
+        actor.on_clock(tick, RecogniserFrame(tick=tick, left=eye, blobs=blobs, joints=joints))
+        kept.append(len(actor.state.crops) - before)
+    assert kept == [0] * 11 + [1] * 10 + [0] * 6
+    # the default rule keeps every frame with the hand at the object
+    near = Recogniser(RecogniserConfig(features=FeatureSpace.VISUAL, keep_every=1))
+    near.on_cue(DemonstrationCue(sequence=0, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
+    for tick in range(5):
+        near.on_clock(tick, frame(tick, image("power", rng)))
+    assert len(near.state.crops) == 5

@@ -118,3 +118,28 @@ def test_a_bad_view_or_object_is_one_readable_error() -> None:
 def test_cue_is_a_schema_with_a_phase() -> None:
     with pytest.raises(ValueError):
         DemonstrationCue(sequence=0, event="start", phase="exam", view=0)
+
+
+def test_the_mirror_game_comes_first_at_every_place_and_leaves_the_other_lessons_as_they_were() -> None:
+    base = TeacherConfig(train_views=[2], test_views=[1, 3], train_per_view=1, test_per_view=1, seed=4)
+    with_mirror = base.model_copy(update={"mirror_per_view": 1})
+    plain, lessons = schedule(base), schedule(with_mirror)
+    n_pairs = sum(len(g) for g in ALLOWED.values())
+    mirror = lessons[: n_pairs * len(AZIMUTHS)]
+    assert [m.phase for m in mirror] == [DemoPhase.MIRROR] * len(mirror)
+    assert sorted({m.view for m in mirror}) == list(range(len(AZIMUTHS)))  # every place
+    assert {(m.spec.object, m.spec.grasp) for m in mirror} == {(o, g) for o in ALLOWED for g in ALLOWED[o]}
+    rest = lessons[len(mirror):]
+    assert [(r.spec, r.phase, r.view) for r in rest] == [(p.spec, p.phase, p.view) for p in plain]
+    assert [x.sequence for x in lessons] == list(range(len(lessons)))
+    # all_labelled labels the data set, not the mirror game
+    labelled = schedule(with_mirror.model_copy(update={"all_labelled": True}))
+    assert {x.phase for x in labelled[: len(mirror)]} == {DemoPhase.MIRROR}
+    assert {x.phase for x in labelled[len(mirror):]} == {DemoPhase.TRAIN}
+    # the request says so, and the cue carries no label
+    teacher = Teacher(with_mirror)
+    out = run(teacher, 20)  # the first lesson 0.5 s after the start
+    (req,) = [m for _, k, m in out if k == DEMONSTRATE_KEY]
+    (cue,) = [m for _, k, m in out if k == CUE_KEY]
+    assert isinstance(req, DemonstrationRequest) and req.mirror
+    assert cue.phase == DemoPhase.MIRROR and cue.grasp is None

@@ -324,3 +324,33 @@ def test_the_robot_sees_the_hand_around_the_object_from_every_azimuth() -> None:
             win = _skin(img)[max(int(v) - 25, 0): int(v) + 25, max(int(u) - 25, 0): int(u) + 25]
             assert win.sum() > 200, (az, eye, int(win.sum()))  # 450-630 of 2500 measured
         _run_to(sim, TIMING.duration)
+
+
+@pytest.mark.sim
+def test_in_the_mirror_game_the_demonstrators_hand_copies_the_robots_and_a_restore_replays_it() -> None:
+    from sim import robot as rb
+    from sim.body_sim import BodySim
+
+    sim = _sim()
+    spec = _spec("box", "power", 198.0, place=3, var=4)
+    sim.demonstrate(spec, mirror=True)
+    shape = {"m_index": 0.9, "m_thumb_rot": 1.3, "m_thumb_close": 0.6, "m_fingers": 0.2}
+    sim.apply_command("position", list(shape), list(shape.values()))
+    for _ in range(40):
+        sim.step_control()
+    q, d = sim.qpos(), sim.demo_hand_joints()
+    assert max(abs(d[j] - q[j]) for j in rb.HAND_JOINTS) < 1e-6  # the other's hand is the robot's
+    motors = robot_hand_motors(d)
+    assert abs(motors["m_index"] - 0.9) < 0.05 and abs(motors["m_fingers"] - 0.2) < 0.05
+    snap = sim.snapshot()
+    (row,) = snap["cmd_values"][snap["cmd_mode"] == 3]
+    assert row[5] == 1.0  # the mirror flag, a sixth number in the demonstration's log row
+    again = BodySim.from_snapshot(snap)
+    assert again.demo_mirror and again.demo_hand_joints() == d
+    # a demonstration without the flag plays the script's grasp: closed, not the robot's shape
+    plain = _sim()
+    plain.demonstrate(spec)
+    plain.apply_command("position", list(shape), list(shape.values()))
+    _run_to(plain, TIMING.closed + 0.2)
+    assert not plain.demo_mirror
+    assert robot_hand_motors(plain.demo_hand_joints())["m_fingers"] > 0.8
