@@ -9,9 +9,10 @@ The robot watches the demonstrator grasp (the teacher's demonstrations, ``teache
    object, its bounding box from the projections, the scale-normalised crop (``crop_size`` pixels). Only a hand at
    the object counts (its nearest pixel within the object's blob radius plus ``near_px``): the grasp, not the reach.
    No hand, no posterior (no guessing).
-   With ``frames`` = ``held``, a frame counts only while the object is lifted, ``lift_m`` above where it lay (its
-   height from both eyes' blobs, :func:`skills.task_view.object_positions`): the hand holds it, so the frames are
-   of the grasp and not of the reach, the put-down or the open hand letting go.
+   With ``frames`` = ``held``, a frame counts only while the hand holds the object, which is section 4.2's two
+   signs of a grasp: the object is lifted, ``lift_m`` above where it lay (its height from both eyes' blobs,
+   :func:`skills.task_view.object_positions`), or the hand at it hides it (its blob gone from the left eye). So
+   the frames are of the grasp and not of the reach, the put-down or the open hand letting go.
 3. **Features**: ``visual`` (PCA of the crops, ``components``) or ``motor``: the hand motors that the visuo-motor map
    reads off the crop (mirror neurons). The map (``hand_map``) is the learner's, learned by self-observation of the
    robot's own hand (``learner/model/hand_map``, section 2.2), or (``mirror``) the one this actor learns in the
@@ -143,8 +144,9 @@ class RecogniserConfig(ActorConfig):
         default_factory=lambda: {"arm_1": -0.785, "arm_2": -1.3, "arm_3": -0.84, "arm_4": -1.2, "arm_5": -0.813,
                                  "arm_6": 0.067},
         description="the mirror game: the arm out to the side, its hand out of the eyes' view (the grasper's rest)")
-    mirror_components: int = Field(15, ge=1, description="the mirror map's PCA components (section 2.2: 15)")
-    mirror_hidden: int = Field(5, ge=1, description="the mirror map's hidden units per motor")
+    mirror_components: int = Field(30, ge=1, description="the mirror map's PCA components (section 2.2: 15; six "
+                                                          "places of the other's hand take more)")
+    mirror_hidden: int = Field(20, ge=1, description="the mirror map's hidden units per motor")
     mirror_heldout: float = Field(0.2, ge=0, lt=1, description="the mirror crops held out for the map's RMSE")
     seed: int = Field(0, ge=0)
 
@@ -313,7 +315,8 @@ class Recogniser(Actor):
             obj = (cur.object or "", (st.last_object[0], st.last_object[1]), st.last_object[2])
         else:
             return out
-        if c.frames == FrameRule.HELD and cur.phase != DemoPhase.MIRROR and not self._held(frame, cur.object):
+        if (c.frames == FrameRule.HELD and cur.phase != DemoPhase.MIRROR
+                and not (st.unseen > 0 or self._held(frame, cur.object))):  # hidden by the hand at it: held
             return out
         rgb = frame.left.rgb.to_numpy()
         if st.skin is None:
@@ -350,7 +353,7 @@ class Recogniser(Actor):
 
     def _held(self, frame: RecogniserFrame, colour: str | None) -> bool:
         """Frames 'held': is the object lifted ``lift_m`` above where it lay at the demonstration's start? Its
-        height from both eyes' blobs; while it is not seen by both (the hand hides it), the last answer."""
+        height from both eyes' blobs; while the right eye does not see it, the last answer."""
         st, c = self.state, self.config
         if frame.joints is None or frame.blobs is None or frame.left is None or colour is None:
             return st.lifted

@@ -16,8 +16,13 @@ evaluation only. What it measures is what the running system's recogniser depend
    while it holds the grasp (against the demonstrator's joints expressed as the robot's motors), and Exp. IV on
    the box (:func:`skills.grasp_protocols.run_protocol`: trained on the 162 deg view, tested on 126-234 deg).
 
-Usage: ``.venv/bin/python scripts/vmm_transfer_probe.py [--targets 500] [--per 2] [--wrist] [--shapes]`` (about
-4 min).
+With ``--mirror N`` the map is instead learned in the caregiver's mirror game (the recogniser's ``hand_map``
+mirror): N reaches per (object, grasp) pair at each of the six places, the demonstrator's hand copying a random hand
+shape of the robot's (the grasp shapes, the open hand or anything, a new one every 8 ticks), each crop of the
+other's hand labelled with that shape; the RMSE is then on held-out mirror crops.
+
+Usage: ``.venv/bin/python scripts/vmm_transfer_probe.py [--targets 500] [--per 2] [--wrist] [--shapes]
+[--mirror N]`` (about 4 min).
 """
 
 from __future__ import annotations
@@ -78,6 +83,56 @@ def self_observation(sim, targets: int, wrist: bool, shapes: bool, seed: int) ->
     return np.array(vectors, np.float64), np.array(motors, np.float64)
 
 
+MIRROR_SHAPES = (*SHAPES, (np.zeros(4), np.full(4, 1.57)), (np.zeros(4), np.array([0.3, 0.5, 0.3, 0.3])))
+
+
+def mirror_game(sim, per: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 256) crops of the demonstrator's hand and (N, 4) the robot hand shapes it copied [rad]."""
+    from sim import robot as rb
+    from sim.demonstrator.grasp_demos import AZIMUTHS, GraspDemoSpec, demo_arm
+    from skills import skin
+    from skills.blobs import find_blobs
+
+    rng = np.random.default_rng(seed)
+    model, vectors, motors, k = None, [], [], 0
+
+    def draw() -> np.ndarray:
+        return rng.uniform(*MIRROR_SHAPES[int(rng.integers(len(MIRROR_SHAPES)))])
+
+    for az in AZIMUTHS:
+        side = demo_arm(az)[0]
+        for obj, grasp in PAIRS:
+            for _ in range(per):
+                k += 1
+                sim.demonstrate(GraspDemoSpec(object=obj, grasp=grasp, azimuth_deg=az, place_seed=900 + 13 * k,
+                                              variation_seed=700 + 29 * k))
+                n, h0, h1 = 0, draw(), draw()
+                while sim.demo_playing:
+                    t = sim.demo_time()
+                    _look(sim, sim.world.object_position(obj))
+                    if n % 8 == 0:
+                        h0, h1 = h1, draw()
+                    h = h0 + (n % 8) / 8 * (h1 - h0)
+                    sim.step_control()
+                    n += 1
+                    sim.demonstrator.set_joint_positions({f"{side}_{j}": x * rb.GEAR_RATIOS[m][j]
+                                                          for m, x in zip(MOTORS, h, strict=True)
+                                                          for j in rb.TENDONS[m]})
+                    if t < 0.8 or n % 3:
+                        continue
+                    rgb = sim.render_eyes()[0][..., :3]
+                    model = model or skin.fit_skin_model(rgb, seed=0)
+                    blob = find_blobs(rgb).get(COLOUR[obj])
+                    if model is None or blob is None:
+                        continue
+                    det = skin.find_hand(rgb, model, near_uv=(blob.u, blob.v), size=(16, 16), min_area=30,
+                                         max_distance=math.sqrt(blob.area / math.pi) + 12)
+                    if det is not None:
+                        vectors.append(det.vector.astype(np.float64))
+                        motors.append(h.copy())
+    return np.array(vectors, np.float64), np.array(motors, np.float64)
+
+
 def demonstrations(sim, per: int) -> list[dict]:
     """Every hand frame (every 3rd tick) of ``per`` demonstrations per pair and azimuth, with its ground truth."""
     from sim.demonstrator.grasp_demos import AZIMUTHS, TIMING, GraspDemoSpec, robot_hand_motors
@@ -121,6 +176,8 @@ def main() -> None:
     p.add_argument("--per", type=int, default=2, help="demonstrations per pair and azimuth")
     p.add_argument("--wrist", action="store_true", help="the wrist joints babble too")
     p.add_argument("--shapes", action="store_true", help="the hand babbles in the grasp shapes")
+    p.add_argument("--mirror", type=int, default=0, help="learn the map in the mirror game instead: reaches per "
+                                                         "(object, grasp) pair and place")
     a = p.parse_args()
 
     from sim.body_sim import BodySim, BodySimConfig
@@ -128,13 +185,19 @@ def main() -> None:
     from skills.hand_map import HandMap
 
     sim = BodySim(BodySimConfig(scene="grasp", width=320, height=240))
-    X, Y = self_observation(sim, a.targets, a.wrist, a.shapes, seed=1)
+    if a.mirror:
+        X, Y = mirror_game(sim, a.mirror, seed=5)
+    else:
+        X, Y = self_observation(sim, a.targets, a.wrist, a.shapes, seed=1)
     rows = demonstrations(sim, a.per)
     idx = np.random.default_rng(0).permutation(len(X))
     test, train = idx[: len(X) // 5], idx[len(X) // 5:]
     vmm = HandMap(size=(16, 16), seed=0).fit(X[train], Y[train])
-    print(f"self-observation: {len(X)} hand images (wrist {'babbling' if a.wrist else 'fixed'}, hand "
-          f"{'in the grasp shapes' if a.shapes else 'uniform'})")
+    if a.mirror:
+        print(f"mirror game: {len(X)} crops of the demonstrator's hand copying the robot's")
+    else:
+        print(f"self-observation: {len(X)} hand images (wrist {'babbling' if a.wrist else 'fixed'}, hand "
+              f"{'in the grasp shapes' if a.shapes else 'uniform'})")
     rmse = np.sqrt(((vmm.predict(X[test]) - Y[test]) ** 2).mean(axis=0))
     print("  held-out RMSE [rad]     ", dict(zip(MOTORS, np.round(rmse, 3).tolist(), strict=True)))
     print("  mean predictor [rad]    ", dict(zip(MOTORS, np.round(Y[test].std(axis=0), 3).tolist(), strict=True)))
@@ -143,17 +206,17 @@ def main() -> None:
     print(f"demonstrator's hand, grasp held: {len(held)} frames")
     print("  RMSE [rad]              ", dict(zip(MOTORS, np.round(np.sqrt((err**2).mean(axis=0)), 3).tolist(),
                                                   strict=True)))
-    seqs: dict[tuple, list] = {}
-    for r in rows:
-        if r["obj"] == "box" and r["az"] in VIEWS:
-            seqs.setdefault((r["az"], r["grasp"], r["rep"]), []).append(r["vector"])
-    demos = [DemoSequence(np.array(v), k[1], "blue", VIEWS[k[0]]) for k, v in sorted(seqs.items())]
-    train_seqs = [s for s in demos if s.view == 2]
-    for name, feats in (("IV (motor)", motor_features(vmm)), ("II (visual, 5)", visual_features(5))):
-        res = run_protocol(train_seqs, demos, feats, use_prior=False, k_max=4)
-        print(f"Exp. {name}: train {res.train_rate:.2f}, test {res.test_rate:.2f} on {len(demos)} box sequences, "
-              f"modes {res.modes}")
-
+    for frames in ("all", "held"):  # held: the grasp's closed phase, as the recogniser's frames "held"
+        seqs: dict[tuple, list] = {}
+        for r in rows:
+            if r["obj"] == "box" and r["az"] in VIEWS and (frames == "all" or r["closed"]):
+                seqs.setdefault((r["az"], r["grasp"], r["rep"]), []).append(r["vector"])
+        demos = [DemoSequence(np.array(v), k[1], "blue", VIEWS[k[0]]) for k, v in sorted(seqs.items())]
+        train_seqs = [s for s in demos if s.view == 2]
+        for name, feats in (("IV (motor)", motor_features(vmm)), ("II (visual, 5)", visual_features(5))):
+            res = run_protocol(train_seqs, demos, feats, use_prior=False, k_max=4)
+            print(f"Exp. {name}, {frames} frames: train {res.train_rate:.2f}, test {res.test_rate:.2f} on "
+                  f"{len(demos)} box sequences, modes {res.modes}")
 
 if __name__ == "__main__":
     main()

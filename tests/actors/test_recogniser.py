@@ -257,15 +257,15 @@ def skin_crop(rgb: np.ndarray) -> np.ndarray:
 
 
 def test_frames_held_count_only_while_the_object_is_lifted() -> None:
-    """frames 'held': the object's height from both eyes' blobs against where it lay at the start; the reach and
-    the put-down are not the grasp."""
+    """frames 'held': the object's height from both eyes' blobs against where it lay at the start, or the hand
+    hiding it (section 4.2's two signs of a grasp); the reach and the put-down are not the grasp."""
     import math
 
     from tests.head_model import project
 
     camera, angles = (207.8, 207.8, 160.0, 120.0), (math.atan2(-0.1, 0.5), -0.8, 0.06, 0.06)
     rest = np.array([0.5, -0.1, -0.55])
-    heights = [0.0] * 8 + [0.02] * 3 + [0.08] * 10 + [0.0] * 6  # at rest, nudged, lifted, put down
+    heights = [0.0] * 8 + [0.02] * 3 + [0.08] * 10 + [None] * 3 + [0.0] * 6  # rest, nudged, lifted, hidden, down
     joints = JointState(tick=0, names=["head_pan", "head_tilt", "eye_left_verge", "eye_right_verge"],
                         q=NDArray.from_numpy(np.array(angles)), dq=NDArray.from_numpy(np.zeros(4)))
     rng = np.random.default_rng(7)
@@ -273,18 +273,18 @@ def test_frames_held_count_only_while_the_object_is_lifted() -> None:
     actor.on_cue(DemonstrationCue(sequence=0, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
     kept = []
     for tick, h in enumerate(heights):
-        p = rest + [0.0, 0.0, h]
+        p = rest + [0.0, 0.0, 0.08 if h is None else h]
         (ul, vl), (ur, vr) = project(p, "left", angles, camera), project(p, "right", angles, camera)
         area = float(np.pi * 16**2)
-        blobs = BlobFeatures(tick=tick, left=[BlobObservation(name="blue", u=ul, v=vl, area=area, theta=0.0,
-                                                              at_border=False)],
+        left = [BlobObservation(name="blue", u=ul, v=vl, area=area, theta=0.0, at_border=False)]
+        blobs = BlobFeatures(tick=tick, left=[] if h is None else left,  # None: the hand hides it
                              right=[BlobObservation(name="blue", u=ur, v=vr, area=area, theta=0.0, at_border=False)])
         eye = EyeImage(tick=tick, eye="left", rgb=NDArray.from_numpy(image("power", rng, uv=(ul, vl))),
                        fx=camera[0], fy=camera[1], cx=camera[2], cy=camera[3])
         before = len(actor.state.crops)
         actor.on_clock(tick, RecogniserFrame(tick=tick, left=eye, blobs=blobs, joints=joints))
         kept.append(len(actor.state.crops) - before)
-    assert kept == [0] * 11 + [1] * 10 + [0] * 6
+    assert kept == [0] * 11 + [1] * 13 + [0] * 6
     # the default rule keeps every frame with the hand at the object
     near = Recogniser(RecogniserConfig(features=FeatureSpace.VISUAL, keep_every=1))
     near.on_cue(DemonstrationCue(sequence=0, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
