@@ -147,7 +147,9 @@ class RecogniserConfig(ActorConfig):
     mirror_components: int = Field(30, ge=1, description="the mirror map's PCA components (section 2.2: 15; six "
                                                           "places of the other's hand take more)")
     mirror_hidden: int = Field(20, ge=1, description="the mirror map's hidden units per motor")
-    mirror_heldout: float = Field(0.2, ge=0, lt=1, description="the mirror crops held out for the map's RMSE")
+    mirror_heldout: float = Field(0.2, ge=0, lt=1, description="the mirror game's reaches held out for the map's "
+                                                                "RMSE (whole reaches: its frames are much alike)")
+    mirror_keep_every: int = Field(2, ge=1, description="the mirror game: keep every this many hand frames")
     seed: int = Field(0, ge=0)
 
 
@@ -188,7 +190,9 @@ class RecogniserState(ActorState):
     mirror_crops: Array = np.zeros((0, 256), dtype=np.float16)
     """The mirror game's crops of the other's hand ..."""
     mirror_motors: Array = np.zeros((0, 4), dtype=np.float32)
-    """... and the robot's own hand motors [rad] at each (the labels)."""
+    """... and the robot's own hand motors [rad] at each (the labels) ..."""
+    mirror_seq: Array = np.zeros(0, dtype=np.int32)
+    """... and the reach (demonstration sequence) of each."""
     mirror_fitted_on: int = 0
     """Mirror crops the map in ``vmm`` was fitted on (0: none)."""
     rest_z: list[float] = []
@@ -330,9 +334,11 @@ class Recogniser(Actor):
             return out
         if cur.phase == DemoPhase.MIRROR:
             motors = self._hand_motors(frame.motors)
-            if motors is not None:  # the other's hand, labelled with the robot's own
+            st.seen += 1
+            if motors is not None and (st.seen - 1) % c.mirror_keep_every == 0:  # the other's hand, the robot's motors
                 st.mirror_crops = np.concatenate([st.mirror_crops, det.vector[None].astype(np.float16)])
                 st.mirror_motors = np.concatenate([st.mirror_motors, motors[None].astype(np.float32)])
+                st.mirror_seq = np.concatenate([st.mirror_seq, np.array([cur.sequence], dtype=np.int32)])
             return out
         st.seen += 1
         if (st.seen - 1) % c.keep_every == 0:
@@ -395,24 +401,28 @@ class Recogniser(Actor):
 
     def _fit_mirror_map(self) -> None:
         """The mirror game's map (``hand_map`` mirror): fitted on the crops gathered so far, once more came since
-        the last fit; its held-out RMSE per motor is the map's report."""
+        the last fit, but for those of a held-out fraction of the reaches (every reach's frames are much alike, so a
+        held-out frame would be a near copy of a training one), whose RMSE per motor is the map's report."""
         st, c = self.state, self.config
         n = len(st.mirror_crops)
         if c.hand_map != HandMapSource.MIRROR or n < 10 or n == st.mirror_fitted_on:
             return
         X, Y = st.mirror_crops.astype(np.float64), st.mirror_motors.astype(np.float64)
-        order = np.random.default_rng(c.seed).permutation(n)
-        n_test = int(round(c.mirror_heldout * n))
-        test, train = order[:n_test], order[n_test:]
+        reaches = np.unique(st.mirror_seq)
+        held = np.random.default_rng(c.seed).permutation(reaches)[: int(round(c.mirror_heldout * len(reaches)))]
+        is_test = np.isin(st.mirror_seq, held)
+        if is_test.all():
+            is_test[:] = False
+        test, train = np.flatnonzero(is_test), np.flatnonzero(~is_test)
         vmm = HandMap(size=c.crop_size, n_components=min(c.mirror_components, len(train) - 1),
                       n_hidden=c.mirror_hidden, seed=c.seed).fit(X[train], Y[train])
-        if n_test:
+        if len(test):
             rmse = np.sqrt(((vmm.predict(X[test]) - Y[test]) ** 2).mean(axis=0))
             st.vmm_rmse_rad = {m: float(r) for m, r in zip(c.hand_motors, rmse, strict=True)}
         st.vmm, st.vmm_motors, st.mirror_fitted_on, self._vmm = vmm.to_dict(), list(c.hand_motors), n, vmm
         self._rec, st.model, st.fitted_on = None, None, 0  # a new map: the likelihood is refitted in its features
-        log.info("recogniser: hand map fitted on %d mirror-game crops (held-out RMSE %s)", len(train),
-                 {m: round(v, 3) for m, v in st.vmm_rmse_rad.items()})
+        log.info("recogniser: hand map fitted on %d mirror-game crops (held-out RMSE on %d of %d reaches: %s)",
+                 len(train), len(held), len(reaches), {m: round(v, 3) for m, v in st.vmm_rmse_rad.items()})
 
     def _object_blob(self, blobs: BlobFeatures | None) -> tuple[str, tuple[float, float], float] | None:
         """(colour, (u, v), radius [px]) of the largest object-coloured blob of the left eye, or None."""

@@ -1,11 +1,14 @@
 """``table-3.2``: grasp recognition in visual and in motor space (thesis Table 3.2, sections 3.2.3-3.2.4).
 
-One run of the ``recognition`` config: the robot learns its arm maps and, by self-observation, its hand's visuo-motor
-map (stage "learn"); then the teacher has the demonstrator grasp the three objects of the ``grasp`` scene at four
-places around the table (126, 162, 198 and 234 deg; ``--trials`` box demonstrations per grasp and place, a third as
-many of each sphere), and the robot watches with its own eyes: skin by colour clustering in Y-Cr-Cb, the hand's box
-from the projections, the scale-normalised crop. After the last demonstration the recogniser runs Table 3.2's
-columns on the box (the ambiguous object):
+One run of the ``recognition`` config: the robot learns its arm maps and, by self-observation, a hand map (stage
+"learn"); then the caregiver plays the mirror game (one reach per object and grasp at each of the six places, the
+demonstrator's hand copying the robot's hand shape), from which the recogniser learns the visuo-motor map it uses
+(``hand_map`` mirror: crops of the other's hand labelled with the robot's own hand motors); then the teacher has the
+demonstrator grasp the three objects of the ``grasp`` scene at four places around the table (126, 162, 198 and 234
+deg; ``--trials`` box demonstrations per grasp and place, a third as many of each sphere), and the robot watches with
+its own eyes: skin by colour clustering in Y-Cr-Cb, the hand's box from the projections, the scale-normalised crop,
+kept while the hand holds the object (lifted, or hidden by the hand: ``frames`` held). After the last demonstration
+the recogniser runs Table 3.2's columns on the box (the ambiguous object):
 
 * Exp. I: visual features (PCA, 5), trained and tested on one view (162 deg), different demonstrations;
 * Exp. II: visual, trained on that view, tested on the four;
@@ -53,7 +56,8 @@ class Table32Report(Report):
     ambiguous_object: str
     experiments: dict[str, Column]
     full_set: dict[str, Any]  #: prior_on / prior_off: FullSetResult fields; features
-    vmm_rmse_rad: dict[str, float]  #: the visuo-motor map's held-out RMSE on the robot's own hand [rad]
+    vmm_rmse_rad: dict[str, float]  #: the visuo-motor map's held-out RMSE [rad] (mirror: on the mirror game's
+    #: crops of the demonstrator's hand; self: the learner's, on the robot's own hand)
     empty_sequences: int  #: demonstrations in which the hand was never found at the object
 
 

@@ -206,37 +206,37 @@ def test_the_mirror_game_teaches_the_hand_map_from_the_others_hand_labelled_with
     follow, and learns the map from those crops and its own motor positions (hand_map mirror)."""
     rng = np.random.default_rng(6)
     c = RecogniserConfig(hand_map=HandMapSource.MIRROR, keep_every=1, mirror_hold_ticks=4, mirror_components=6,
-                         mirror_hidden=3, mirror_heldout=0.25)
+                         mirror_hidden=3, mirror_heldout=0.25, mirror_keep_every=2)
     actor = Recogniser(c)
-    out = list(actor.on_cue(DemonstrationCue(sequence=0, event=CueEvent.START, phase=DemoPhase.MIRROR, view=0)))
-    commands = [m for k, m in out if k == command_key("recogniser")]
+    commands: list[MotorCommand] = []
     hand = None
-    for tick in range(160):
-        if commands:  # the body: the robot's hand takes the last shape commanded, the other's hand copies it
-            cmd = commands[-1]
-            assert isinstance(cmd, MotorCommand)
-            hand = dict(zip(cmd.names, cmd.values, strict=True))
-        assert hand is not None
-        f = frame(tick, image("power", rng, fingers=hand["m_fingers"]))
-        f = f.model_copy(update={"motors": motor_state(tick, [hand[m] for m in HAND])})
-        got = actor.on_clock(tick, f) or []
-        commands += [m for k, m in got if k == command_key("recogniser")]
-        assert not [k for k, _ in got if k in (POSTERIOR_KEY, RECOGNISED_KEY)]  # nothing to recognise
-    actor.on_cue(DemonstrationCue(sequence=0, event=CueEvent.END, phase=DemoPhase.MIRROR, view=0))
-    # a new shape every 4 ticks, the arm held out of view; each within one of the shape boxes
-    assert len(commands) == 40
+    for seq in range(4):  # four reaches of 40 frames
+        cue = DemonstrationCue(sequence=seq, event=CueEvent.START, phase=DemoPhase.MIRROR, view=seq)
+        commands += [m for k, m in actor.on_cue(cue) if k == command_key("recogniser")]
+        for tick in range(40 * seq, 40 * seq + 40):
+            hand = dict(zip(commands[-1].names, commands[-1].values, strict=True))  # the body: the robot's hand
+            f = frame(tick, image("power", rng, fingers=hand["m_fingers"]))  # ... and the other's copying it
+            f = f.model_copy(update={"motors": motor_state(tick, [hand[m] for m in HAND])})
+            got = actor.on_clock(tick, f) or []
+            commands += [m for k, m in got if k == command_key("recogniser")]
+            assert not [k for k, _ in got if k in (POSTERIOR_KEY, RECOGNISED_KEY)]  # nothing to recognise
+        actor.on_cue(DemonstrationCue(sequence=seq, event=CueEvent.END, phase=DemoPhase.MIRROR, view=seq))
+    # a new shape every 4 ticks (and at each start), the arm held out of view
+    assert len(commands) == 4 + 39
     assert all(cmd.names == list(c.mirror_rest) + HAND for cmd in commands)
     assert all(cmd.values[:6] == list(c.mirror_rest.values()) for cmd in commands)
-    assert len({tuple(cmd.values) for cmd in commands}) == 40
+    assert len({tuple(cmd.values) for cmd in commands}) == len(commands)
     st = actor.state
-    assert len(st.mirror_crops) == 160 and st.mirror_motors.shape == (160, 4)
+    assert len(st.mirror_crops) == 80 and st.mirror_motors.shape == (80, 4)  # every 2nd frame
+    assert sorted(set(st.mirror_seq.tolist())) == [0, 1, 2, 3]
     assert len(st.crops) == 0 and st.vmm is None  # not a demonstration's frames; no map yet
     # the learner's map does not replace the mirror game's
     actor.on_hand_map_report(ExperimentReport(name="hand-map", data_json=json.dumps({"rmse_rad": {"m_index": 9.0}})))
     assert st.vmm_rmse_rad == {}
-    # the next labelled demonstration's start fits the map: it reads the fingers' closure off the other's hand
-    actor.on_cue(DemonstrationCue(sequence=1, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
-    assert st.vmm is not None and st.vmm_motors == HAND and st.mirror_fitted_on == 160
+    # the next labelled demonstration's start fits the map (one reach of four held out for its RMSE): it reads the
+    # fingers' closure off the other's hand
+    actor.on_cue(DemonstrationCue(sequence=4, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
+    assert st.vmm is not None and st.vmm_motors == HAND and st.mirror_fitted_on == 80
     assert set(st.vmm_rmse_rad) == set(HAND)
     spread = float(np.std(st.mirror_motors[:, 3]))
     assert st.vmm_rmse_rad["m_fingers"] < 0.5 * spread  # better than the mean by far
