@@ -18,9 +18,10 @@ def test_the_stored_result_has_every_column_and_the_maps_error() -> None:
         assert 0 <= column["test_rate"] <= 1 and column["test_sequences"] > 0
     assert data["experiments"]["IV"]["features"] == "motor"
     assert {data["experiments"][c]["features"] for c in ("I", "II", "III")} == {"visual"}
-    # the learner's held-out RMSE reaches the recogniser only if it started before the map was fitted: the stored
-    # run's is empty (issue 11: not yet), RESULTS.md quotes the learner's own figure
-    assert set(data["vmm_rmse_rad"]) <= {"m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"}
+    # the mirror game's map, scored on its held-out reaches: every hand motor
+    assert set(data["vmm_rmse_rad"]) == {"m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"}
+    assert all(0 < v < 1.57 for v in data["vmm_rmse_rad"].values())
+    assert data["empty_sequences"] < data["sequences"]
     assert {"prior_on", "prior_off"} <= set(data["full_set"])
     assert report.sequences >= 60  # the thesis had 60 sequences
 
