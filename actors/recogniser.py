@@ -11,8 +11,10 @@ The robot watches the demonstrator grasp (the teacher's demonstrations, ``teache
    No hand, no posterior (no guessing).
    With ``frames`` = ``held``, a frame counts only while the hand holds the object, which is section 4.2's two
    signs of a grasp: the object is lifted, ``lift_m`` above where it lay (its height from both eyes' blobs,
-   :func:`skills.task_view.object_positions`), or the hand at it hides it (its blob gone from the left eye). So
-   the frames are of the grasp and not of the reach, the put-down or the open hand letting go.
+   :func:`skills.task_view.object_positions`), or the hand at it hides it (its blob gone from the left eye) and,
+   unless it was seen lifted just before, the visuo-motor map reads that hand as closed (``closed_min_rad``: the open
+   hand hides a small object too, coming down to it and withdrawing). So the frames are of the grasp and not of the
+   reach, the put-down or the open hand letting go.
 3. **Features**: ``visual`` (PCA of the crops, ``components``) or ``motor``: the hand motors that the visuo-motor map
    reads off the crop (mirror neurons). The map (``hand_map``) is the learner's, learned by self-observation of the
    robot's own hand (``learner/model/hand_map``, section 2.2), or (``mirror``) the one this actor learns in the
@@ -134,6 +136,11 @@ class RecogniserConfig(ActorConfig):
     lift_m: float = Field(0.03, gt=0, description="frames 'held': the object this far above where it lay [m]")
     rest_frames: int = Field(5, ge=1, description="frames 'held': stereo sightings of the object at a "
                                                   "demonstration's start whose median height is where it lies")
+    closed_min_rad: float = Field(0.6, ge=0, description="frames 'held': an object hidden before it was seen lifted "
+                                                         "counts only under a hand the map reads as closed, its "
+                                                         "closing motors (all but the thumb's rotation) summing to "
+                                                         "this [rad]: the open hand hides it too, coming down and "
+                                                         "withdrawing")
     hand_map: HandMapSource = Field(HandMapSource.SELF, description="the motor features' visuo-motor map")
     hand_motors: list[str] = Field(default_factory=lambda: list(HAND), description="the map's outputs")
     mirror_shapes: list[HandShapeBox] = Field(default_factory=_mirror_shapes,
@@ -340,6 +347,8 @@ class Recogniser(Actor):
                 st.mirror_motors = np.concatenate([st.mirror_motors, motors[None].astype(np.float32)])
                 st.mirror_seq = np.concatenate([st.mirror_seq, np.array([cur.sequence], dtype=np.int32)])
             return out
+        if c.frames == FrameRule.HELD and st.unseen > 0 and not st.lifted and not self._reads_closed(det.vector):
+            return out  # hidden under an open hand: coming down to it or withdrawing, not holding it
         st.seen += 1
         if (st.seen - 1) % c.keep_every == 0:
             st.crops = np.concatenate([st.crops, det.vector[None].astype(np.float16)])
@@ -377,6 +386,17 @@ class Recogniser(Actor):
             return False
         st.lifted = p[2] - float(np.median(st.rest_z)) >= c.lift_m
         return st.lifted
+
+    def _reads_closed(self, vector: np.ndarray) -> bool:
+        """Frames 'held': does the visuo-motor map read the hand as closed (its closing motors, all but the thumb's
+        rotation, summing to ``closed_min_rad`` or more)? True without a map (nothing to tell by)."""
+        vmm = self._vmm_map()
+        motors = self.state.vmm_motors or self.config.hand_motors
+        if vmm is None or len(vmm.mlps) != len(motors):
+            return True
+        reading = np.atleast_2d(vmm.predict(vector[None].astype(np.float64)))[0]
+        closing = [i for i, m in enumerate(motors) if m != "m_thumb_rot"]
+        return float(reading[closing].sum()) >= self.config.closed_min_rad
 
     def _hand_motors(self, motors: MotorState | None) -> np.ndarray | None:
         """The robot's own hand motor positions [rad] (``hand_motors`` order), None if one is missing."""

@@ -291,3 +291,38 @@ def test_frames_held_count_only_while_the_object_is_lifted() -> None:
     for tick in range(5):
         near.on_clock(tick, frame(tick, image("power", rng)))
     assert len(near.state.crops) == 5
+
+
+def test_an_object_hidden_under_an_open_hand_is_not_held() -> None:
+    """frames 'held': the open hand hides a small object as it comes down to it (and as it withdraws); a hidden
+    object counts before it was seen lifted only under a hand the visuo-motor map reads as closed."""
+    import math
+
+    from skills.hand_map import HandMap
+    from tests.head_model import project
+
+    rng = np.random.default_rng(8)
+    closures = np.linspace(0.0, 1.57, 40)
+    crops = np.array([skin_crop(image("power", rng, fingers=x)) for x in closures])
+    labels = np.stack([0.5 * closures, np.full_like(closures, 1.0), 0.4 * closures, closures], axis=1)
+    vmm = HandMap(size=(16, 16), n_components=6, n_hidden=3, seed=0).fit(crops, labels)
+    camera, angles = (207.8, 207.8, 160.0, 120.0), (math.atan2(-0.1, 0.5), -0.8, 0.06, 0.06)
+    p = np.array([0.5, -0.1, -0.55])
+    (ul, vl), (ur, vr) = project(p, "left", angles, camera), project(p, "right", angles, camera)
+    joints = JointState(tick=0, names=["head_pan", "head_tilt", "eye_left_verge", "eye_right_verge"],
+                        q=NDArray.from_numpy(np.array(angles)), dq=NDArray.from_numpy(np.zeros(4)))
+    actor = Recogniser(RecogniserConfig(keep_every=1, frames=FrameRule.HELD))
+    actor.state.vmm, actor.state.vmm_motors = vmm.to_dict(), HAND
+    actor.on_cue(DemonstrationCue(sequence=0, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
+    kept = []
+    for tick, (hidden, fingers) in enumerate([(False, 0.0)] * 6 + [(True, 0.05)] * 4 + [(True, 1.5)] * 4):
+        blob = BlobObservation(name="blue", u=ul, v=vl, area=float(np.pi * 16**2), theta=0.0, at_border=False)
+        right = BlobObservation(name="blue", u=ur, v=vr, area=float(np.pi * 16**2), theta=0.0, at_border=False)
+        eye = EyeImage(tick=tick, eye="left", rgb=NDArray.from_numpy(image("power", rng, uv=(ul, vl),
+                                                                             fingers=fingers)),
+                       fx=camera[0], fy=camera[1], cx=camera[2], cy=camera[3])
+        blobs = BlobFeatures(tick=tick, left=[] if hidden else [blob], right=[right])
+        before = len(actor.state.crops)
+        actor.on_clock(tick, RecogniserFrame(tick=tick, left=eye, blobs=blobs, joints=joints))
+        kept.append(len(actor.state.crops) - before)
+    assert kept == [0] * 6 + [0] * 4 + [1] * 4  # at rest: no; hidden under the open hand: no; the closed one: yes
