@@ -44,6 +44,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+from collections.abc import Iterator
 from enum import StrEnum
 from typing import Any
 
@@ -202,6 +203,8 @@ class RecogniserState(ActorState):
     """... and the reach (demonstration sequence) of each."""
     mirror_fitted_on: int = 0
     """Mirror crops the map in ``vmm`` was fitted on (0: none)."""
+    mirror_fit_pending: int = 0
+    """Mirror crops a fit under way is on (0: none; it goes a part per tick)."""
     rest_z: list[float] = []
     """Frames 'held': the object's heights [m, head-base frame] seen at the demonstration's start."""
     lifted: bool = False
@@ -240,6 +243,7 @@ class Recogniser(Actor):
                              f"({', '.join(c.hand_motors)})")
         self._rec: grasp_bayes.GraspRecogniser | None = None
         self._vmm: HandMap | None = None
+        self._mirror_fit: tuple[HandMap, Iterator[int], np.ndarray, np.ndarray, int, int] | None = None
 
     # ------------------------------------------------------------------------------------------ events
 
@@ -307,6 +311,7 @@ class Recogniser(Actor):
 
     def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
         assert isinstance(frame, RecogniserFrame)
+        self._mirror_fit_step()
         st, c = self.state, self.config
         cur = st.current
         if cur is None or frame.left is None or tick <= st.start_tick:
@@ -420,29 +425,55 @@ class Recogniser(Actor):
                                                     values=[*c.mirror_rest.values(), *map(float, hand)])
 
     def _fit_mirror_map(self) -> None:
-        """The mirror game's map (``hand_map`` mirror): fitted on the crops gathered so far, once more came since
-        the last fit, but for those of a held-out fraction of the reaches (every reach's frames are much alike, so a
-        held-out frame would be a near copy of a training one), whose RMSE per motor is the map's report."""
+        """Start fitting the mirror game's map (``hand_map`` mirror) on the crops gathered so far, once more came
+        since the last fit. The fit goes a part per tick (:meth:`_mirror_fit_step`: the PCA, then one MLP per
+        motor), so that no tick takes long enough to stall the lockstep (the whole fit: 7-9 s here, and several
+        times that under load)."""
         st, c = self.state, self.config
         n = len(st.mirror_crops)
-        if c.hand_map != HandMapSource.MIRROR or n < 10 or n == st.mirror_fitted_on:
+        if c.hand_map != HandMapSource.MIRROR or n < 10 or n in (st.mirror_fitted_on, st.mirror_fit_pending):
             return
-        X, Y = st.mirror_crops.astype(np.float64), st.mirror_motors.astype(np.float64)
-        reaches = np.unique(st.mirror_seq)
-        held = np.random.default_rng(c.seed).permutation(reaches)[: int(round(c.mirror_heldout * len(reaches)))]
-        is_test = np.isin(st.mirror_seq, held)
-        if is_test.all():
-            is_test[:] = False
-        test, train = np.flatnonzero(is_test), np.flatnonzero(~is_test)
-        vmm = HandMap(size=c.crop_size, n_components=min(c.mirror_components, len(train) - 1),
-                      n_hidden=c.mirror_hidden, seed=c.seed).fit(X[train], Y[train])
-        if len(test):
-            rmse = np.sqrt(((vmm.predict(X[test]) - Y[test]) ** 2).mean(axis=0))
+        st.mirror_fit_pending, self._mirror_fit = n, None
+        self._mirror_fit_step()
+
+    def _mirror_fit_step(self) -> None:
+        """One part of the pending mirror-map fit; the last one installs the map. It is fitted on all but a
+        held-out fraction of the reaches (every reach's frames are much alike, so a held-out frame would be a near
+        copy of a training one), whose RMSE per motor is the map's report. After a restart the fit starts over
+        (the same map: it is seeded)."""
+        st, c = self.state, self.config
+        n = st.mirror_fit_pending
+        if not n:
+            return
+        if self._mirror_fit is None:
+            X, Y = st.mirror_crops[:n].astype(np.float64), st.mirror_motors[:n].astype(np.float64)
+            seq = st.mirror_seq[:n]
+            reaches = np.unique(seq)
+            held = np.random.default_rng(c.seed).permutation(reaches)[: int(round(c.mirror_heldout * len(reaches)))]
+            is_test = np.isin(seq, held)
+            if is_test.all():
+                is_test[:] = False
+            train = np.flatnonzero(~is_test)
+            vmm = HandMap(size=c.crop_size, n_components=min(c.mirror_components, len(train) - 1),
+                          n_hidden=c.mirror_hidden, seed=c.seed)
+            self._mirror_fit = (vmm, vmm.fit_steps(X[train], Y[train]), X[is_test], Y[is_test], len(held),
+                                len(reaches))
+        vmm, steps, X_test, Y_test, n_held, n_reaches = self._mirror_fit
+        if next(steps) > 0:
+            return
+        if len(X_test):
+            rmse = np.sqrt(((vmm.predict(X_test) - Y_test) ** 2).mean(axis=0))
             st.vmm_rmse_rad = {m: float(r) for m, r in zip(c.hand_motors, rmse, strict=True)}
         st.vmm, st.vmm_motors, st.mirror_fitted_on, self._vmm = vmm.to_dict(), list(c.hand_motors), n, vmm
+        st.mirror_fit_pending, self._mirror_fit = 0, None
         self._rec, st.model, st.fitted_on = None, None, 0  # a new map: the likelihood is refitted in its features
         log.info("recogniser: hand map fitted on %d mirror-game crops (held-out RMSE on %d of %d reaches: %s)",
-                 len(train), len(held), len(reaches), {m: round(v, 3) for m, v in st.vmm_rmse_rad.items()})
+                 n - len(X_test), n_held, n_reaches, {m: round(v, 3) for m, v in st.vmm_rmse_rad.items()})
+
+    def _finish_mirror_fit(self) -> None:
+        """The pending mirror-map fit, all of it now (when the map is needed before the ticks have fitted it)."""
+        while self.state.mirror_fit_pending:
+            self._mirror_fit_step()
 
     def _object_blob(self, blobs: BlobFeatures | None) -> tuple[str, tuple[float, float], float] | None:
         """(colour, (u, v), radius [px]) of the largest object-coloured blob of the left eye, or None."""
@@ -494,6 +525,7 @@ class Recogniser(Actor):
         (evenly spread: the frames of one demonstration are much alike, and the adaptive EM's cost grows with
         them; a fit happens after every training demonstration, within one lockstep tick)."""
         st, c = self.state, self.config
+        self._finish_mirror_fit()
         train = self._training()
         if not train or (c.features == FeatureSpace.MOTOR and self._vmm_map() is None):
             return False
@@ -565,6 +597,7 @@ class Recogniser(Actor):
     def table_report(self, fits: dict[str, Any] | None = None) -> dict[str, Any]:
         """Table 3.2's four columns on the box (the ambiguous object) and the full set with the prior on and off;
         ``fits`` (optional) gets each column's fitted recogniser."""
+        self._finish_mirror_fit()
         return table_3_2(self.kept_sequences(), self._vmm_map(), self.state.prior, self.config,
                          self.state.vmm_rmse_rad, fits)
 

@@ -24,6 +24,7 @@ Angles are in the caller's units (radians in the tests); images are pixel arrays
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -189,18 +190,27 @@ class HandMap:
 
     def fit(self, images_or_vectors: Any, joint_angles: np.ndarray) -> HandMap:
         """Fit the PCA and one MLP per joint; ``joint_angles`` ``(N, J)`` (or ``(N,)`` for one joint)."""
+        for _ in self.fit_steps(images_or_vectors, joint_angles):
+            pass
+        return self
+
+    def fit_steps(self, images_or_vectors: Any, joint_angles: np.ndarray) -> Iterator[int]:
+        """:meth:`fit` a part at a time: the PCA, then one MLP per joint, yielding after each how many parts remain
+        (0: fitted), so that a caller can spread the fit over several calls (an actor over ticks). The same map as
+        :meth:`fit`; the map is usable only once the last part is fitted."""
         v = self.vectorise(images_or_vectors)
         q = np.asarray(joint_angles, np.float64)
         q = q.reshape(len(q), -1)
         if len(q) != len(v):
             raise ValueError(f"{len(v)} images but {len(q)} joint-angle rows")
+        self.mlps = []
         self.pca = HandPCA.fit(v, self.n_components)
         f = self.pca.project(v)
-        self.mlps = [
-            MLP(f.shape[1], self.n_hidden).fit(f, q[:, j], max_iter=self.epochs, seed=self.seed + 10 * j, restarts=3)
-            for j in range(q.shape[1])
-        ]
-        return self
+        yield q.shape[1]
+        for j in range(q.shape[1]):
+            self.mlps.append(MLP(f.shape[1], self.n_hidden).fit(f, q[:, j], max_iter=self.epochs,
+                                                               seed=self.seed + 10 * j, restarts=3))
+            yield q.shape[1] - j - 1
 
     def predict(self, vector: np.ndarray) -> np.ndarray:
         """Joint angles ``(J,)`` for a normalised ``(D,)`` vector, or ``(N, J)`` for ``(N, D)``."""

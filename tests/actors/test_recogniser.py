@@ -233,10 +233,15 @@ def test_the_mirror_game_teaches_the_hand_map_from_the_others_hand_labelled_with
     # the learner's map does not replace the mirror game's
     actor.on_hand_map_report(ExperimentReport(name="hand-map", data_json=json.dumps({"rmse_rad": {"m_index": 9.0}})))
     assert st.vmm_rmse_rad == {}
-    # the next labelled demonstration's start fits the map (one reach of four held out for its RMSE): it reads the
-    # fingers' closure off the other's hand
+    # the next labelled demonstration's start begins the map's fit (one reach of four held out for its RMSE), a
+    # part per tick: the PCA now, then one MLP per motor
     actor.on_cue(DemonstrationCue(sequence=4, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
-    assert st.vmm is not None and st.vmm_motors == HAND and st.mirror_fitted_on == 80
+    assert st.mirror_fit_pending == 80 and st.vmm is None
+    for tick in range(160, 164):
+        assert st.vmm is None
+        actor.on_clock(tick, frame(tick, image(None, rng)))
+    # it reads the fingers' closure off the other's hand
+    assert st.vmm is not None and st.vmm_motors == HAND and st.mirror_fitted_on == 80 and st.mirror_fit_pending == 0
     assert set(st.vmm_rmse_rad) == set(HAND)
     spread = float(np.std(st.mirror_motors[:, 3]))
     assert st.vmm_rmse_rad["m_fingers"] < 0.5 * spread  # better than the mean by far
@@ -244,6 +249,16 @@ def test_the_mirror_game_teaches_the_hand_map_from_the_others_hand_labelled_with
     assert vmm is not None
     open_hand, closed = (skin_crop(image("power", rng, fingers=x)) for x in (0.1, 1.5))
     assert vmm.predict(closed[None])[0][3] - vmm.predict(open_hand[None])[0][3] > 0.6
+    # a restart in the middle of a fit starts it over and ends with the same map
+    again = Recogniser(c)
+    again.state = RecogniserState.from_tree(st.tree())
+    again.state.vmm, again.state.mirror_fitted_on = None, 0
+    again.on_cue(DemonstrationCue(sequence=5, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
+    restarted = Recogniser(c)
+    restarted.state = RecogniserState.from_tree(again.state.tree())  # pending, without the fit in memory
+    for tick in range(200, 205):
+        restarted.on_clock(tick, frame(tick, image(None, rng)))
+    assert restarted.state.vmm == st.vmm and restarted.state.vmm_rmse_rad == st.vmm_rmse_rad
 
 
 def skin_crop(rgb: np.ndarray) -> np.ndarray:

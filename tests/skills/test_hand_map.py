@@ -126,6 +126,14 @@ def test_pca_mlp_held_out_angle_error(trained: tuple[HandMap, np.ndarray, np.nda
     np.testing.assert_allclose(one, pred[0])
 
 
+def test_a_fit_in_steps_is_the_same_map(trained: tuple[HandMap, np.ndarray, np.ndarray]) -> None:
+    v, q = dataset(400, 2, seed=2)
+    hm = HandMap(size=SIZE)
+    left = list(hm.fit_steps(v[:300], q[:300]))
+    assert left == [2, 1, 0]  # the PCA, then one MLP per joint
+    np.testing.assert_array_equal(hm.predict(v[300:]), trained[0].predict(v[300:]))
+
+
 def test_fit_from_images_and_predict_image() -> None:
     rng = np.random.default_rng(5)
     q = rng.uniform(0.0, 1.2, (120, 1))
