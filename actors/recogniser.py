@@ -281,17 +281,13 @@ class Recogniser(Actor):
                 assert self._rec is not None
                 self._rec.reset()
             pan, tilt, verge = self.config.look_at  # look at the table until the object is in view
-            out: list[tuple[str, Message]] = [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt,
-                                                                       vergence=verge))]
-            if msg.phase == DemoPhase.MIRROR:
-                out.append(self._mirror_shape(msg.sequence, 0))
-            return out
+            return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=verge))]
         cur = st.current
         if cur is None or cur.sequence != msg.sequence:
             return None
         st.current = None
         st.sequences = [*st.sequences, cur]
-        out = [(metric_key(self.name, "demonstrations"),
+        out: list[tuple[str, Message]] = [(metric_key(self.name, "demonstrations"),
                                            Metric(name="demonstrations", value=len(st.sequences)))]
         if cur.phase == DemoPhase.TEST and not self.config.table:
             out.append((RECOGNISED_KEY, self._recognised(cur)))
@@ -318,7 +314,8 @@ class Recogniser(Actor):
             return None
         out: list[tuple[str, Message]] = []
         k = tick - st.start_tick - 1  # ticks since the demonstration began
-        if cur.phase == DemoPhase.MIRROR and k > 0 and k % c.mirror_hold_ticks == 0:
+        # from a tick, not from the cue's handler: a tick's commands reach the body in the next tick, every run
+        if cur.phase == DemoPhase.MIRROR and k >= 0 and k % c.mirror_hold_ticks == 0:
             out.append(self._mirror_shape(cur.sequence, k // c.mirror_hold_ticks))
         obj = self._object_blob(frame.blobs)
         if cur.object is None and obj is not None:  # found it: fixate it

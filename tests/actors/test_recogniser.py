@@ -209,20 +209,22 @@ def test_the_mirror_game_teaches_the_hand_map_from_the_others_hand_labelled_with
                          mirror_hidden=3, mirror_heldout=0.25, mirror_keep_every=2)
     actor = Recogniser(c)
     commands: list[MotorCommand] = []
-    hand = None
     for seq in range(4):  # four reaches of 40 frames
         cue = DemonstrationCue(sequence=seq, event=CueEvent.START, phase=DemoPhase.MIRROR, view=seq)
-        commands += [m for k, m in actor.on_cue(cue) if k == command_key("recogniser")]
+        assert [k for k, _ in actor.on_cue(cue)] == ["eyes/goal"]  # the hand's shapes come from ticks
         for tick in range(40 * seq, 40 * seq + 40):
-            hand = dict(zip(commands[-1].names, commands[-1].values, strict=True))  # the body: the robot's hand
+            # the body: the robot's hand has the last shape commanded (open before the first)
+            hand = dict.fromkeys(HAND, 0.0)
+            if commands:
+                hand = dict(zip(commands[-1].names, commands[-1].values, strict=True))
             f = frame(tick, image("power", rng, fingers=hand["m_fingers"]))  # ... and the other's copying it
             f = f.model_copy(update={"motors": motor_state(tick, [hand[m] for m in HAND])})
             got = actor.on_clock(tick, f) or []
             commands += [m for k, m in got if k == command_key("recogniser")]
             assert not [k for k, _ in got if k in (POSTERIOR_KEY, RECOGNISED_KEY)]  # nothing to recognise
         actor.on_cue(DemonstrationCue(sequence=seq, event=CueEvent.END, phase=DemoPhase.MIRROR, view=seq))
-    # a new shape every 4 ticks (and at each start), the arm held out of view
-    assert len(commands) == 4 + 39
+    # a new shape every 4 ticks, the arm held out of view
+    assert len(commands) == 40
     assert all(cmd.names == list(c.mirror_rest) + HAND for cmd in commands)
     assert all(cmd.values[:6] == list(c.mirror_rest.values()) for cmd in commands)
     assert len({tuple(cmd.values) for cmd in commands}) == len(commands)
