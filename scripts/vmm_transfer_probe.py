@@ -83,6 +83,21 @@ def self_observation(sim, targets: int, wrist: bool, shapes: bool, seed: int) ->
     return np.array(vectors, np.float64), np.array(motors, np.float64)
 
 
+def _demo_hand(sim, obj: str, model):
+    """The demonstrator's hand at ``obj`` in the left eye, as the recogniser finds it (skin near the object's blob),
+    and the skin model (fitted on the first image): ``(detection or None, model)``."""
+    from skills import skin
+    from skills.blobs import find_blobs
+
+    rgb = sim.render_eyes()[0][..., :3]
+    model = model or skin.fit_skin_model(rgb, seed=0)
+    blob = find_blobs(rgb).get(COLOUR[obj])
+    if model is None or blob is None:
+        return None, model
+    return skin.find_hand(rgb, model, near_uv=(blob.u, blob.v), size=(16, 16), min_area=30,
+                          max_distance=math.sqrt(blob.area / math.pi) + 12), model
+
+
 MIRROR_SHAPES = (*SHAPES, (np.zeros(4), np.full(4, 1.57)), (np.zeros(4), np.array([0.3, 0.5, 0.3, 0.3])))
 
 
@@ -90,8 +105,6 @@ def mirror_game(sim, per: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(N, 256) crops of the demonstrator's hand and (N, 4) the robot hand shapes it copied [rad]."""
     from sim import robot as rb
     from sim.demonstrator.grasp_demos import AZIMUTHS, GraspDemoSpec, demo_arm
-    from skills import skin
-    from skills.blobs import find_blobs
 
     rng = np.random.default_rng(seed)
     model, vectors, motors, k = None, [], [], 0
@@ -120,13 +133,7 @@ def mirror_game(sim, per: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
                                                           for j in rb.TENDONS[m]})
                     if t < 0.8 or n % 3:
                         continue
-                    rgb = sim.render_eyes()[0][..., :3]
-                    model = model or skin.fit_skin_model(rgb, seed=0)
-                    blob = find_blobs(rgb).get(COLOUR[obj])
-                    if model is None or blob is None:
-                        continue
-                    det = skin.find_hand(rgb, model, near_uv=(blob.u, blob.v), size=(16, 16), min_area=30,
-                                         max_distance=math.sqrt(blob.area / math.pi) + 12)
+                    det, model = _demo_hand(sim, obj, model)
                     if det is not None:
                         vectors.append(det.vector.astype(np.float64))
                         motors.append(h.copy())
@@ -136,8 +143,6 @@ def mirror_game(sim, per: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 def demonstrations(sim, per: int) -> list[dict]:
     """Every hand frame (every 3rd tick) of ``per`` demonstrations per pair and azimuth, with its ground truth."""
     from sim.demonstrator.grasp_demos import AZIMUTHS, TIMING, GraspDemoSpec, robot_hand_motors
-    from skills import skin
-    from skills.blobs import find_blobs
 
     model, rows, k = None, [], 0
     for az in AZIMUTHS:
@@ -154,13 +159,7 @@ def demonstrations(sim, per: int) -> list[dict]:
                     n += 1
                     if t < 0.8 or n % 3:
                         continue
-                    rgb = sim.render_eyes()[0][..., :3]
-                    model = model or skin.fit_skin_model(rgb, seed=0)
-                    blob = find_blobs(rgb).get(COLOUR[obj])
-                    if model is None or blob is None:
-                        continue
-                    det = skin.find_hand(rgb, model, near_uv=(blob.u, blob.v), size=(16, 16), min_area=30,
-                                         max_distance=math.sqrt(blob.area / math.pi) + 12)
+                    det, model = _demo_hand(sim, obj, model)
                     if det is None:
                         continue
                     truth = robot_hand_motors(sim.demo_hand_joints())
