@@ -155,6 +155,11 @@ class RecogniserConfig(ActorConfig):
     mirror_components: int = Field(30, ge=1, description="the mirror map's PCA components (section 2.2: 15; six "
                                                           "places of the other's hand take more)")
     mirror_hidden: int = Field(20, ge=1, description="the mirror map's hidden units per motor")
+    map_noise: bool = Field(True, description="motor features: the likelihood is that of a measurement with the "
+                                              "map's held-out error (its RMSE per motor, squared, added to every "
+                                              "kernel's covariance: skills.grasp_bayes.with_feature_noise)")
+    mirror_decay: float = Field(0.01, ge=0, description="the mirror map's weight decay (skills.mlp.MLP.fit): 20 "
+                                                        "hidden units on six places overfit the places seen")
     mirror_heldout: float = Field(0.2, ge=0, lt=1, description="the mirror game's reaches held out for the map's "
                                                                 "RMSE (whole reaches: its frames are much alike)")
     mirror_keep_every: int = Field(2, ge=1, description="the mirror game: keep every this many hand frames")
@@ -452,7 +457,7 @@ class Recogniser(Actor):
                 is_test[:] = False
             train = np.flatnonzero(~is_test)
             vmm = HandMap(size=c.crop_size, n_components=min(c.mirror_components, len(train) - 1),
-                          n_hidden=c.mirror_hidden, seed=c.seed)
+                          n_hidden=c.mirror_hidden, seed=c.seed, decay=c.mirror_decay)
             self._mirror_fit = (vmm, vmm.fit_steps(X[train], Y[train]), X[is_test], Y[is_test], len(held),
                                 len(reaches))
         vmm, steps, X_test, Y_test, n_held, n_reaches = self._mirror_fit
@@ -537,9 +542,10 @@ class Recogniser(Actor):
         if c.features == FeatureSpace.VISUAL:
             st.pca = HandPCA.fit(crops, c.components).to_dict()
         labels = [seqs[int(k)] for k in st.crop_seq[keep]]
+        noise = map_noise(c, st.vmm_rmse_rad) if c.features == FeatureSpace.MOTOR else None
         rec = grasp_bayes.GraspRecogniser(table=st.prior, use_prior=c.use_prior, window=c.window,
                                           prior_per_frame=False, seed=c.seed, epsilon=c.prior_floor,
-                                          gmm_params={"k_max": c.k_max})
+                                          gmm_params={"k_max": c.k_max}, feature_noise=noise)
         rec.fit(self._features(crops), [s.grasp or "" for s in labels], [s.object or "" for s in labels])
         if st.prior is not None:
             rec.table = grasp_bayes.affordance_table(st.prior)
@@ -599,6 +605,14 @@ class Recogniser(Actor):
                          self.state.vmm_rmse_rad, fits)
 
 
+def map_noise(c: RecogniserConfig, vmm_rmse_rad: dict[str, float]) -> list[float] | None:
+    """The motor features' error variances [rad^2], in the map's output order: its held-out RMSE per motor
+    squared; None when ``map_noise`` is off or the map's report lacks a motor."""
+    if not c.map_noise or any(m not in vmm_rmse_rad for m in c.hand_motors):
+        return None
+    return [float(vmm_rmse_rad[m]) ** 2 for m in c.hand_motors]
+
+
 TRAIN_VIEW = 2  #: the one view of Exp. I, II and IV (162 deg)
 FOUR_VIEWS = (1, 2, 3, 4)  #: the four views of Exp. II-IV (126-234 deg)
 
@@ -626,9 +640,10 @@ def table_3_2(seqs: list[grasp_protocols.DemoSequence], vmm: HandMap | None,
     }
     if vmm is not None:
         columns["IV"] = (train_one, test_four_one, grasp_protocols.motor_features(vmm), "motor", len(vmm.mlps))
+    noise = map_noise(c, vmm_rmse_rad)
     experiments = {}
     for name, (train, test, feats, kind, dim) in columns.items():
-        r = grasp_protocols.run_protocol(train, test, feats, **kw)
+        r = grasp_protocols.run_protocol(train, test, feats, **kw, feature_noise=noise if kind == "motor" else None)
         if fits is not None and r.recogniser is not None:
             fits[name] = (r.recogniser, FeatureSpace(kind), r.train_sequences)
         experiments[name] = {"train_rate": r.train_rate, "test_rate": r.test_rate, "features": kind,
@@ -644,7 +659,8 @@ def table_3_2(seqs: list[grasp_protocols.DemoSequence], vmm: HandMap | None,
         test_all += [s for s in seqs if s.object == o and s.view != TRAIN_VIEW]
     if train_all and test_all:
         for label, on in (("prior_on", True), ("prior_off", False)):
-            r = grasp_protocols.run_protocol(train_all, test_all, feats_full, **{**kw, "use_prior": on})
+            r = grasp_protocols.run_protocol(train_all, test_all, feats_full, **{**kw, "use_prior": on},
+                                             feature_noise=noise if vmm is not None else None)
             full[label] = {"test_rate": r.test_rate, "test_sequences": r.test_sequences}
         full["features"] = "motor" if vmm is not None else "visual"
     frames = [len(s.crops) for s in seqs]

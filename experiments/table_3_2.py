@@ -75,8 +75,9 @@ class Table32(Experiment[Table32Report]):
     report = Table32Report
     config = "recognition"
     all_stages = True
-    default_trials = 6
-    seconds_per_trial = 4 * 2 * 45.0  # a "trial": a box demonstration of each grasp at each of the 4 places (and a
+    default_trials = 12  # the thesis' numbers: 24 box demonstrations at one view (Exp. I: 16 for training, 8 for
+    # testing), 96 on the four (Exp. III: 64 and 32)
+    seconds_per_trial = 4 * 2 * 30.0  # a "trial": a box demonstration of each grasp at each of the 4 places (and a
     # third as many of each sphere)
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:

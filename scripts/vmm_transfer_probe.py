@@ -101,13 +101,15 @@ def _demo_hand(sim, obj: str, model):
 MIRROR_SHAPES = (*SHAPES, (np.zeros(4), np.full(4, 1.57)), (np.zeros(4), np.array([0.3, 0.5, 0.3, 0.3])))
 
 
-def mirror_game(sim, per: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 256) crops of the demonstrator's hand and (N, 4) the robot hand shapes it copied [rad]."""
+def mirror_game(sim, per: int, seed: int, hold: int = 8, every: int = 3
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N, 256) crops of the demonstrator's hand, (N, 4) the robot hand shapes it copied [rad] and (N,) the reach
+    of each; a new shape every ``hold`` ticks, a crop every ``every``."""
     from sim import robot as rb
     from sim.demonstrator.grasp_demos import AZIMUTHS, GraspDemoSpec, demo_arm
 
     rng = np.random.default_rng(seed)
-    model, vectors, motors, k = None, [], [], 0
+    model, vectors, motors, reach, k = None, [], [], [], 0
 
     def draw() -> np.ndarray:
         return rng.uniform(*MIRROR_SHAPES[int(rng.integers(len(MIRROR_SHAPES)))])
@@ -123,21 +125,22 @@ def mirror_game(sim, per: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
                 while sim.demo_playing:
                     t = sim.demo_time()
                     _look(sim, sim.world.object_position(obj))
-                    if n % 8 == 0:
+                    if n % hold == 0:
                         h0, h1 = h1, draw()
-                    h = h0 + (n % 8) / 8 * (h1 - h0)
+                    h = h0 + (n % hold) / hold * (h1 - h0)
                     sim.step_control()
                     n += 1
                     sim.demonstrator.set_joint_positions({f"{side}_{j}": x * rb.GEAR_RATIOS[m][j]
                                                           for m, x in zip(MOTORS, h, strict=True)
                                                           for j in rb.TENDONS[m]})
-                    if t < 0.8 or n % 3:
+                    if t < 0.8 or n % every:
                         continue
                     det, model = _demo_hand(sim, obj, model)
                     if det is not None:
                         vectors.append(det.vector.astype(np.float64))
                         motors.append(h.copy())
-    return np.array(vectors, np.float64), np.array(motors, np.float64)
+                        reach.append(k)
+    return np.array(vectors, np.float64), np.array(motors, np.float64), np.array(reach)
 
 
 def demonstrations(sim, per: int) -> list[dict]:
@@ -177,6 +180,9 @@ def main() -> None:
     p.add_argument("--shapes", action="store_true", help="the hand babbles in the grasp shapes")
     p.add_argument("--mirror", type=int, default=0, help="learn the map in the mirror game instead: reaches per "
                                                          "(object, grasp) pair and place")
+    p.add_argument("--hold", type=int, default=8, help="the mirror game: ticks per hand shape")
+    p.add_argument("--every", type=int, default=3, help="the mirror game: a crop every this many ticks")
+    p.add_argument("--save", default="", help="write the crops, labels and demonstration frames to this .npz")
     a = p.parse_args()
 
     from sim.body_sim import BodySim, BodySimConfig
@@ -185,12 +191,19 @@ def main() -> None:
 
     sim = BodySim(BodySimConfig(scene="grasp", width=320, height=240))
     if a.mirror:
-        X, Y = mirror_game(sim, a.mirror, seed=5)
+        X, Y, reach = mirror_game(sim, a.mirror, seed=5, hold=a.hold, every=a.every)
     else:
         X, Y = self_observation(sim, a.targets, a.wrist, a.shapes, seed=1)
+        reach = np.arange(len(X))
     rows = demonstrations(sim, a.per)
-    idx = np.random.default_rng(0).permutation(len(X))
-    test, train = idx[: len(X) // 5], idx[len(X) // 5:]
+    if a.save:
+        np.savez(a.save, X=X, Y=Y, reach=reach, V=np.array([r["vector"] for r in rows]),
+                 M=np.array([r["motors"] for r in rows]), az=np.array([r["az"] for r in rows]),
+                 obj=np.array([r["obj"] for r in rows]), grasp=np.array([r["grasp"] for r in rows]),
+                 rep=np.array([r["rep"] for r in rows]), closed=np.array([r["closed"] for r in rows]))
+    # Whole reaches held out (a reach's frames are much alike).
+    units = np.random.default_rng(0).permutation(np.unique(reach))[: max(1, len(np.unique(reach)) // 5)]
+    test, train = np.flatnonzero(np.isin(reach, units)), np.flatnonzero(~np.isin(reach, units))
     vmm = HandMap(size=(16, 16), seed=0).fit(X[train], Y[train])
     if a.mirror:
         print(f"mirror game: {len(X)} crops of the demonstrator's hand copying the robot's")

@@ -15,6 +15,7 @@ covariances). Functions over it (``X`` of shape (N, D)):
   for Gaussian data, :func:`kurtosis_axes` (K, D) the axis it is measured along.
 * :func:`closeness` (K, K): the log closeness of each pair of kernels per point (below).
 * :func:`split_kernel`, :func:`merge_kernels`: one split or merge (K + 1 or K - 1 kernels); :func:`bic`.
+* :func:`convolve`: the mixture of a noisy measurement of a point drawn from it (each covariance plus the noise's).
 * :func:`fit_adaptive`: the split/merge EM loop; :class:`AdaptiveGMM` is a thin class over it.
 
 **EM** is scikit-learn's ``GaussianMixture`` (full covariances, fixed ``random_state``): the first fit is
@@ -361,6 +362,19 @@ def split_kernel(state: GMMState, j: int, axis: np.ndarray | None = None) -> GMM
         means=np.concatenate([state.means[keep], [state.means[j] + offset, state.means[j] - offset]]),
         covariances=np.concatenate([state.covariances[keep], [cov, cov]]),
     )
+
+
+def convolve(state: GMMState, noise_cov: np.ndarray) -> GMMState:
+    """The density of ``x + e`` for ``x`` from ``state`` and ``e ~ N(0, noise_cov)`` independent of it: the same
+    kernels, each covariance plus ``noise_cov`` ((D, D), or (D,) for a diagonal of variances, in the features'
+    units squared). The likelihood of a feature measured with a known error (the motor features read off an image
+    by a map with a known held-out error)."""
+    n = np.asarray(noise_cov, dtype=float)
+    n = np.diag(n) if n.ndim == 1 else n
+    if n.shape != (state.dim, state.dim) or not np.allclose(n, n.T) or np.any(np.linalg.eigvalsh(n) < 0):
+        raise ValueError(f"noise covariance must be symmetric positive semi-definite {(state.dim,) * 2}, "
+                         f"got shape {n.shape}")
+    return GMMState(weights=state.weights, means=state.means, covariances=state.covariances + n[None])
 
 
 def merge_kernels(state: GMMState, i: int, j: int) -> GMMState:

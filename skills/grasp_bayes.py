@@ -25,6 +25,11 @@ ones, e.g. PCA coefficients; the caller's units) by the MAP rule of eq. 3.1::
   all has log-likelihood ``-inf`` (it cannot be recognised).
 * **Posterior** of one frame, :func:`posterior`: ``log p(F | g, O) + log p(g | O)``, normalised with
   ``logsumexp`` (so that ``p(F | O)`` never has to be computed); :func:`map_grasp` is the argmax.
+* **Measurement noise** (ours; the thesis is silent): features measured with a known error, the motor features a
+  visuo-motor map reads off an image with its held-out RMSE, have the likelihood of the noisy measurement,
+  :func:`with_feature_noise`: every kernel's covariance plus the error's (:func:`skills.gmm.convolve`). Without it the
+  mixtures, fitted on one view's tight clusters, rank a frame by how far the map's view-dependent bias took it in
+  the dimensions that do not tell the grasps apart (``feature_noise`` of :class:`GraspRecogniser`).
 * **Temporal fusion** (the thesis' naive product over the frames ``t, ..., t - N``, assuming independent
   observations): :class:`FusionState` keeps the per-grasp log-likelihoods of the last ``window`` frames (the
   thesis' ``N + 1``) as a ring, the oldest frame dropped first; :func:`fuse` adds one frame, :func:`fused_posterior`
@@ -215,6 +220,16 @@ class GraspLikelihood:
             pairs={(p["grasp"], p["object"]): GMMState.from_dict(p["gmm"]) for p in d["pairs"]},
             pooled={g: GMMState.from_dict(m) for g, m in d["pooled"].items()},
         )
+
+
+def with_feature_noise(lik: GraspLikelihood, variance: Sequence[float] | np.ndarray) -> GraspLikelihood:
+    """``lik`` for features measured with independent errors of ``variance`` (D,) per dimension (features' units
+    squared): every pair and pooled mixture convolved with them (:func:`skills.gmm.convolve`)."""
+    var = np.asarray(variance, dtype=float).reshape(-1)
+    if var.shape != (lik.dim,) or np.any(~np.isfinite(var)) or np.any(var < 0):
+        raise ValueError(f"feature noise must be {lik.dim} finite variances >= 0, got {var.tolist()}")
+    return GraspLikelihood(lik.dim, {k: gmm.convolve(m, var) for k, m in lik.pairs.items()},
+                           {g: gmm.convolve(m, var) for g, m in lik.pooled.items()})
 
 
 def fit_likelihood(features: np.ndarray, grasps: Sequence[str], objects: Sequence[str], *,
@@ -412,12 +427,15 @@ class GraspRecogniser:
         epsilon, use_prior: of :func:`prior` (``use_prior=False``: prior off).
         window: frames fused (the thesis' ``N + 1``); prior_per_frame: of :func:`fused_posterior`.
         min_samples, seed, gmm_params: of :func:`fit_likelihood`.
+        feature_noise: (D,) variances of the features' measurement error, added to the fitted mixtures
+            (:func:`with_feature_noise`); None: the features are taken as exact.
     """
 
     def __init__(self, likelihood: GraspLikelihood | None = None, table: Table | None = None, *,
                  epsilon: float = EPSILON, use_prior: bool = True, window: int = WINDOW,
                  prior_per_frame: bool = True, min_samples: int = MIN_SAMPLES, seed: int = 0,
-                 gmm_params: Mapping[str, Any] | None = None) -> None:
+                 gmm_params: Mapping[str, Any] | None = None,
+                 feature_noise: Sequence[float] | np.ndarray | None = None) -> None:
         self.likelihood = likelihood
         self.table: dict[str, dict[str, float]] | None = None if table is None else affordance_table(table)
         self.epsilon = float(epsilon)
@@ -426,6 +444,7 @@ class GraspRecogniser:
         self.min_samples = int(min_samples)
         self.seed = int(seed)
         self.gmm_params = dict(gmm_params or {})
+        self.feature_noise = None if feature_noise is None else [float(v) for v in np.ravel(feature_noise)]
         self.fusion = FusionState(window=int(window))
         self.object: str | None = None  # the object of the frames in ``fusion``
 
@@ -437,6 +456,8 @@ class GraspRecogniser:
         """Fit the likelihood; without a prior table, also count the training set's grasps per object."""
         self.likelihood = fit_likelihood(features, grasps, objects, min_samples=self.min_samples, seed=self.seed,
                                          **self.gmm_params)
+        if self.feature_noise is not None:
+            self.likelihood = with_feature_noise(self.likelihood, self.feature_noise)
         if self.table is None:
             counts: dict[str, dict[str, float]] = {}
             for g, o in zip(grasps, objects, strict=True):
@@ -508,6 +529,7 @@ class GraspRecogniser:
             "min_samples": self.min_samples,
             "seed": self.seed,
             "gmm_params": dict(self.gmm_params),
+            "feature_noise": self.feature_noise,
             "fusion": self.fusion.to_dict(),
             "object": self.object,
         }
@@ -518,7 +540,7 @@ class GraspRecogniser:
         fusion = FusionState.from_dict(d["fusion"])
         rec = cls(lik, d.get("table"), epsilon=d["epsilon"], use_prior=d["use_prior"], window=fusion.window,
                   prior_per_frame=d["prior_per_frame"], min_samples=d["min_samples"], seed=d["seed"],
-                  gmm_params=d.get("gmm_params"))
+                  gmm_params=d.get("gmm_params"), feature_noise=d.get("feature_noise"))
         rec.fusion = fusion
         rec.object = d.get("object")
         return rec

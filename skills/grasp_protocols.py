@@ -81,13 +81,16 @@ def run_protocol(
     seed: int = 0,
     epsilon: float = 0.0,
     fit_frames: int | None = 150,
+    feature_noise: Sequence[float] | None = None,
 ) -> ProtocolResult:
     """Fit on ``train``'s frames, classify every sequence of ``train`` and ``test``.
 
     ``prior``: ``p(G | O)`` by object (the robot's affordances); None: the training set's relative frequencies.
     The prior enters the fused posterior once (``prior_per_frame=False``), so a mildly unequal prior (the box's
     0.41 / 0.59) cannot outvote ``window`` frames of evidence; ``epsilon`` is its floor (0: a grasp never seen on
-    an object is never recognised on it, the thesis' relative frequencies).
+    an object is never recognised on it, the thesis' relative frequencies). ``feature_noise``: the features'
+    measurement error variances (:class:`skills.grasp_bayes.GraspRecogniser`; motor features: the map's held-out
+    RMSE squared).
     """
     used = [s for s in train if len(s.crops)]
     if not used:
@@ -100,7 +103,7 @@ def run_protocol(
         keep = spread_per_pair(grasps, objects, fit_frames)
         F, grasps, objects = F[keep], [grasps[i] for i in keep], [objects[i] for i in keep]
     rec = GraspRecogniser(table=prior, use_prior=use_prior, window=window, prior_per_frame=False, seed=seed,
-                          epsilon=epsilon, gmm_params={"k_max": k_max})
+                          epsilon=epsilon, gmm_params={"k_max": k_max}, feature_noise=feature_noise)
     rec.fit(F, grasps, objects)
 
     def decide(s: DemoSequence) -> str | None:

@@ -172,12 +172,14 @@ class HandMap:
         n_hidden: int = N_HIDDEN,
         epochs: int = 1000,
         seed: int = 0,
+        decay: float = 0.0,
     ):
         self.size = (int(size[0]), int(size[1]))
         self.n_components = int(n_components)
         self.n_hidden = int(n_hidden)
         self.epochs = int(epochs)
         self.seed = int(seed)
+        self.decay = float(decay)  # the MLPs' weight decay (skills.mlp.MLP.fit)
         self.pca: HandPCA | None = None
         self.mlps: list[MLP] = []
 
@@ -209,7 +211,8 @@ class HandMap:
         yield q.shape[1]
         for j in range(q.shape[1]):
             self.mlps.append(MLP(f.shape[1], self.n_hidden).fit(f, q[:, j], max_iter=self.epochs,
-                                                               seed=self.seed + 10 * j, restarts=3))
+                                                               seed=self.seed + 10 * j, restarts=3,
+                                                               decay=self.decay))
             yield q.shape[1] - j - 1
 
     def predict(self, vector: np.ndarray) -> np.ndarray:
@@ -232,13 +235,14 @@ class HandMap:
             "n_hidden": self.n_hidden,
             "epochs": self.epochs,
             "seed": self.seed,
+            "decay": self.decay,
             "pca": None if self.pca is None else self.pca.to_dict(),
             "mlps": [m.to_dict() for m in self.mlps],
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> HandMap:
-        hm = cls(tuple(d["size"]), d["n_components"], d["n_hidden"], d["epochs"], d["seed"])
+        hm = cls(tuple(d["size"]), d["n_components"], d["n_hidden"], d["epochs"], d["seed"], d.get("decay", 0.0))
         hm.pca = None if d["pca"] is None else HandPCA.from_dict(d["pca"])
         hm.mlps = [MLP.from_dict(m) for m in d["mlps"]]
         return hm

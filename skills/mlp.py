@@ -30,12 +30,15 @@ class MLP:
         return [self.w1, self.b1, self.w2, self.b2]
 
     def fit(self, x: np.ndarray, y: np.ndarray, *, max_iter: int = 3000, tol: float = 1e-10, seed: int = 0,
-            restarts: int = 1) -> MLP:
+            restarts: int = 1, decay: float = 0.0) -> MLP:
         """Train on ``x (N, n_in)``, ``y (N, n_out)``; stops after ``max_iter`` epochs or when the scaled MSE
         improves by less than ``tol`` over 100 epochs. With ``restarts`` > 1, that many initialisations
-        (seeds ``seed``, ``seed + 1``, ...) are trained and the lowest training error kept. Deterministic."""
+        (seeds ``seed``, ``seed + 1``, ...) are trained and the lowest training error kept. ``decay``: weight
+        decay, the loss ``MSE + decay * (|W1|^2 + |W2|^2) / 2`` on the scaled data (biases free), against
+        overfitting a map to a few views. Deterministic."""
         if restarts > 1:
-            fits = [MLP(self.n_in, self.hidden, self.n_out).fit(x, y, max_iter=max_iter, tol=tol, seed=seed + i)
+            fits = [MLP(self.n_in, self.hidden, self.n_out).fit(x, y, max_iter=max_iter, tol=tol, seed=seed + i,
+                                                                decay=decay)
                     for i in range(restarts)]
             best = min(fits, key=lambda m: float(np.mean((m.predict(x) - np.asarray(y, float).reshape(len(x), -1))
                                                          ** 2)))
@@ -68,6 +71,9 @@ class MLP:
             d_h = (d_out @ self.w2) * (1.0 - h**2)
             g_w1 = d_h.T @ xs
             g_b1 = d_h.sum(0)
+            if decay:
+                g_w1 = g_w1 + decay * self.w1
+                g_w2 = g_w2 + decay * self.w2
             for p, g, st, lg in zip(params, (g_w1, g_b1, g_w2, g_b2), steps, last, strict=True):
                 sign = g * lg
                 st[sign > 0] = np.minimum(st[sign > 0] * 1.2, 50.0)

@@ -241,3 +241,24 @@ def test_state_validation_and_read_only_arrays() -> None:
         state.means[0, 0] = 1.0
     with pytest.raises(ValueError):
         log_likelihood(state, np.zeros((3, 2)))
+
+
+def test_convolve_is_the_density_of_a_noisy_measurement() -> None:
+    """x from a tight 2-D Gaussian, measured with N(0, 0.5^2 I) noise: the convolved mixture explains the
+    measurements far better than the mixture of x, and only its covariances change."""
+    from skills.gmm import convolve, log_likelihood
+
+    rng = np.random.default_rng(3)
+    state = GMMState(weights=np.array([0.3, 0.7]), means=np.array([[0.0, 0.0], [4.0, 0.0]]),
+                     covariances=np.stack([0.01 * np.eye(2)] * 2))
+    noisy = convolve(state, np.array([0.25, 0.25]))
+    np.testing.assert_array_equal(noisy.means, state.means)
+    np.testing.assert_array_equal(noisy.weights, state.weights)
+    np.testing.assert_allclose(noisy.covariances, 0.26 * np.eye(2)[None].repeat(2, 0))
+    x = np.concatenate([rng.normal(0, 0.1, (300, 2)), rng.normal(0, 0.1, (700, 2)) + [4.0, 0.0]])
+    z = x + rng.normal(0, 0.5, x.shape)
+    assert log_likelihood(noisy, z).mean() > log_likelihood(state, z).mean() + 3.0
+    with pytest.raises(ValueError):
+        convolve(state, np.array([0.1, 0.1, 0.1]))
+    with pytest.raises(ValueError):
+        convolve(state, -np.eye(2))

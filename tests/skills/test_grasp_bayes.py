@@ -27,6 +27,7 @@ from skills.grasp_bayes import (
     posterior,
     prior,
     update_prior,
+    with_feature_noise,
 )
 
 UNIFORM = {"precision": 0.5, "power": 0.5}
@@ -274,6 +275,40 @@ def test_recogniser_round_trip() -> None:
     assert back.observe(f, "box") == rec.observe(f, "box")
     lik = GraspLikelihood.from_dict(json.loads(json.dumps(rec.likelihood.to_dict())))
     assert log_likelihoods(lik, f, "box") == log_likelihoods(rec.likelihood, f, "box")
+
+
+def test_feature_noise_keeps_a_biased_irrelevant_dimension_from_deciding() -> None:
+    """Motor features read by a map with a view-dependent bias: dimension 0 tells the grasps apart, dimension 1
+    does not, and at a new view the map shifts dimension 1 by 10 of precision's tight training spreads. Taken as
+    exact, the features then look like the broader power grasp; with the map's error variance in the likelihood,
+    dimension 0 decides."""
+    rng = np.random.default_rng(7)
+    n = 300
+    prec = np.column_stack([rng.normal(0.0, 0.3, n), rng.normal(0.0, 0.05, n)])
+    power = np.column_stack([rng.normal(1.5, 0.3, n), rng.normal(0.0, 0.3, n)])
+    F, G, objs = np.concatenate([prec, power]), ["precision"] * n + ["power"] * n, ["box"] * (2 * n)
+    test = {"precision": [0.3, 0.5], "power": [1.2, 0.5]}
+    exact = GraspRecogniser(window=10, gmm_params={"k_max": 1}).fit(F, G, objs)
+    noisy = GraspRecogniser(window=10, gmm_params={"k_max": 1}, feature_noise=[0.09, 0.09]).fit(F, G, objs)
+    seqs = {g: np.asarray(mu) + rng.normal(0.0, 0.1, (20, 10, 2)) for g, mu in test.items()}
+    rate = {name: np.mean([rec.classify(s, "box") == g for g, ss in seqs.items() for s in ss])
+            for name, rec in (("exact", exact), ("noisy", noisy))}
+    assert rate["exact"] <= 0.55  # precision is taken for power
+    assert rate["noisy"] == 1.0
+    # the noise is in every kernel, and it survives a round trip
+    m0, m1 = exact.likelihood.model("precision", "box"), noisy.likelihood.model("precision", "box")
+    np.testing.assert_allclose(m1.covariances - m0.covariances, np.diag([0.09, 0.09])[None])
+    back = GraspRecogniser.from_dict(json.loads(json.dumps(noisy.to_dict())))
+    assert back.feature_noise == [0.09, 0.09] and back.to_dict() == noisy.to_dict()
+
+
+def test_feature_noise_must_match_the_features() -> None:
+    F, G, objs = labelled({("precision", "box"): [0.0, 0.0], ("power", "box"): [3.0, 0.0]}, 50, seed=6)
+    lik = fit_likelihood(F, G, objs)
+    with pytest.raises(ValueError):
+        with_feature_noise(lik, [0.1, 0.1, 0.1])
+    with pytest.raises(ValueError):
+        with_feature_noise(lik, [0.1, -0.1])
 
 
 def test_fit_is_deterministic_and_requires_fitting() -> None:

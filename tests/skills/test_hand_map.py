@@ -151,6 +151,13 @@ def test_state_json_round_trip(trained: tuple[HandMap, np.ndarray, np.ndarray]) 
     np.testing.assert_array_equal(hm2.predict(v), hm.predict(v))
 
 
+def test_weight_decay_is_part_of_the_map(trained: tuple[HandMap, np.ndarray, np.ndarray]) -> None:
+    hm, v, q = trained
+    decayed = HandMap(size=hm.size, n_components=hm.n_components, epochs=hm.epochs, decay=0.5).fit(v, q)
+    assert HandMap.from_dict(json.loads(json.dumps(decayed.to_dict()))).decay == 0.5
+    assert not np.allclose(decayed.predict(v), hm.predict(v))
+
+
 def test_predict_before_fit_raises() -> None:
     with pytest.raises(RuntimeError):
         HandMap().predict(np.zeros(32 * 32))
