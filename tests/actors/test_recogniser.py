@@ -343,3 +343,16 @@ def test_an_object_hidden_under_an_open_hand_is_not_held() -> None:
         actor.on_clock(tick, RecogniserFrame(tick=tick, left=eye, blobs=blobs, joints=joints))
         kept.append(len(actor.state.crops) - before)
     assert kept == [0] * 6 + [0] * 4 + [1] * 4  # at rest: no; hidden under the open hand: no; the closed one: yes
+
+
+def test_the_motor_likelihood_carries_the_maps_held_out_error() -> None:
+    """Motor features are measured by the map: their likelihood adds its held-out error, motor by motor."""
+    from actors.recogniser import map_noise
+
+    rmse = {"m_index": 0.2, "m_thumb_rot": 0.3, "m_thumb_close": 0.1, "m_fingers": 0.4}
+    c = RecogniserConfig()
+    noise = map_noise(c, rmse)
+    assert noise is not None
+    assert np.allclose(noise, [rmse[m] ** 2 for m in c.hand_motors])
+    assert map_noise(c.model_copy(update={"map_noise": False}), rmse) is None
+    assert map_noise(c, {"m_index": 0.2}) is None  # a map that does not report every motor: taken as exact
