@@ -11,10 +11,11 @@ The robot watches the demonstrator grasp (the teacher's demonstrations, ``teache
    No hand, no posterior (no guessing).
    With ``frames`` = ``held``, a frame counts only while the hand holds the object, which is section 4.2's two
    signs of a grasp: the object is lifted, ``lift_m`` above where it lay (its height from both eyes' blobs,
-   :func:`skills.task_view.object_positions`), or the hand at it hides it (its blob gone from the left eye) and,
-   unless it was seen lifted just before, the visuo-motor map reads that hand as closed (``closed_min_rad``: the open
-   hand hides a small object too, coming down to it and withdrawing). So the frames are of the grasp and not of the
-   reach, the put-down or the open hand letting go.
+   :func:`skills.task_view.object_positions`), or the hand at it hides it (its blob gone from the left eye); and in
+   either case the visuo-motor map reads that hand as closed (``closed_min_rad``: the open hand hides a small object
+   too, coming down to it, letting go of it and withdrawing, and the object put down under it still counts as
+   lifted until it is seen again). So the frames are of the grasp and not of the reach, the put-down or the open
+   hand letting go.
 3. **Features**: ``visual`` (PCA of the crops, ``components``) or ``motor``: the hand motors that the visuo-motor map
    reads off the crop (mirror neurons). The map (``hand_map``) is the learner's, learned by self-observation of the
    robot's own hand (``learner/model/hand_map``, section 2.2), or (``mirror``) the one this actor learns in the
@@ -137,11 +138,12 @@ class RecogniserConfig(ActorConfig):
     lift_m: float = Field(0.03, gt=0, description="frames 'held': the object this far above where it lay [m]")
     rest_frames: int = Field(5, ge=1, description="frames 'held': stereo sightings of the object at a "
                                                   "demonstration's start whose median height is where it lies")
-    closed_min_rad: float = Field(0.6, ge=0, description="frames 'held': an object hidden before it was seen lifted "
-                                                         "counts only under a hand the map reads as closed, its "
-                                                         "closing motors (all but the thumb's rotation) summing to "
-                                                         "this [rad]: the open hand hides it too, coming down and "
-                                                         "withdrawing")
+    closed_min_rad: float = Field(0.8, ge=0, description="frames 'held': a lifted or hidden object counts only under "
+                                                         "a hand the map reads as closed, its closing motors (all but "
+                                                         "the thumb's rotation) summing to this [rad] (an open hand "
+                                                         "reads below 0.25 on each, a precision grip 1.0-1.6 in all): "
+                                                         "the open hand hides it too, coming down, letting go of it "
+                                                         "and withdrawing, while it has not been seen put down")
     hand_map: HandMapSource = Field(HandMapSource.SELF, description="the motor features' visuo-motor map")
     hand_motors: list[str] = Field(default_factory=lambda: list(HAND), description="the map's outputs")
     mirror_shapes: list[HandShapeBox] = Field(default_factory=_mirror_shapes,
@@ -354,8 +356,8 @@ class Recogniser(Actor):
                 st.mirror_motors = np.concatenate([st.mirror_motors, motors[None].astype(np.float32)])
                 st.mirror_seq = np.concatenate([st.mirror_seq, np.array([cur.sequence], dtype=np.int32)])
             return out
-        if c.frames == FrameRule.HELD and st.unseen > 0 and not st.lifted and not self._reads_closed(det.vector):
-            return out  # hidden under an open hand: coming down to it or withdrawing, not holding it
+        if c.frames == FrameRule.HELD and not self._reads_closed(det.vector):
+            return out  # an open hand does not hold it: coming down to it, letting go of it, withdrawing
         st.seen += 1
         if (st.seen - 1) % c.keep_every == 0:
             st.crops = np.concatenate([st.crops, det.vector[None].astype(np.float16)])

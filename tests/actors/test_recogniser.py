@@ -311,8 +311,8 @@ def test_frames_held_count_only_while_the_object_is_lifted() -> None:
 
 
 def test_an_object_hidden_under_an_open_hand_is_not_held() -> None:
-    """frames 'held': the open hand hides a small object as it comes down to it (and as it withdraws); a hidden
-    object counts before it was seen lifted only under a hand the visuo-motor map reads as closed."""
+    """frames 'held': the open hand hides a small object as it comes down to it, lets go of it and withdraws; a
+    lifted or hidden object counts only under a hand the visuo-motor map reads as closed."""
     import math
 
     from skills.hand_map import HandMap
@@ -343,6 +343,28 @@ def test_an_object_hidden_under_an_open_hand_is_not_held() -> None:
         actor.on_clock(tick, RecogniserFrame(tick=tick, left=eye, blobs=blobs, joints=joints))
         kept.append(len(actor.state.crops) - before)
     assert kept == [0] * 6 + [0] * 4 + [1] * 4  # at rest: no; hidden under the open hand: no; the closed one: yes
+    # seen lifted, then hidden: the hand letting go of it after the put-down is open, and does not count either
+    actor = Recogniser(RecogniserConfig(keep_every=1, frames=FrameRule.HELD))
+    actor.state.vmm, actor.state.vmm_motors = vmm.to_dict(), HAND
+    actor.on_cue(DemonstrationCue(sequence=0, event=CueEvent.START, phase=DemoPhase.TRAIN, view=2, grasp="power"))
+    kept = []
+    script = [(0.0, 1.5)] * 6 + [(0.08, 1.5)] * 3 + [(0.08, 0.0)] * 2 + [(None, 0.05)] * 3 + [(None, 1.5)] * 2
+    for tick, (h, fingers) in enumerate(script):
+        q = p + [0.0, 0.0, 0.0 if h is None else h]
+        (ul, vl), (ur, vr) = project(q, "left", angles, camera), project(q, "right", angles, camera)
+        area = float(np.pi * 16**2)
+        left = [BlobObservation(name="blue", u=ul, v=vl, area=area, theta=0.0, at_border=False)]
+        blobs = BlobFeatures(tick=tick, left=[] if h is None else left,
+                             right=[BlobObservation(name="blue", u=ur, v=vr, area=area, theta=0.0, at_border=False)])
+        eye = EyeImage(tick=tick, eye="left", rgb=NDArray.from_numpy(image("power", rng, uv=(ul, vl),
+                                                                             fingers=fingers)),
+                       fx=camera[0], fy=camera[1], cx=camera[2], cy=camera[3])
+        before = len(actor.state.crops)
+        actor.on_clock(tick, RecogniserFrame(tick=tick, left=eye, blobs=blobs, joints=joints))
+        kept.append(len(actor.state.crops) - before)
+    # rest (the first 5 sightings are where it lies); lifted and closed: yes; lifted under an open hand: no; hidden
+    # under the open hand letting go: no, though it was last seen lifted; hidden under the closed hand: yes
+    assert kept == [0] * 6 + [1] * 3 + [0] * 2 + [0] * 3 + [1] * 2
 
 
 def test_the_motor_likelihood_carries_the_maps_held_out_error() -> None:
