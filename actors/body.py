@@ -70,7 +70,7 @@ from schemas.truth import GEOMETRY_KEY, POSES_KEY, Poses, SceneGeometry
 from schemas.world import PLACE_KEY, PlaceObjects
 
 if TYPE_CHECKING:
-    from sim.body_sim import BodySim
+    from sim.body_sim import BodySim, BodySimConfig
 
 log = logging.getLogger("baltazar.body")
 
@@ -238,16 +238,22 @@ class Body(Actor):
 
     # ------------------------------------------------------------------ lifecycle
 
-    def make_sim(self) -> BodySim:
-        from sim.body_sim import BodySim, BodySimConfig
+    def sim_config(self, start_tick: int = 0) -> BodySimConfig:
+        """The simulator's config this body's config makes, its clock starting at ``start_tick``."""
+        from sim.body_sim import BodySimConfig
 
         c = self.cfg
-        return BodySim(BodySimConfig(
+        return BodySimConfig(
             scene=c.scene, seed=c.seed, demonstrator=c.demonstrator, demo_script=c.demo_script,
             width=c.width, height=c.height, fovy_deg=c.fovy_deg, substeps=c.substeps,
             physics_hz=c.physics_hz, shader=c.shader, touch_threshold_n=c.touch_threshold_n,
-            hand_plate=c.hand_plate, initial=self._initial(),
-        ))
+            hand_plate=c.hand_plate, initial=self._initial(), start_tick=start_tick,
+        )
+
+    def make_sim(self, start_tick: int = 0) -> BodySim:
+        from sim.body_sim import BodySim
+
+        return BodySim(self.sim_config(start_tick))
 
     def _initial(self) -> dict[str, float] | None:
         if self.cfg.initial is None:
@@ -257,8 +263,20 @@ class Body(Actor):
         return {**HOME, **self.cfg.initial}
 
     def on_start(self) -> Outputs:
+        snap = self.state.sim
+        made = None if snap is None else snap.get("config")  # the simulator config the checkpoint's world had
+        start = 0 if made is None else int(made.get("start_tick", 0))
+        if made is not None and self._another_world(made):
+            # A stage that takes the robot elsewhere (another scene, say: supervisor stages' configure): a new
+            # world, but the robot's clock goes on, so that every actor's ticks and the recording's timeline do.
+            # (the new world at tick T is the old one's tick T: the host repeats that tick, then steps to T + 1)
+            start = int(snap["tick"])
+            log.info("body: a new world (scene %s; the checkpoint's was %s): its clock goes on from tick %d",
+                     self.cfg.scene, made.get("scene"), start)
+            self.state.sim = None
         if self.sim is None:
-            self.sim = self.make_sim()
+            self.sim = self.make_sim(start)
+            self.tick = self.sim.tick if start else self.tick
         if self.state.sim is not None:
             self.sim.restore(self.state.sim)  # restarted: exactly where the checkpoint left it
             self.tick = self.sim.tick
@@ -267,6 +285,11 @@ class Body(Actor):
         log.info("body: scene %s seed %d, %dx%d eyes, control period %.4f s, clock %s",
                  c.scene, c.seed, c.width, c.height, c.control_dt, c.clock)
         return None
+
+    def _another_world(self, made: dict[str, Any]) -> bool:
+        """The checkpoint's simulator was made from another config (``made``, as JSON) than this body's would be,
+        its start tick aside."""
+        return {**made, "start_tick": 0} != self.sim_config().model_dump(mode="json")
 
     def on_stop(self) -> Outputs:
         if self.sim is not None:

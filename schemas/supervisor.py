@@ -29,7 +29,8 @@ class LifecycleEvent(Message):
     """An actor process was started, crashed, restarted, given up on, swapped or stopped."""
 
     actor: str
-    kind: Literal["started", "exited", "crashed", "restarting", "gave_up", "swapped", "stopped", "timeout"]
+    kind: Literal["started", "exited", "crashed", "restarting", "gave_up", "swapped", "stopped", "timeout",
+                  "reconfigured"]
     detail: str = ""
 
 

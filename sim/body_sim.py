@@ -173,6 +173,8 @@ class BodySimConfig(BaseModel):
                                                            "while a power grasp lifts)")
     initial: dict[str, float] | None = Field(None, description="start joint positions (None: sim.robot.HOME)")
     hand_plate: bool = Field(False, description="the servo target on the back of the hand (sim.hand_plate)")
+    start_tick: int = Field(0, ge=0, description="the tick the clock starts at (a new world whose clock goes on "
+                                                 "from an earlier one's: actors.body, a new scene in a later stage)")
 
     @property
     def dt(self) -> float:
@@ -341,9 +343,9 @@ class BodySim:
         if self.demonstrator is not None:
             self._geometry += self.demonstrator.geometry()
 
-        self.tick = 0
-        self.sim_time = 0.0
-        self._steps = 0
+        self.tick = c.start_tick
+        self._steps = c.start_tick * c.substeps
+        self.sim_time = self._steps * c.dt
         self._log = CommandLog(len(self.motor_names))
         self.demo_spec: GraspDemoSpec | None = None
         """The last grasp demonstration started (:meth:`demonstrate`), None before any."""
@@ -734,7 +736,8 @@ class BodySim:
         for another config or a state that differs."""
         if snapshot.get("format") != SNAPSHOT_FORMAT:
             raise ValueError(f"not a BodySim snapshot: format {snapshot.get('format')!r}, want {SNAPSHOT_FORMAT!r}")
-        if self.tick != 0 or len(self._log):
+        start = self.config.start_tick
+        if self.tick != start or len(self._log):
             raise ValueError(f"restore needs a freshly built BodySim (this one is at tick {self.tick} with "
                              f"{len(self._log)} commands)")
         ours = {"config": self.config.model_dump(mode="json"),
@@ -746,7 +749,7 @@ class BodySim:
         ticks = int(snapshot["tick"])
         pending = list(log.by_tick())
         i = 0
-        for k in range(ticks + 1):
+        for k in range(start, ticks + 1):
             while i < len(pending) and pending[i][0] == k:
                 _, mode, idx, vals = pending[i]
                 if mode == "place":

@@ -44,6 +44,18 @@ class Condition(_Strict):
     threshold: float
 
 
+class StageActor(_Strict):
+    """How one actor runs from one stage on, over its ``[actors]`` entry (``[stages.configure.NAME]``).
+
+    The fields hold from this stage on (:meth:`SupervisorConfig.actor_config`). Entering a stage, a running actor
+    whose config changes there (or that is ``fresh``) is restarted with it: from its checkpoint, so that what it
+    learned goes on, unless ``fresh``: then it starts anew (a new scene for the body; maps learned over another
+    range), its checkpoint kept beside as ``NAME.before-STAGE.ckpt``."""
+
+    config: dict[str, Any] = Field(default_factory=dict, description="fields over the actor's run-wide config")
+    fresh: bool = Field(False, description="start without the checkpoint (kept aside), not resume from it")
+
+
 class StageSpec(_Strict):
     name: str
     actors: list[str]
@@ -53,6 +65,9 @@ class StageSpec(_Strict):
                                        description="the stage's protocol is over when all of these hold (e.g. its "
                                                    "trials are done): if its gate has not passed by then, the run "
                                                    "ends, saying which conditions failed")
+    configure: dict[str, StageActor] = Field(default_factory=dict,
+                                             description="per actor of this stage: its config here, or a fresh "
+                                                         "start (StageActor)")
 
 
 class RestartPolicy(_Strict):
@@ -96,7 +111,22 @@ class SupervisorConfig(_Strict):
             for actor in stage.participants:
                 if actor not in stage.actors:
                     raise ValueError(f"stage {stage.name!r} waits for participant {actor!r}, which it does not run")
+            for actor in stage.configure:
+                if actor not in stage.actors:
+                    raise ValueError(f"stage {stage.name!r} configures actor {actor!r}, which it does not run")
         return self
+
+    def actor_config(self, name: str, stage: StageSpec) -> dict[str, Any]:
+        """Actor ``name``'s config in ``stage``: its ``[actors]`` config with the fields of every stage's
+        ``configure`` up to this one over it, in order (what a stage changes holds from then on: the robot taken to
+        another room stays there)."""
+        config = dict(self.actors[name].config) if name in self.actors else {}
+        for s in self.stages:
+            if name in s.configure:
+                config.update(s.configure[name].config)
+            if s.name == stage.name:
+                break
+        return config
 
 
 def _first_error(e: ValidationError, prefix: str = "") -> str:
@@ -124,6 +154,14 @@ def parse_config(data: dict[str, Any], source: str = "config") -> SupervisorConf
             raise ConfigError(f"{source}: {e}") from None
         except ValidationError as e:
             raise ConfigError(f"{source}: {_first_error(e, f'actors.{name}.config.')}") from None
+    for stage in config.stages:
+        for name in stage.configure:
+            try:
+                registry.lookup(name, config.actors[name].impl).Config.model_validate(
+                    config.actor_config(name, stage))
+            except ValidationError as e:
+                raise ConfigError(f"{source}: {_first_error(e, f'stages.{stage.name}.configure.{name}.config.')}"
+                                  ) from None
     return config
 
 

@@ -153,7 +153,8 @@ class Supervisor:
     def _stamp(self, msg: Message) -> Message:
         return msg.stamped(Header(seq=1, source="supervisor"))
 
-    def _launch(self, name: str) -> ManagedActor:
+    def _launch(self, name: str, config: dict | None = None) -> ManagedActor:
+        """Start actor ``name`` for the first time in this run, with ``config`` (default: its ``[actors]`` one)."""
         spec = self.config.actors.get(name)
         if name == RECORDER:
             cfg = {**self.config.run.recorder, "run_id": self.run_id, "out_dir": str(self.out_dir),
@@ -163,7 +164,7 @@ class Supervisor:
                               for s in self.config.stages]}
             impl = "default"
         else:
-            cfg, impl = spec.config, spec.impl or self._default_impl(name)
+            cfg, impl = (spec.config if config is None else config), spec.impl or self._default_impl(name)
         launch = LaunchSpec(name, impl, self.connect, self.run_dir, cfg, self.options.actor_zenoh_file)
         managed = ManagedActor(launch, RestartTracker(self.config.restart))
         self.actors[name] = managed
@@ -257,11 +258,36 @@ class Supervisor:
         (self.run_dir / RUN_RECORD).write_text(RunRecord(run_id=self.run_id, stage=self.stage_name,
                                                          resumed_from=self.options.resume).model_dump_json())
 
+    def _set_aside(self, name: str, stage: str) -> None:
+        """A fresh start for ``name`` in ``stage``: its checkpoint files renamed ``NAME.before-STAGE.ckpt...``
+        (kept, not deleted: nothing learned is lost; ``--resume`` copies them along)."""
+        folder = self.run_dir / "checkpoints"
+        kept = []
+        for f in sorted(folder.glob(f"{name}.ckpt*")):
+            kept.append(f.rename(folder / f"{name}.before-{stage}{f.name[len(name):]}").name)
+        self.event(name, "reconfigured", f"a fresh start for stage {stage}" + (
+            f": its checkpoint kept as {', '.join(kept)}" if kept else ""))
+
     def _enter_stage(self, transition: Transition | None, reason: str) -> None:
         stage = self.config.stages[self.stage.index]
         for name in stage.actors:
-            if name not in self.actors or self.actors[name].state in ("stopped",):
-                self._launch(name) if name not in self.actors else self._start(self.actors[name])
+            want = self.config.actor_config(name, stage)
+            over = stage.configure.get(name)
+            fresh = over is not None and over.fresh
+            managed = self.actors.get(name)
+            if managed is not None and managed.state not in ("stopped",):
+                if managed.spec.config == want and not fresh:
+                    continue  # goes on as it is
+                self._stop_actor(name)  # (it exits before its checkpoint is set aside or read anew)
+            if managed is not None and managed.spec.config != want and not fresh:
+                self.event(name, "reconfigured", f"for stage {stage.name}, from its checkpoint: config {want}")
+            if fresh:
+                self._set_aside(name, stage.name)
+            if managed is None:
+                self._launch(name, want)
+            else:
+                managed.spec.config = want
+                self._start(managed)
         for name in list(self.actors):
             if name != RECORDER and name not in stage.actors and self.actors[name].state != "stopped":
                 self._stop_actor(name)
@@ -452,7 +478,7 @@ class Supervisor:
         from runtime import registry
 
         fields = registry.lookup(name, impl).Config.model_fields
-        configured = self.config.actors[name].config if name in self.config.actors else {}
+        configured = self.config.actor_config(name, self.config.stages[self.stage.index])
         return {k: v for k, v in configured.items() if k in fields}
 
     def _wait_standby(self, name: str, instance: str, proc, timeout_s: float = 20.0) -> bool:

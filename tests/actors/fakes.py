@@ -166,7 +166,7 @@ class FakeSim:
 class FakeBody(Body):
     """The body actor on a :class:`FakeSim` (everything else is the real body)."""
 
-    def make_sim(self) -> FakeSim:  # type: ignore[override]
+    def make_sim(self, start_tick: int = 0) -> FakeSim:  # type: ignore[override]
         return FakeSim(self.cfg)
 
 

@@ -664,6 +664,34 @@ def test_the_real_body_restarted_from_its_checkpoint_goes_on_exactly(real, tmp_p
     assert joints_by_tick(bus) == expected  # bit for bit, through the npz checkpoint and BodySim.restore
 
 
+@pytest.mark.sim
+def test_a_body_configured_for_another_scene_builds_it_and_its_clock_goes_on(real, tmp_path) -> None:
+    """A later stage that takes the robot elsewhere (supervisor stages' ``configure``): restarted with another
+    scene, the body does not restore the old world from its checkpoint; it builds the new one at the old tick, so
+    every actor's ticks and the recording's timeline go on; restarted again in that scene, it restores it."""
+    clock = FakeClock()
+    stage = StageInfo(stage="s", participants=["commander"])
+    bus = MemoryBus()
+    body = real(bus, clock, checkpoint_path=tmp_path / "body.npz")
+    commander = ActorHost(Commander(), bus.transport(), clock=clock)
+    commander.start()
+    send(bus, CURRENT_KEY, stage, source="supervisor")
+    pump([body, commander], 4)
+    body.transport.close()
+    assert body.actor.sim.tick == 3 and body.actor.sim.config.scene == "grasp"
+    moved = real(bus, clock, checkpoint_path=tmp_path / "body.npz", scene="gestures")
+    sim = moved.actor.sim
+    assert sim.config.scene == "gestures" and sim.tick == 3 and sim.sim_time == pytest.approx(
+        3 * moved.actor.cfg.control_dt)
+    assert "box" not in sim.world.objects  # the gestures scene's table is empty: not the old world restored
+    send(bus, CURRENT_KEY, stage, seq=2, source="supervisor")
+    pump([moved, commander], 3)
+    assert moved.actor.sim.tick > 3 and published(bus, JOINTS_KEY)[-1].tick == moved.actor.sim.tick
+    moved.transport.close()
+    again = real(bus, clock, checkpoint_path=tmp_path / "body.npz", scene="gestures")
+    assert again.actor.sim.tick == moved.actor.sim.tick and again.actor.sim.config.start_tick == 3  # restored
+
+
 # ----------------------------------------------------------------------------- end to end (real processes)
 
 
@@ -734,7 +762,7 @@ def test_the_body_applies_each_gesture_request_of_its_tick_and_warns_once_for_a_
     from schemas.imitation import GESTURE_KEY, GestureRequest
 
     class GestureBody(FakeBody):
-        def make_sim(self) -> GestureSim:  # type: ignore[override]
+        def make_sim(self, start_tick: int = 0) -> GestureSim:  # type: ignore[override]
             return GestureSim(self.cfg)
 
     bus, clock = MemoryBus(), FakeClock()

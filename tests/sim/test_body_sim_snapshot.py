@@ -138,3 +138,23 @@ def test_placing_the_objects_anew_puts_them_at_that_seeds_placement_and_is_no_mo
     assert pos[names.index("small_sphere")][0] < -1.0 and pos[names.index("large_sphere")][0] < -1.0  # put away
     with pytest.raises(KeyError):
         sim.place_objects(6, only=["teapot"])
+
+
+def test_a_clock_that_starts_later_steps_the_same_world_and_restores() -> None:
+    physics = CONFIG.model_copy(update={"render": False, "demo_script": None})
+    late = BodySim(physics.model_copy(update={"start_tick": 500}))
+    assert late.tick == 500 and late.sim_time == pytest.approx(500 * physics.control_dt)
+    early = BodySim(physics)
+    for k in range(20):  # the same commands, 500 ticks apart: the same motion (nothing in the world reads the clock)
+        for sim, at in ((early, k), (late, 500 + k)):
+            assert sim.tick == at
+            command(sim, k)
+            sim.step_control()
+    assert late.tick == 520 and np.array_equal(late.read_joints()[1], early.read_joints()[1])
+    snap = late.snapshot()
+    assert snap["config"]["start_tick"] == 500 and int(snap["cmd_tick"].min()) >= 500
+    again = BodySim(physics.model_copy(update={"start_tick": 500}))
+    again.restore(snap)  # replays from its start tick
+    assert again.tick == 520 and np.array_equal(again.read_joints()[1], late.read_joints()[1])
+    with pytest.raises(SnapshotMismatch, match="config"):
+        BodySim(physics).restore(snap)  # another clock is another config

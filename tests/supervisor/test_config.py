@@ -8,6 +8,7 @@ import pytest
 
 from supervisor.config import CONFIG_DIR, ConfigError, SupervisorConfig, load_config, parse_config
 
+TWO = 'name = "two"\nactors = ["counter"]'
 GOOD = """
 [run]
 duration_s = 5
@@ -201,15 +202,28 @@ def test_stage1_is_the_default_run_and_gates_on_the_thesis_thresholds() -> None:
     assert [c.metric for c in cfg.stages[0].done_when] == ["metrics/reacher/done"]  # reaches done, gate shut: end
 
 
-def test_the_default_run_goes_on_into_stage2_and_ends_after_its_gate() -> None:
+def test_the_default_run_goes_on_into_stage2_and_stage3_and_ends_after_the_gestures() -> None:
     cfg = load_config(CONFIG_DIR / "stage1.toml")
-    assert [s.name for s in cfg.stages] == ["stage-1", "stage-2", "stage-2-recognition", "stage-3"]
-    assert cfg.run.stop_at_stage == "stage-3"
+    assert [s.name for s in cfg.stages] == ["stage-1", "stage-2", "stage-2-recognition", "stage-3",
+                                            "stage-3-imitation"]
+    assert cfg.run.stop_at_stage is None
+    assert [(c.metric, c.threshold) for c in cfg.run.stop_on] == [("metrics/gesture_teacher/done", 1)]
+    three, imitation = cfg.stages[3], cfg.stages[4]
+    # another room: the gestures scene from stage 3 on, the arm maps learned anew over the gestures' box
+    assert cfg.actor_config("body", three)["scene"] == cfg.actor_config("body", imitation)["scene"] == "gestures"
+    assert cfg.actor_config("body", cfg.stages[2])["scene"] == "grasp"
+    assert cfg.actor_config("learner", imitation)["body_maps"] is True
+    assert "body_maps" not in cfg.actor_config("learner", cfg.stages[0])
+    assert {n for n, a in three.configure.items() if a.fresh} == {"eyes", "babbler", "learner"}
+    assert not imitation.configure and {"gesture_teacher", "imitator"} <= set(imitation.actors)
+    assert {c.metric: (c.op, c.threshold) for c in three.advance} == {
+        f"metrics/learner/full_arm_mse_arm_{j}": ("<=", 3.6) for j in range(1, 5)}  # Table 2.1's threshold
+    assert [c.metric for c in three.done_when] == ["metrics/learner/full_arm_mse_arm_4"]
     two = cfg.stages[1]
     assert {c.metric: (c.op, c.threshold) for c in two.advance} == {
         "metrics/evaluator/grasp_success": (">=", 0.9), "metrics/evaluator/near_space_error_max": ("<=", 0.03),
         "metrics/affordances/tries_min": (">=", 10)}
-    assert [c.metric for c in two.done_when] == ["metrics/grasper/done"] and cfg.run.stop_on == []
+    assert [c.metric for c in two.done_when] == ["metrics/grasper/done"]
     assert {"near_space", "grasper", "affordances", "learner"} <= set(two.actors)
     assert cfg.actors["grasper"].config["trials"] >= 60  # 10 tries per object and grasp type at least
     resumed = load_config(CONFIG_DIR / "stage2.toml")
@@ -235,3 +249,30 @@ def test_a_stage1_actor_config_error_is_one_line_without_a_dangling_dot(tmp_path
                                                             "config = { seed = 0, box_lower = [1.0] }", 1)
     message = config_error(write(tmp_path, text), "actors.babbler.config:", "box_lower")
     assert "config.:" not in message
+
+
+THREE = GOOD + """
+[[stages]]
+name = "three"
+actors = ["counter", "worker"]
+"""
+
+
+def test_a_stage_configures_an_actor_from_then_on(tmp_path: Path) -> None:
+    text = THREE.replace(TWO, TWO + '\nconfigure = { counter = { config = { period_s = 0.5 }, fresh = true } }')
+    cfg = load_config(write(tmp_path, text))
+    one, two, three = cfg.stages
+    assert cfg.actor_config("counter", one) == {"period_s": 0.01}
+    assert cfg.actor_config("counter", two) == cfg.actor_config("counter", three) == {"period_s": 0.5}
+    assert two.configure["counter"].fresh and not three.configure
+    assert cfg.actor_config("worker", three) == {}
+
+
+def test_a_stage_may_configure_only_its_own_actors(tmp_path: Path) -> None:
+    text = GOOD.replace(TWO, TWO + "\nconfigure = { worker = { config = {} } }")
+    config_error(write(tmp_path, text), "stage 'two'", "configures actor 'worker'", "does not run")
+
+
+def test_a_bad_field_in_a_stages_config_names_the_stage(tmp_path: Path) -> None:
+    text = GOOD.replace(TWO, TWO + "\nconfigure = { counter = { config = { period_s = -1 } } }")
+    config_error(write(tmp_path, text), "stages.two.configure.counter.config.period_s")

@@ -21,7 +21,7 @@ from tests.supervisor.conftest import Run, write_config
 from tests.supervisor.test_cli_errors import _isolated  # noqa: F401 - the autouse fixture: an empty folder
 from tests.supervisor.test_cli_errors import one_error_line as cli_one_error_line
 
-STAGE1 = ["stage-1", "stage-2", "stage-2-recognition", "stage-3"]
+STAGE1 = ["stage-1", "stage-2", "stage-2-recognition", "stage-3", "stage-3-imitation"]
 
 
 def one_error_line(capsys: pytest.CaptureFixture[str], argv: list[str], *words: str) -> str:
@@ -103,7 +103,8 @@ def test_good_names_reach_the_supervisor(capsys: pytest.CaptureFixture[str], bui
 def test_without_the_options_the_config_decides(capsys: pytest.CaptureFixture[str], built: list[tuple]) -> None:
     one_error_line(capsys, ["run"], "fake supervisor")
     [(config, options)] = built
-    assert config.run.stop_at_stage == "stage-3" and options.start_at_stage is None
+    assert config.run.stop_at_stage is None and options.start_at_stage is None  # it ends on run.stop_on
+    assert [c.metric for c in config.run.stop_on] == ["metrics/gesture_teacher/done"]
 
 
 # ---------------------------------------------------------------- the overrides
@@ -115,14 +116,16 @@ def test_run_config_overrides_stop_at_stage_and_keeps_the_rest() -> None:
     assert stopped.run.stop_at_stage == "stage-2"
     assert stopped.model_dump() == {**cfg.model_dump(), "run": {**cfg.run.model_dump(), "stop_at_stage": "stage-2"}}
     assert run_config(cfg) == cfg
-    assert run_config(cfg, start_at_stage="stage-3") == cfg  # the stop stage itself: the run ends on entering it
+    assert run_config(cfg, start_at_stage="stage-3") == cfg
+    assert run_config(cfg, stop_at_stage="stage-3", start_at_stage="stage-3").run.stop_at_stage == "stage-3"
     assert run_config(cfg, port=7601).run.port == 7601
 
 
 def test_run_config_refuses_unknown_stages_and_a_start_past_the_stop() -> None:
     cfg = load_config(CONFIG_DIR / "stage1.toml")
     with pytest.raises(ConfigError, match="--stop-at-stage 'x' is not a stage of this config; its stages: "
-                                          "stage-1, stage-2, stage-2-recognition, stage-3"):
+                                          "stage-1, stage-2, stage-2-recognition, stage-3, "
+                                          "stage-3-imitation"):
         run_config(cfg, stop_at_stage="x")
     with pytest.raises(ConfigError, match="--start-at-stage 'y'"):
         run_config(cfg, start_at_stage="y")
@@ -134,15 +137,15 @@ def test_run_config_refuses_unknown_stages_and_a_start_past_the_stop() -> None:
 
 def test_stage_index_and_with_run() -> None:
     cfg = load_config(CONFIG_DIR / "stage1.toml")
-    assert [stage_index(cfg, n) for n in STAGE1] == [0, 1, 2, 3]
+    assert [stage_index(cfg, n) for n in STAGE1] == [0, 1, 2, 3, 4]
     with pytest.raises(ConfigError, match="^stage 'z' is not a stage of this config"):
         stage_index(cfg, "z")
-    assert with_run(cfg, stop_at_stage=None).run.stop_at_stage is None
+    assert with_run(cfg, stop_at_stage="stage-3").run.stop_at_stage == "stage-3"
     with pytest.raises(ConfigError, match="stop_at_stage 'z' is not a stage"):
         with_run(cfg, stop_at_stage="z")  # the model checks it too
     with pytest.raises(ConfigError, match="run.port"):
         with_run(cfg, port=0)
-    assert cfg.run.stop_at_stage == "stage-3"  # frozen: the original is untouched
+    assert cfg.run.stop_at_stage is None  # frozen: the original is untouched
 
 
 # ---------------------------------------------------------------- the supervisor's first stage (no router)

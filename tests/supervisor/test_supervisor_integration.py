@@ -168,3 +168,34 @@ def test_recording_of_an_interrupted_run_passes_rrd_verify(tmp_path, port, sig):
 
     entities = {str(c.entity_path) for c in RrdReader(str(rrd)).stream().to_chunks()}
     assert {"/metrics/worker/handled", "/supervisor/stage", "/supervisor/events", "/demo/count/value"} <= entities
+
+
+@pytest.mark.parametrize("fresh", [False, True])
+def test_a_stage_that_configures_an_actor_restarts_it_fresh_or_from_its_checkpoint(tmp_path, port, fresh):
+    config = write_config(tmp_path / "c.toml", port, tmp_path / "rec", threshold=20)
+    second = 'name = "second"\nactors = ["counter", "worker"]'
+    config.write_text(config.read_text().replace(second, second + "\nconfigure = { worker = { config = "
+                                                 f"{{ crash_on = 100000 }}, fresh = {str(fresh).lower()} }} }}"))
+    assert "configure" in config.read_text()
+    run = Run(config, port)
+    run.wait_for_status(lambda s: True)
+    session = zenoh.open(client_config([run.endpoint]))
+    handled: list[float] = []
+    session.declare_subscriber("metrics/worker/handled",
+                               lambda s: handled.append(decode(str(s.key_expr), s.payload.to_bytes()).value))
+    try:
+        status = run.wait_for_status(lambda s: s["run"]["stage"] == "second"
+                                     and actor_state(s, "worker")["instance"] != "default-1"
+                                     and (counters(s, "worker") or {}).get("messages_in", 0) > 10)
+    finally:
+        session.close()
+        out = run.stop()
+    assert "worker: reconfigured" in out, out
+    assert actor_state(status, "worker")["state"] == "running"
+    kept = sorted(p.name for p in (tmp_path / "rec").glob("*/checkpoints/worker.before-second.ckpt*"))
+    after = handled[next(i for i, v in enumerate(handled) if v >= 20) + 1:]  # the metrics after the gate's
+    assert after, handled
+    if fresh:  # started anew: it counts from 1 again, its checkpoint kept beside
+        assert kept and min(after) < 10 and "a fresh start for stage second" in out
+    else:  # from its checkpoint: what it learned goes on (no value repeats or goes back)
+        assert not kept and min(after) >= 20 and handled == sorted(set(handled))
