@@ -36,7 +36,8 @@ def small_stage1(path: Path, port: int, out: Path) -> Path:
     to what 240 samples give (the thesis' 0.9 needs ~2000, RESULTS.md); the reach thresholds are the thesis'."""
     text = (CONFIG_DIR / "stage1.toml").read_text()
     # stage 1 alone: the run ends on entering stage 2 (the grasping of stage 2 is fig-3.2's)
-    text = text.replace('stop_at_stage = "stage-3"', 'stop_at_stage = "stage-2"')
+    text, n = re.subn(r"^stop_on = .*$", 'stop_at_stage = "stage-2"', text, count=1, flags=re.M)
+    assert n == 1, "no run.stop_on line in stage1.toml"
     text = text.replace('port = 7447', f'port = {port}').replace('out_dir = "recordings"', f'out_dir = "{out}"')
     text, n = re.subn(r"(\[actors\.learner\]\n(?:#.*\n)*)config = \{[^}]*\}",
                       rf'\1config = {{ stop = "learned", min_samples = {MIN_SAMPLES}, max_samples = {BUDGET}, '
