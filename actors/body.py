@@ -276,11 +276,12 @@ class Body(Actor):
             self.state.sim = None
         if self.sim is None:
             self.sim = self.make_sim(start)
-            self.tick = self.sim.tick if start else self.tick
         if self.state.sim is not None:
             self.sim.restore(self.state.sim)  # restarted: exactly where the checkpoint left it
             self.tick = self.sim.tick
             log.info("body: resumed at tick %d", self.tick)
+        elif start:  # the new world, at the tick its clock goes on from
+            self.tick = self.sim.tick
         c = self.cfg
         log.info("body: scene %s seed %d, %dx%d eyes, control period %.4f s, clock %s",
                  c.scene, c.seed, c.width, c.height, c.control_dt, c.clock)

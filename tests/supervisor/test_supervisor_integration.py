@@ -31,6 +31,16 @@ def counters(status: dict, name: str) -> dict | None:
     return live[0]["counters"] if live else None
 
 
+def watch_handled(run: Run) -> tuple[zenoh.Session, list[float]]:
+    """Once the run answers: a session collecting every value of the worker's ``handled`` metric (close it)."""
+    run.wait_for_status(lambda s: True)
+    session = zenoh.open(client_config([run.endpoint]))
+    handled: list[float] = []
+    session.declare_subscriber("metrics/worker/handled",
+                               lambda s: handled.append(decode(str(s.key_expr), s.payload.to_bytes()).value))
+    return session, handled
+
+
 def test_stage_advances_and_shutdown_leaves_no_orphans(tmp_path, port):
     run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", threshold=20), port)
     status = run.wait_for_status(lambda s: s["run"]["stage"] == "second")
@@ -59,11 +69,7 @@ def test_a_stage_whose_protocol_ends_before_its_gate_ends_the_run_saying_why(tmp
 def test_crashed_actor_restarts_from_its_checkpoint(tmp_path, port):
     run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", worker_config="{ crash_on = 60 }",
                            threshold=1000), port)
-    run.wait_for_status(lambda s: True)
-    session = zenoh.open(client_config([run.endpoint]))
-    handled: list[float] = []
-    session.declare_subscriber("metrics/worker/handled",
-                               lambda s: handled.append(decode(str(s.key_expr), s.payload.to_bytes()).value))
+    session, handled = watch_handled(run)
     try:
         status = run.wait_for_status(lambda s: actor_state(s, "worker")["restarts"] >= 1
                                      and (counters(s, "worker") or {}).get("messages_in", 0) > 5)
@@ -178,11 +184,7 @@ def test_a_stage_that_configures_an_actor_restarts_it_fresh_or_from_its_checkpoi
                                                  f"{{ crash_on = 100000 }}, fresh = {str(fresh).lower()} }} }}"))
     assert "configure" in config.read_text()
     run = Run(config, port)
-    run.wait_for_status(lambda s: True)
-    session = zenoh.open(client_config([run.endpoint]))
-    handled: list[float] = []
-    session.declare_subscriber("metrics/worker/handled",
-                               lambda s: handled.append(decode(str(s.key_expr), s.payload.to_bytes()).value))
+    session, handled = watch_handled(run)
     try:
         status = run.wait_for_status(lambda s: s["run"]["stage"] == "second"
                                      and actor_state(s, "worker")["instance"] != "default-1"
