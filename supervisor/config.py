@@ -66,8 +66,8 @@ class StageSpec(_Strict):
                                                    "trials are done): if its gate has not passed by then, the run "
                                                    "ends, saying which conditions failed")
     configure: dict[str, StageActor] = Field(default_factory=dict,
-                                             description="per actor of this stage: its config here, or a fresh "
-                                                         "start (StageActor)")
+                                             description="per actor of this stage: fields over its config from "
+                                                         "this stage on, or a fresh start (StageActor)")
 
 
 class RestartPolicy(_Strict):
