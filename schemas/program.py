@@ -11,6 +11,12 @@
 * ``imitator/task`` (:class:`TaskObserved`): at a demonstration's end, the robot's description of it: the grasp and
   release events it detected and the chain of world states (Fig. 4.6).
 * ``evaluator/program`` (:class:`ProgramScore`): per task, the detected events against the script's.
+* The replay (step 5 of section 4.2's algorithm): the caregiver puts the blocks back where the task started and
+  cues ``replay``; the task imitator asks the grasper for the moves one at a time (``imitator/move``,
+  :class:`MoveRequest`: take this block, put it at this place), the grasper answers each (``grasper/moved``,
+  :class:`MoveDone`) and the imitator reports the whole (``imitator/replayed``, :class:`TaskReplayed`); the
+  caregiver cues ``replayed`` and the evaluator scores the blocks' true final places against the demonstration's
+  (``evaluator/replay``, :class:`ReplayScore`).
 
 Positions in the robot's head-base frame (x forward, y to the robot's left, z up) [m], as its eyes triangulate
 them; the script's are in the table frame (x away from the robot, y to its left, origin the table top's centre).
@@ -35,8 +41,17 @@ class TaskEventKind(StrEnum):
 
 
 class TaskCueEvent(StrEnum):
-    START = "start"
-    END = "end"
+    START = "start"  #: a demonstration starts
+    END = "end"  #: it ends
+    REPLAY = "replay"  #: the blocks are back where the task started: the robot's turn
+    REPLAYED = "replayed"  #: the robot's turn is over (its report, or the caregiver's patience, ran out)
+
+
+class MoveOutcome(StrEnum):
+    PLACED = "placed"  #: taken, carried and let go at the place
+    NOT_GRASPED = "not_grasped"  #: the grasp failed (not reached, no touch, not held): nothing carried
+    NOT_PUT = "not_put"  #: held, but the hand did not get over the place (the servo stalled or lost it)
+    NOT_FOUND = "not_found"  #: the block is not in the near-space map
 
 
 class TaskRequest(Message):
@@ -166,8 +181,68 @@ class ProgramScore(Message):
     relations: list[str]
 
 
+class MoveRequest(Message):
+    """Move ``move`` of the replay of task ``sequence``: take the block seen as colour ``object`` and put it down at
+    ``place`` (head-base frame [m], where the demonstration's block came to rest), which the eyes fixate at
+    ``place_gaze`` (pan, tilt, symmetric vergence [rad]: :func:`skills.arm_features.fixating_gaze`)."""
+
+    sequence: int = Field(ge=0)
+    move: int = Field(ge=0)
+    object: str = Field(min_length=1)
+    place: Point3
+    place_gaze: Point3
+
+
+class MoveDone(Message):
+    """The grasper's answer to a :class:`MoveRequest`: its ``outcome``, why (``reason``)."""
+
+    sequence: int = Field(ge=0)
+    move: int = Field(ge=0)
+    object: str
+    outcome: MoveOutcome
+    reason: str = ""
+
+
+class ReplayedMove(Frozen):
+    object: str
+    place: Point3
+    outcome: MoveOutcome
+
+
+class TaskReplayed(Message):
+    """The robot's replay of task ``sequence``: each move asked of the grasper and its outcome; ``unknown``: the
+    colours seen in the demonstration that are no known block (reported, not replayed); ``skipped``: moves of
+    blocks not seen (no place to take them from)."""
+
+    sequence: int = Field(ge=0)
+    moves: list[ReplayedMove]
+    unknown: list[str] = []
+    skipped: int = Field(0, ge=0)
+
+
+class ReplayScore(Message):
+    """The replay of task ``sequence`` against its demonstration (evaluation only, from the true poses): ``success``
+    when the blocks' final spatial relations (along the robot's y, :func:`skills.task_program.relations`) are the
+    demonstration's and every block lies within ``tolerance_m`` of where the demonstration left it;
+    ``errors_m`` per block (table plane)."""
+
+    sequence: int = Field(ge=0)
+    success: bool
+    relations_correct: bool
+    max_error_m: float = Field(ge=0)
+    tolerance_m: float = Field(gt=0)
+    errors_m: list[BlockXY]
+    relations: list[str]
+    placed: int = Field(ge=0)
+    moves: int = Field(ge=0)
+
+
 TASK_KEY = KEYS.declare("world/task", TaskRequest)
 TASK_TRUTH_KEY = KEYS.declare("truth/task", ScriptedTask)
 TASK_CUE_KEY = KEYS.declare("teacher/task", TaskCue)
 TASK_OBSERVED_KEY = KEYS.declare("imitator/task", TaskObserved)
 PROGRAM_SCORE_KEY = KEYS.declare("evaluator/program", ProgramScore)
+MOVE_REQUEST_KEY = KEYS.declare("imitator/move", MoveRequest)
+MOVE_DONE_KEY = KEYS.declare("grasper/moved", MoveDone)
+TASK_REPLAYED_KEY = KEYS.declare("imitator/replayed", TaskReplayed)
+REPLAY_SCORE_KEY = KEYS.declare("evaluator/replay", ReplayScore)

@@ -40,7 +40,7 @@ from skills.blobs import CYAN
 from skills.rotations import rot_y as _ry
 from skills.rotations import rot_z as _rz
 
-__all__ = ["CYAN", "fit_sphere_centre", "full_arm_features", "triangulate"]
+__all__ = ["CYAN", "fit_sphere_centre", "fixating_gaze", "full_arm_features", "project", "triangulate"]
 """The elbow marker's colour (pure cyan, OpenCV hue 90): between ``skills.blobs.GREEN`` (45-75) and ``BLUE``
 (105-130), so neither the hand marker, the blue-grey arm nor any scene object (red, yellow, blue, magenta) falls
 in it."""
@@ -111,6 +111,62 @@ def triangulate(
     p = closest_point(*eye_rays(pan, tilt, vergence_left, vergence_right, uv_left, uv_right, fx, fy, cx, cy,
                                 baseline, eye_offset=eye_offset))
     return p[0] if single else p
+
+
+def project(
+    point, pan: float, tilt: float, vergence_left: float, vergence_right: float, fx: float, fy: float, cx: float,
+    cy: float, baseline: float, *, eye_offset: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where a head-base point ``(3,)`` [m] is imaged, ``(uv_left, uv_right)`` ``(2,)`` each [px]: the inverse of
+    :func:`triangulate` through the same innate head model (:func:`eye_rays`), for the head's own angles [rad].
+    A point behind an eye gives NaN for that eye."""
+    p = np.asarray(point, float).reshape(3)
+    r_pan = _rz(-pan)
+    r_h = r_pan @ _ry(-tilt)
+    centre = r_pan @ np.array([eye_offset, 0.0, 0.0])
+    out = []
+    for sign, v in ((1.0, -vergence_left), (-1.0, vergence_right)):
+        c = centre + r_h @ np.array([0.0, sign * baseline / 2.0, 0.0])
+        d = (r_h @ _rz(v)).T @ (p - c)  # the ray in the eye's frame: (1, -(u - cx)/fx, -(v - cy)/fy) scaled
+        if d[0] <= 1e-9:
+            out.append(np.full(2, np.nan))
+            continue
+        out.append(np.array([cx - fx * d[1] / d[0], cy - fy * d[2] / d[0]]))
+    return out[0], out[1]
+
+
+def fixating_gaze(point, baseline: float, *, eye_offset: float = 0.0, iterations: int = 20,
+                  ) -> tuple[float, float, float]:
+    """The gaze ``(pan, tilt, vergence)`` [rad] that fixates a head-base point ``(3,)`` [m] with symmetric
+    vergence (both eyes turned in by ``vergence``): the point on both optical axes, at both image centres. What
+    the eyes need to "foveate on position k" of a task (thesis section 4.3.3) that no object marks: the innate
+    head model's inverse (:func:`project`), by Newton steps from the point's direction. Raises ValueError for a
+    point the eyes cannot fixate (behind them, or no convergence)."""
+    p = np.asarray(point, float).reshape(3)
+
+    def residual(g: np.ndarray) -> np.ndarray:
+        uv_l, uv_r = project(p, g[0], g[1], g[2], g[2], 1.0, 1.0, 0.0, 0.0, baseline, eye_offset=eye_offset)
+        return np.concatenate([uv_l, uv_r])  # tangents of the point's angles off each optical axis
+
+    if p[0] <= eye_offset:
+        raise ValueError(f"point {p.tolist()} is behind the eyes: no gaze fixates it")
+    g = np.array([float(np.arctan2(-p[1], p[0])), float(np.arctan2(p[2], np.linalg.norm(p[:2]))),
+                  float(np.arctan2(baseline / 2.0, max(np.linalg.norm(p) - eye_offset, 1e-3)))])
+    for _ in range(iterations):
+        r = residual(g)
+        if not np.all(np.isfinite(r)):
+            raise ValueError(f"point {p.tolist()} is behind the eyes: no gaze fixates it")
+        if np.max(np.abs(r)) < 1e-10:
+            break
+        J = np.empty((4, 3))
+        for k in range(3):
+            dg = np.zeros(3)
+            dg[k] = 1e-6
+            J[:, k] = (residual(g + dg) - r) / 1e-6
+        g = g - np.linalg.lstsq(J, r, rcond=None)[0]
+    if not np.max(np.abs(residual(g))) < 1e-6:
+        raise ValueError(f"no gaze fixates point {p.tolist()} (Newton did not converge)")
+    return float(g[0]), float(g[1]), float(g[2])
 
 
 def fit_sphere_centre(points: np.ndarray) -> tuple[np.ndarray, float]:

@@ -179,12 +179,14 @@ def block_names(scene: SceneConfig) -> list[str]:
 
 
 def destinations(scene: SceneConfig) -> dict[str, XY]:
-    """Where a block may be put (table frame): the scene's target places, then the :data:`SPOTS` on its table (a
-    block wholly on the top)."""
+    """Where a block may be put (table frame): the scene's target places, then, in a scene with a ``blocks`` region
+    (the row of :data:`SPOTS` runs along its middle), the spots on its table (a block wholly on the top). The
+    ``blocks_reach`` scene has no such region: its blocks go from place to place."""
     out: dict[str, XY] = {t.name: (float(t.position[0]), float(t.position[1])) for t in scene.targets}
     blocks = [scene.object(n) for n in block_names(scene)]
     inset = max((o.footprint_radius for o in blocks), default=0.0)
-    out.update({k: v for k, v in SPOTS.items() if scene.table.contains(v, inset=inset)})
+    if any(r.name == "blocks" for r in scene.regions):
+        out.update({k: v for k, v in SPOTS.items() if scene.table.contains(v, inset=inset)})
     return out
 
 

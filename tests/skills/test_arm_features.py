@@ -177,3 +177,28 @@ def test_full_arm_smm_from_the_markers() -> None:
     smm = SequentialSMM(4, hidden=5).fit(feats[train], q[train])
     mse = smm.mse_per_joint(feats[test], q[test])
     assert np.all(mse < [0.02, 0.02, 0.2, 0.2]), mse
+
+
+def test_project_inverts_triangulate_through_the_head_model() -> None:
+    from skills.arm_features import project
+    fx, fy, cx, cy, b = 207.8, 207.8, 160.0, 120.0, 0.07
+    p = np.array([0.42, -0.18, -0.31])
+    for pan, tilt, vl, vr in ((0.4, -0.9, 0.06, 0.05), (-0.2, 0.1, 0.02, 0.09)):
+        uv_l, uv_r = project(p, pan, tilt, vl, vr, fx, fy, cx, cy, b, eye_offset=0.15)
+        assert np.all(np.isfinite(uv_l)) and np.all(np.isfinite(uv_r))
+        back = triangulate(pan, tilt, vl, vr, uv_l, uv_r, fx, fy, cx, cy, b, eye_offset=0.15)
+        np.testing.assert_allclose(back, p, atol=1e-9)
+    uv_l, _ = project(-p, 0.0, 0.0, 0.05, 0.05, fx, fy, cx, cy, b)  # behind the eyes
+    assert np.all(np.isnan(uv_l))
+
+
+def test_fixating_gaze_puts_the_point_at_both_image_centres() -> None:
+    from skills.arm_features import fixating_gaze, project
+    fx, fy, cx, cy, b = 207.8, 207.8, 160.0, 120.0, 0.07
+    for p in ([0.45, -0.25, -0.35], [0.5, 0.1, -0.2], [0.3, -0.05, 0.05]):
+        pan, tilt, verge = fixating_gaze(p, b, eye_offset=0.15)
+        assert 0.0 < verge < math.pi / 2
+        uv_l, uv_r = project(np.asarray(p), pan, tilt, verge, verge, fx, fy, cx, cy, b, eye_offset=0.15)
+        np.testing.assert_allclose(np.concatenate([uv_l, uv_r]), [cx, cy, cx, cy], atol=1e-4)
+    with pytest.raises(ValueError, match="behind the eyes"):
+        fixating_gaze([-0.4, 0.0, 0.0], b, eye_offset=0.15)
