@@ -73,6 +73,7 @@ from schemas.body import (
 from schemas.grasp import HAND_VIEWS_KEY, REACH_KEY, TRIAL_KEY, GraspTrial, GraspType, HandViews, ReachToObject
 from schemas.learning import GAZE_GOAL_KEY, MODEL_KEY, GazeGoal, ModelMessage
 from schemas.metrics import METRIC_KEY, Metric, metric_key
+from schemas.program import MOVE_DONE_KEY, MOVE_REQUEST_KEY, MoveDone, MoveOutcome, MoveRequest
 from schemas.vision import BLOBS_KEY, BlobFeatures, BlobObservation
 from schemas.world import (
     NEAR_SPACE_KEY,
@@ -217,6 +218,16 @@ class GrasperConfig(ActorConfig):
     view_every: int = Field(5, ge=1, description="while holding, keep the left eye's hand view every this many ticks")
     view_size: tuple[int, int] = Field((32, 32), description="the hand views' crop size [px]")
     hand_motors: list[str] = Field(default_factory=lambda: ["m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"])
+    on_request: bool = Field(False, description="the trials are the task imitator's moves (imitator/move, the "
+                                                "program-level replay): each takes the block, and once it is "
+                                                "held carries it to the request's place, puts it down and lets "
+                                                "go (CARRY, PUT, LOWER, RELEASE), answering on grasper/moved; "
+                                                "``trials`` is then not used")
+    carry_ticks: int = Field(40, ge=1, description="the carry's move to above the place, open loop [ticks]")
+    lower_beyond_px: float = Field(4.0, ge=0.0, description="the put-down lowers the hand this far below where it "
+                                                            "touched the block on the table [px], pressing it "
+                                                            "down before letting go")
+    release_ticks: int = Field(20, ge=1, description="ticks for the hand to open at the place")
 
 
 class HandPoint(StrEnum):
@@ -354,6 +365,10 @@ class Step(StrEnum):
     LIFT = "lift"
     RETREAT = "retreat"
     PLACED = "placed"
+    CARRY = "carry"  #: held and lifted: the arm goes above the place, the eyes to the place's gaze
+    PUT = "put"  #: the servo brings the held block above the place
+    LOWER = "lower"  #: down to the height where it was taken
+    RELEASE = "release"  #: the hand opens
     DONE = "done"
 
 
@@ -422,6 +437,13 @@ class GrasperState(ActorState):
     """The near-space map generation the next trial needs (a newer one after the objects were placed anew)."""
     empty_maps: int = 0
     """Complete maps in a row with no object within reach (see ``empty_map_retries``)."""
+    requests: list[MoveRequest] = []
+    """With ``on_request``: the moves asked for and not yet done, the first being made."""
+    put_failed: str | None = None
+    """Why the put-down did not get over the place (the hand lets go where it is)."""
+    touch_offset: list[float] | None = None
+    """The marker's stereo features minus the object's when the hand touched it [px]: where the marker is when
+    the held block rests on the table below it (the put-down's target, over the place)."""
     """The lift's senses per tick: touch, the object's and the hand's blob per eye (for skills.grasp_outcome)."""
 
 
@@ -450,11 +472,12 @@ def _features(blobs: BlobFeatures | None, colour: str) -> np.ndarray | None:
 @register
 class Grasper(Actor):
     name = "grasper"
-    inputs = {MODEL_KEY: "on_model", NEAR_SPACE_KEY: "on_near_space"}
+    inputs = {MODEL_KEY: "on_model", NEAR_SPACE_KEY: "on_near_space", MOVE_REQUEST_KEY: "on_move"}
     Frame = GrasperFrame
     State = GrasperState
     state: GrasperState
-    outputs = (COMMAND_KEY, GAZE_GOAL_KEY, REACH_KEY, TRIAL_KEY, METRIC_KEY, PLACE_KEY, REMAP_KEY, HAND_VIEWS_KEY)
+    outputs = (COMMAND_KEY, GAZE_GOAL_KEY, REACH_KEY, TRIAL_KEY, METRIC_KEY, PLACE_KEY, REMAP_KEY, HAND_VIEWS_KEY,
+               MOVE_DONE_KEY)
     Config = GrasperConfig
     checkpoint_on = "clock"
 
@@ -476,6 +499,19 @@ class Grasper(Actor):
         if msg.complete and msg.generation >= self.state.map_generation:
             self.state.near_space = msg
         return None
+
+    def on_move(self, msg: MoveRequest) -> Outputs:
+        """A move of the replay (``on_request``): queued, made after those before it."""
+        if not self.config.on_request:
+            log.warning("grasper: move request %d.%d ignored: not configured on_request", msg.sequence, msg.move)
+            return None
+        st = self.state
+        if st.step == Step.DONE:
+            st.step = Step.WAIT
+        first = not st.requests
+        st.requests = [*st.requests, msg]
+        # the first of a replay: the blocks were put back since the last map, which is made anew for it
+        return self._remap("a replay's first move") if first else None
 
     def _map(self, name: str) -> lwr.LwrState:
         if name not in self._lwr:
@@ -511,6 +547,8 @@ class Grasper(Actor):
             ready = {"arm_head", "head_arm"} <= set(st.models) and st.near_space is not None
             if not ready:
                 return None
+            if c.on_request:
+                return self._next_move()
             if st.trial < c.trials and not self._objects():
                 out = self._empty_map()
                 if out is not None:
@@ -534,7 +572,103 @@ class Grasper(Actor):
             return self._start_servo(tick, q, frame.blobs)
         if st.step == Step.SERVO:
             return self._servo_step(tick, q, frame.blobs)
+        if st.step in (Step.CARRY, Step.PUT, Step.LOWER, Step.RELEASE):
+            return self._put_step(tick, q, frame)
         return self._grasp_step(tick, q, frame)
+
+    # ------------------------------------------------------------------------------------------ the replay's moves
+
+    def _next_move(self) -> Outputs:
+        """The first queued move, once the map is made: its block reached for like a trial's object (from rest);
+        a block the map lacks is answered ``not_found`` at once."""
+        st, c = self.state, self.config
+        if not st.requests:
+            return None
+        request = st.requests[0]
+        if request.object not in self._objects():
+            st.requests = st.requests[1:]
+            log.warning("grasper: move %d.%d: no %s in the near-space map", request.sequence, request.move,
+                        request.object)
+            return [self._move_done(request, MoveOutcome.NOT_FOUND, "not in the near-space map")]
+        st.object, st.empty_maps, st.touch_offset = request.object, 0, None
+        st.step, st.wait = Step.REST, c.settle_ticks
+        return [self._move(None, c.rest)]
+
+    def _move_done(self, request: MoveRequest, outcome: MoveOutcome, reason: str = "") -> tuple[str, Message]:
+        log.info("grasper: move %d.%d (%s): %s%s", request.sequence, request.move, request.object, outcome.value,
+                 f" ({reason})" if reason else "")
+        return (MOVE_DONE_KEY, MoveDone(sequence=request.sequence, move=request.move, object=request.object,
+                                        outcome=outcome, reason=reason))
+
+    def _place_features(self, blobs: BlobFeatures | None) -> np.ndarray | None:
+        """The place's stereo features [px]: the eyes hold its gaze, so it is at both image centres (no disparity)."""
+        if blobs is None or blobs.camera is None:
+            return None
+        return np.array([blobs.camera[2], blobs.camera[3], 0.0])
+
+    def _carry(self, q: np.ndarray) -> list[tuple[str, Message]]:
+        """Held and lifted: the eyes to the place's gaze ("foveate on position k", section 4.3.3) and the arm, in
+        one position command, to the arm-head map's posture above the place raised by the lift primitive (the held
+        block clear of the others); the hand stays closed."""
+        st, c = self.state, self.config
+        pan, tilt, vergence = st.requests[0].place_gaze
+        st.step, st.wait, st.target, st.put_failed = Step.CARRY, c.carry_ticks, None, None
+        return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=vergence)),
+                self._move(self._raised(self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence))))]
+
+    def _put_step(self, tick: int, q: np.ndarray, frame: GrasperFrame) -> Outputs:
+        """CARRY -> PUT (Table 3.1's servo of the marker to above the place, the touch's offset kept) -> LOWER
+        (down ``descend_px`` per iteration to the touch's height and ``lower_beyond_px`` on) -> RELEASE (the hand
+        opens; the move is answered, the map made anew: the blocks have moved) -> the retreat and rest."""
+        st, c = self.state, self.config
+        request = st.requests[0]
+        y_place = self._place_features(frame.blobs)
+        offset = np.asarray(st.touch_offset if st.touch_offset is not None else self._shape().offset_px)
+        hand = _features(frame.blobs, c.hand_colour)
+        if st.step == Step.CARRY:
+            pan, tilt, vergence = request.place_gaze
+            st.step, st.wait = Step.PUT, c.settle_ticks
+            return [self._move(self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence)))]
+        if st.step == Step.PUT:
+            if st.target is None:
+                if y_place is None:
+                    return None
+                st.target = (y_place + offset - np.array([0.0, c.approach_px, 0.0])).tolist()
+                st.errors = []
+                assert st.servo is not None
+                st.servo = lj.start(lj.LocalJacobiansState.from_dict(st.servo)).to_dict()
+            servo = lj.step(lj.LocalJacobiansState.from_dict(st.servo), q, hand, np.asarray(st.target),
+                            blocked=self._blocked())
+            st.servo = servo.to_dict()
+            if servo.outcome == "running":
+                st.wait = c.servo_ticks
+                return [self._move(q + servo.command)]
+            # singular: the error left lies along what the 10 % truncation drops (depth, mostly), where the
+            # lowering's own steps go on; unreachable or lost: the hand is not over the place
+            if servo.outcome not in ("converged", "singular"):
+                st.put_failed = f"servo over the place {servo.outcome}"
+                log.warning("grasper: move %d.%d: %s; letting go where the hand is", request.sequence, request.move,
+                            st.put_failed)
+                return self._release()
+            st.step, st.approach_left = Step.LOWER, c.approach_px
+        if st.step == Step.LOWER:
+            st.approach_left -= c.descend_px
+            if y_place is None or st.approach_left < -c.lower_beyond_px:
+                return self._release()
+            move = self._servo_to(q, hand, y_place + offset - np.array([0.0, st.approach_left, 0.0]))
+            st.wait = c.servo_ticks
+            return [move] if move is not None else None
+        # RELEASE: the hand has opened
+        outcome = MoveOutcome.NOT_PUT if st.put_failed else MoveOutcome.PLACED
+        out = [self._move_done(request, outcome, st.put_failed or "")]
+        st.requests, st.put_failed, st.target = st.requests[1:], None, None
+        st.trial, st.attempt = st.trial + 1, 0
+        return out + self._remap("moved") + self._end_trial()
+
+    def _release(self) -> Outputs:
+        st, c = self.state, self.config
+        st.step, st.wait = Step.RELEASE, c.release_ticks
+        return [self._move(None, c.open_hand)]
 
     def _empty_map(self) -> Outputs:
         """A complete map with no object within reach while trials remain: after a failed attempt the object is
@@ -576,14 +710,17 @@ class Grasper(Actor):
         st.step, st.wait = Step.REST, c.settle_ticks
         return [self._move(None, c.rest)]
 
-    def _posture_above(self, q: np.ndarray, px: float) -> np.ndarray:
-        """The arm-head map's posture for the gaze of the point ``px`` above the object in the image."""
+    def _posture_above(self, q: np.ndarray, px: float,
+                       gaze: tuple[float, float, float] | None = None) -> np.ndarray:
+        """The arm-head map's posture for the gaze of the point ``px`` above the object (or, given, the gaze
+        ``(pan, tilt, vergence)``'s point) in the image."""
         st, c = self.state, self.config
-        obj = self._map_object()
-        tilt = obj.tilt + math.atan(px / c.fx)  # above in the image: up
+        pan, tilt0, vergence = gaze if gaze is not None else (lambda o: (o.pan, o.tilt, o.vergence))(
+            self._map_object())
+        tilt = tilt0 + math.atan(px / c.fx)  # above in the image: up
         m = st.models["arm_head"]
         free = [j for j in m.inputs if j in c.joints]
-        x = np.array([obj.pan, tilt, obj.vergence, *[q[c.joints.index(j)] for j in free]])
+        x = np.array([pan, tilt, vergence, *[q[c.joints.index(j)] for j in free]])
         y = lwr.predict(self._map("arm_head"), x)
         by_name = {**dict(zip(m.outputs, y.tolist(), strict=True)),
                    **{j: float(q[c.joints.index(j)]) for j in free}}
@@ -714,6 +851,11 @@ class Grasper(Actor):
         out: list[tuple[str, Message]] = []
         if success or st.attempt + 1 >= c.attempts:
             st.trial, st.attempt = st.trial + 1, 0
+            if c.on_request and st.requests:  # a move whose grasp failed for good: nothing carried
+                out.append(self._move_done(st.requests[0], MoveOutcome.NOT_GRASPED, "the grasp failed"))
+                st.requests = st.requests[1:]
+                if st.near_space is not None:
+                    out += self._remap("a grasp failed")
         else:
             st.attempt += 1
             if st.near_space is not None:  # (not yet asked for)
@@ -905,6 +1047,8 @@ class Grasper(Actor):
             st.touched += bool(touching)
             if touching and (not close_on or close_on & set(touching) or st.touched > c.touch_patience):
                 st.step, st.close_k, st.hand_hold = Step.CLOSE, 0, None
+                if hand is not None and st.object_y is not None:
+                    st.touch_offset = (hand - np.asarray(st.object_y)).tolist()
                 back = np.asarray(st.q_prev) if shape.back_off and st.q_prev is not None else None
                 return self._close_step(touching, back)
             if obj is not None:
@@ -1075,4 +1219,6 @@ class Grasper(Actor):
                 size=self.config.view_size, motors=list(self.config.hand_motors),
                 views=NDArray.from_numpy(st.views), q=NDArray.from_numpy(st.views_q))))
         st.views, st.views_q = np.zeros((0, 0), dtype=np.float16), np.zeros((0, 4), dtype=np.float32)
+        if self.config.on_request and trial.success and st.requests:
+            return out + self._carry(np.asarray(st.q_last))
         return out + self._next(trial.success)

@@ -16,6 +16,14 @@ Published per task as :class:`~schemas.program.ProgramScore` on ``evaluator/prog
 ``metrics/task_evaluator/{event_precision,event_recall,segmentation_rate}`` (totals so far); after the task flagged
 ``last`` by the caregiver, the ``program`` report (:func:`program_report`).
 
+**The replay** (``replay``; step 5 of section 4.2's algorithm): at the caregiver's ``replay`` cue the blocks' true
+places (``truth/poses``) are where the task started (the caregiver put them back); at its ``replayed`` cue they are
+where the robot left them. The replay succeeds (:func:`score_replay`) when the blocks' final spatial relations
+are the demonstration's final ones and each block moved as in the demonstration to within ``tolerance_m`` (5 cm,
+issue 12): the robot's displacement of it against the script's, so the comparison needs no table frame (the table
+is not turned: its axes are the world's). :class:`~schemas.program.ReplayScore` on ``evaluator/replay``, metric
+``replay_success_rate``; the report then waits for the last task's replay and gives ``success_rate``.
+
 **The choice of what to imitate** (issue 12 section 5): each :class:`~schemas.imitation.ImitationChoice` against
 the demonstration's intent (:func:`intent`: a task is the program level; a gesture the action level with its
 script's ``intent``, full arm or free elbow), as :class:`~schemas.imitation.ChoiceScore` on ``evaluator/choice``;
@@ -41,14 +49,22 @@ from schemas.learning import REPORT_KEY, ExperimentReport, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.program import (
     PROGRAM_SCORE_KEY,
+    REPLAY_SCORE_KEY,
     TASK_CUE_KEY,
     TASK_OBSERVED_KEY,
+    TASK_REPLAYED_KEY,
     TASK_TRUTH_KEY,
+    BlockXY,
+    MoveOutcome,
     ProgramScore,
+    ReplayScore,
     ScriptedTask,
     TaskCue,
+    TaskCueEvent,
     TaskObserved,
+    TaskReplayed,
 )
+from schemas.truth import POSES_KEY, Poses
 from skills import task_program as tp
 
 log = logging.getLogger(__name__)
@@ -57,6 +73,8 @@ log = logging.getLogger(__name__)
 class TaskEvaluatorConfig(ActorConfig):
     max_lag_s: float = Field(1.0, gt=0, description="a detected event matches a scripted one within this [s]")
     margin_m: float = Field(0.02, ge=0, description="the relations' margin (the task imitator's)")
+    replay: bool = Field(False, description="the robot replays each task: score it, and report after the last's")
+    tolerance_m: float = Field(0.05, gt=0, description="a replayed block within this of the demonstration's [m]")
 
 
 class TaskEvaluatorState(ActorState):
@@ -74,6 +92,14 @@ class TaskEvaluatorState(ActorState):
     choices: list[dict[str, Any]] = []
     """Every choice scored (ChoiceScore.model_dump plus its reason and evidence)."""
     choice_reported: bool = False
+    replay_scripts: dict[int, dict[str, Any]] = {}
+    """Scripted tasks by sequence, until their replay is scored."""
+    replay_start: dict[int, dict[str, list[float]]] = {}
+    """The blocks' true table-plane places at the replay cue [m, world]."""
+    replayed: dict[int, dict[str, Any]] = {}
+    """The robot's reports of its replays (TaskReplayed.model_dump)."""
+    replays: list[dict[str, Any]] = []
+    """Every replay scored (ReplayScore.model_dump)."""
 
 
 def scripted_events(task: ScriptedTask) -> list[tp.TaskEvent]:
@@ -106,6 +132,31 @@ def score_task(task: ScriptedTask, obs: TaskObserved, max_lag_s: float, margin_m
                         timing_error_s=float(np.median(lags)) if lags else None,
                         moves_correct=[m.object for m in obs.moves] == [m.block for m in task.moves],
                         relations_correct=bool(obs.states) and seen_final == true_final, relations=relations)
+
+
+def score_replay(task: ScriptedTask, start: dict[str, list[float]], final: dict[str, list[float]],
+                 replayed: TaskReplayed | None, tolerance_m: float, margin_m: float) -> ReplayScore:
+    """One replay's :class:`ReplayScore` (module docstring): ``start`` and ``final`` the blocks' true places
+    (world x, y [m]) at the replay's start and end; a block the poses lack counts as off by infinity."""
+    axis = tp.RelationAxis(axis=1, left_positive=True, margin=margin_m)
+    initial = {b.name: np.asarray(b.xy) for b in task.initial}
+    errors: list[BlockXY] = []
+    worst = 0.0
+    for b in task.final:
+        if b.name not in start or b.name not in final or b.name not in initial:
+            worst = math.inf
+            continue
+        moved = np.asarray(final[b.name]) - np.asarray(start[b.name])
+        err = moved - (np.asarray(b.xy) - initial[b.name])
+        errors.append(BlockXY(name=b.name, xy=(float(err[0]), float(err[1]))))
+        worst = max(worst, float(np.linalg.norm(err)))
+    true_final = tp.spatial_relations({b.name: b.xy for b in task.final}, axis)
+    got = tp.spatial_relations({k: tuple(v) for k, v in final.items() if k in initial}, axis)
+    placed = 0 if replayed is None else sum(m.outcome == MoveOutcome.PLACED for m in replayed.moves)
+    relations_ok = got == true_final
+    return ReplayScore(sequence=task.sequence, success=relations_ok and worst <= tolerance_m,
+                       relations_correct=relations_ok, max_error_m=min(worst, 1e3), tolerance_m=tolerance_m,
+                       errors_m=errors, relations=sorted(str(r) for r in got), placed=placed, moves=len(task.moves))
 
 
 def intent(shown: str) -> tuple[ImitationLevel, ArmMetric | None]:
@@ -157,22 +208,45 @@ def program_report(scores: list[dict[str, Any]]) -> dict[str, Any]:
             "success_rate": None}
 
 
+def replay_report(replays: list[dict[str, Any]]) -> dict[str, Any]:
+    """The replay's part of the ``program`` report: per task its score, the success rate, the moves placed."""
+    return {"replays": replays, "success_rate": float(np.mean([r["success"] for r in replays])) if replays else None,
+            "moves_placed": sum(r["placed"] for r in replays), "moves": sum(r["moves"] for r in replays),
+            "max_error_median_m": float(np.median([r["max_error_m"] for r in replays])) if replays else None}
+
+
 @register
 class TaskEvaluator(Actor):
     name = "task_evaluator"
     inputs = {TASK_TRUTH_KEY: "on_script", TASK_OBSERVED_KEY: "on_observed", TASK_CUE_KEY: "on_cue",
-              CHOICE_KEY: "on_choice"}
+              CHOICE_KEY: "on_choice", POSES_KEY: "on_poses", TASK_REPLAYED_KEY: "on_replayed"}
     State = TaskEvaluatorState
     state: TaskEvaluatorState
-    outputs = (PROGRAM_SCORE_KEY, CHOICE_SCORE_KEY, METRIC_KEY, REPORT_KEY)
+    outputs = (PROGRAM_SCORE_KEY, CHOICE_SCORE_KEY, REPLAY_SCORE_KEY, METRIC_KEY, REPORT_KEY)
     Config = TaskEvaluatorConfig
 
     def __init__(self, config: TaskEvaluatorConfig | None = None) -> None:
         super().__init__(config)
         self.config: TaskEvaluatorConfig
+        self._blocks: dict[str, list[float]] = {}  # the latest true table-plane places (not kept: per tick)
+
+    def on_poses(self, msg: Poses) -> Outputs:
+        if not self.config.replay:
+            return None
+        pos = msg.position.to_numpy()
+        self._blocks = {n: [float(pos[i, 0]), float(pos[i, 1])] for i, n in enumerate(msg.names)
+                        if n.startswith("block_")}
+        return None
+
+    def on_replayed(self, msg: TaskReplayed) -> Outputs:
+        self.state.replayed = {**self.state.replayed, msg.sequence: msg.model_dump(mode="json", exclude={"header"})}
+        return None
 
     def on_script(self, msg: ScriptedTask) -> Outputs:
         self.state.scripts = {**self.state.scripts, msg.sequence: msg.model_dump(exclude={"header"})}
+        if self.config.replay:
+            self.state.replay_scripts = {**self.state.replay_scripts,
+                                         msg.sequence: msg.model_dump(exclude={"header"})}
         obs = self.state.observed.pop(msg.sequence, None)
         return None if obs is None else self._score(msg, TaskObserved.model_validate(obs))
 
@@ -188,7 +262,30 @@ class TaskEvaluator(Actor):
             self.state.shown = {**self.state.shown, msg.sequence: msg.shown}
         if msg.last:
             self.state.last = msg.sequence
+        if self.config.replay and msg.event == TaskCueEvent.REPLAY:
+            self.state.replay_start = {**self.state.replay_start, msg.sequence: dict(self._blocks)}
+        if self.config.replay and msg.event == TaskCueEvent.REPLAYED:
+            return (self._score_replay(msg.sequence) or []) + (self._maybe_report() or [])
         return self._maybe_report()
+
+    def _score_replay(self, sequence: int) -> list[tuple[str, Message]] | None:
+        st, c = self.state, self.config
+        script, start = st.replay_scripts.get(sequence), st.replay_start.get(sequence)
+        if script is None or start is None:
+            log.warning("task_evaluator: replay of task %d without its script or start; not scored", sequence)
+            return None
+        raw = st.replayed.get(sequence)
+        score = score_replay(ScriptedTask.model_validate(script), start, dict(self._blocks),
+                             None if raw is None else TaskReplayed.model_validate(raw), c.tolerance_m, c.margin_m)
+        st.replay_scripts = {k: v for k, v in st.replay_scripts.items() if k != sequence}
+        st.replays = [*st.replays, score.model_dump(mode="json", exclude={"header"})]
+        log.info("task_evaluator: replay of task %d: %s (relations %s, worst block %.1f cm, %d of %d moves placed; "
+                 "off by %s cm)", sequence, "success" if score.success else "failure",
+                 "right" if score.relations_correct else "wrong", 100 * score.max_error_m, score.placed, score.moves,
+                 ", ".join(f"{e.name[6:]} {100 * math.hypot(*e.xy):.1f}" for e in score.errors_m))
+        rate = replay_report(st.replays)["success_rate"]
+        return [(REPLAY_SCORE_KEY, score),
+                (metric_key(self.name, "replay_success_rate"), Metric(name="replay_success_rate", value=float(rate)))]
 
     def on_choice(self, msg: ImitationChoice) -> Outputs:
         st = self.state
@@ -234,10 +331,13 @@ class TaskEvaluator(Actor):
         out: list[tuple[str, Message]] = []
         if st.last is None:
             return None
-        if not st.reported and any(s["sequence"] == st.last for s in st.scores):
+        replayed = not self.config.replay or any(r["sequence"] == st.last for r in st.replays)
+        if not st.reported and replayed and any(s["sequence"] == st.last for s in st.scores):
             st.reported = True
-            out.append((report_key("program"), ExperimentReport(name="program",
-                                                                data_json=json.dumps(program_report(st.scores)))))
+            report = program_report(st.scores)
+            if self.config.replay:
+                report = {**report, **replay_report(st.replays)}
+            out.append((report_key("program"), ExperimentReport(name="program", data_json=json.dumps(report))))
         if not st.choice_reported and any(c["sequence"] == st.last for c in st.choices):
             st.choice_reported = True
             out.append((report_key("metric-choice"), ExperimentReport(

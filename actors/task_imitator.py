@@ -19,7 +19,17 @@ section 4).
 
 The positions are the robot's own (its stereo in its head-base frame): the demonstrator and the robot share the
 table, so the VPT of the objects' positions (section 4.2, step 1) is its own view; "left of" is along the robot's
-``y``. Replaying the chain (step 5) is not built yet (RESULTS.md).
+``y``.
+
+**The replay** (``replay``, step 5: "Perform the same task"): the caregiver puts the blocks back where the task
+started and cues ``replay``; the imitator then asks the grasper (``on_request``) for the observed moves in their
+order (:class:`~schemas.program.MoveRequest` on ``imitator/move``, one at a time, the next when the last is
+answered on ``grasper/moved``): the block by its colour, the place where the demonstration's block came to rest,
+and the gaze that fixates that place (:func:`skills.arm_features.fixating_gaze`, the head model that triangulated
+it: "Foveate on position k"). The whole is reported on ``imitator/replayed``; colours that are no known block are
+reported there, not replayed. With ``replay`` the eyes actor runs (the grasper's gaze goals go to it), so the
+watching gaze is asked of the eyes too (a held :class:`~schemas.learning.GazeGoal`, released at the demonstration's
+end for the near-space map) and the arm's rest is the grasper's.
 
 State (checkpointed): the skin model, the segmentation of the demonstration being watched, its start time.
 """
@@ -39,19 +49,29 @@ from runtime.state import ActorState
 from schemas.base import Message
 from schemas.body import EYE_KEYS, JOINTS_KEY, EyeImage, JointState, MotorCommand, command_key
 from schemas.imitation import CHOICE_KEY, ArmMetric, ImitationChoice, ImitationLevel
+from schemas.learning import GAZE_GOAL_KEY, GazeGoal
 from schemas.program import (
+    MOVE_DONE_KEY,
+    MOVE_REQUEST_KEY,
     TASK_CUE_KEY,
     TASK_OBSERVED_KEY,
+    TASK_REPLAYED_KEY,
+    MoveDone,
+    MoveOutcome,
+    MoveRequest,
     ObjectPosition,
     ObservedEvent,
     ObservedMove,
     ObservedState,
+    ReplayedMove,
     TaskCue,
     TaskCueEvent,
     TaskEventKind,
     TaskObserved,
+    TaskReplayed,
 )
 from skills import blobs, imitation_choice, skin, task_program, task_view
+from skills.arm_features import fixating_gaze
 
 log = logging.getLogger(__name__)
 
@@ -98,6 +118,10 @@ class TaskImitatorConfig(ActorConfig):
                                                            "chosen from it)")
     metric: ArmMetric | None = Field(None, description="the action level's metric (None: chosen from the elbow)")
     seed: int = Field(0, ge=0)
+    look_tolerance_rad: float = Field(0.05, gt=0, description="with ``replay``: frames count once the eyes hold "
+                                                              "the watching gaze to within this on each joint")
+    replay: bool = Field(False, description="replay each task at the caregiver's cue, through the grasper's moves "
+                                            "(the eyes, the near-space map and the grasper on_request run too)")
 
 
 class TaskImitatorState(ActorState):
@@ -127,6 +151,13 @@ class TaskImitatorState(ActorState):
     """... and its last ``seen_frames``."""
     full_area: dict[str, list[float]] = {}
     """Each block's largest blob area in each eye so far [px] (skills.task_view.full_areas)."""
+    plan: list[dict[str, Any]] = []
+    """The last demonstration's moves to replay: object, its end place [m]; with its sequence in ``plan_for``."""
+    plan_for: int | None = None
+    replaying: int | None = None
+    """The task being replayed (None: none)."""
+    outcomes: list[str] = []
+    """The replay's answered moves so far (MoveOutcome values)."""
 
 
 class TaskImitatorFrame(TickFrame):
@@ -138,11 +169,12 @@ class TaskImitatorFrame(TickFrame):
 @register
 class TaskImitator(Actor):
     name = "task_imitator"
-    inputs = {TASK_CUE_KEY: "on_cue"}
+    inputs = {TASK_CUE_KEY: "on_cue", MOVE_DONE_KEY: "on_move_done"}
     Frame = TaskImitatorFrame
     State = TaskImitatorState
     state: TaskImitatorState
-    outputs = (TASK_OBSERVED_KEY, CHOICE_KEY, command_key("task_imitator"))
+    outputs = (TASK_OBSERVED_KEY, CHOICE_KEY, command_key("task_imitator"), GAZE_GOAL_KEY, MOVE_REQUEST_KEY,
+               TASK_REPLAYED_KEY)
     Config = TaskImitatorConfig
     checkpoint_on = "clock"
 
@@ -164,25 +196,87 @@ class TaskImitator(Actor):
     def on_start(self) -> Outputs:
         c = self.config
         pan, tilt, verge = c.look_at
+        if c.replay:  # the eyes command the head, the grasper the arm
+            return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=verge))]
         names = [*HEAD, *c.rest]
         return [(command_key(self.name), MotorCommand(names=names, values=[pan, tilt, verge, verge,
                                                                             *c.rest.values()]))]
 
     def on_cue(self, msg: TaskCue) -> Outputs:
         st = self.state
+        if msg.event == TaskCueEvent.REPLAY:
+            return self._replay(msg.sequence)
+        if msg.event == TaskCueEvent.REPLAYED:
+            if st.replaying == msg.sequence:  # the caregiver's patience ran out first
+                out = self._replayed()
+                return out
+            return None
         if msg.event == TaskCueEvent.START:
+            hold = self.on_start() if self.config.replay else None
             st.sequence, st.start_s, st.frames, st.hand_frames, st.unknown = msg.sequence, None, 0, 0, []
             st.segmenter = task_program.new_state(self.config.objects.values(), self._tracker, self._axis).to_dict()
             st.hand_left = st.hand_right = None
             st.hand_lost = [0, 0]
             st.last_time, st.full_area, st.hand_path, st.elbow_z = None, {}, [], []
             st.first_seen, st.last_seen = {}, {}
-            return None
+            return hold
         if st.sequence != msg.sequence:
             return None
         out = self._describe()
         st.sequence, st.segmenter = None, None
+        if self.config.replay:  # the eyes free for the near-space map of the blocks put back
+            out = [*(out or []), (GAZE_GOAL_KEY, GazeGoal(hold=False))]
         return out
+
+    # ------------------------------------------------------------------------------------------ the replay
+
+    def _replay(self, sequence: int) -> Outputs:
+        st = self.state
+        if not self.config.replay:
+            return None
+        if st.plan_for != sequence:
+            log.warning("task_imitator: replay of task %d asked, but its demonstration was not watched", sequence)
+            st.plan = []
+        st.replaying, st.outcomes = sequence, []
+        return self._ask_next() or self._replayed()
+
+    def _ask_next(self) -> Outputs:
+        """The next move of the plan (None: none left)."""
+        st = self.state
+        k = len(st.outcomes)
+        if st.replaying is None or k >= len(st.plan):
+            return None
+        move = st.plan[k]
+        colour = {v: c for c, v in self.config.objects.items()}[move["object"]]
+        place = tuple(float(x) for x in move["place"])
+        try:
+            gaze = fixating_gaze(place, self._view.head.baseline, eye_offset=self._view.head.eye_offset)
+        except ValueError as e:
+            log.warning("task_imitator: task %d move %d: %s; skipped", st.replaying, k, e)
+            st.outcomes = [*st.outcomes, MoveOutcome.NOT_PUT.value]
+            return self._ask_next()
+        log.info("task_imitator: task %d: move %d: %s to %s", st.replaying, k, move["object"],
+                 [round(x, 3) for x in place])
+        return [(MOVE_REQUEST_KEY, MoveRequest(sequence=st.replaying, move=k, object=colour, place=place,
+                                               place_gaze=gaze))]
+
+    def on_move_done(self, msg: MoveDone) -> Outputs:
+        st = self.state
+        if st.replaying != msg.sequence or msg.move != len(st.outcomes):
+            return None
+        st.outcomes = [*st.outcomes, msg.outcome.value]
+        return self._ask_next() or self._replayed()
+
+    def _replayed(self) -> Outputs:
+        st = self.state
+        assert st.replaying is not None
+        moves = [ReplayedMove(object=m["object"], place=tuple(m["place"]), outcome=MoveOutcome(o))
+                 for m, o in zip(st.plan, st.outcomes, strict=False)]
+        msg = TaskReplayed(sequence=st.replaying, moves=moves, unknown=list(st.unknown),
+                           skipped=len(st.plan) - len(moves))
+        log.info("task_imitator: task %d replayed: %s", st.replaying, ", ".join(o for o in st.outcomes) or "no move")
+        st.replaying = None
+        return [(TASK_REPLAYED_KEY, msg)]
 
     # ------------------------------------------------------------------------------------------ frames
 
@@ -207,6 +301,8 @@ class TaskImitator(Actor):
         angles = task_view.head_angles(q)
         if angles is None:
             return None
+        if self.config.replay and not self._at_look(angles):
+            return None  # the eyes still turning to the watching gaze: images and joints of a moving head
         if st.start_s is None:
             st.start_s = now  # the first frame watched
         t = now - st.start_s
@@ -259,6 +355,12 @@ class TaskImitator(Actor):
         st.frames += 1
         st.hand_frames += hand is not None
         return None
+
+    def _at_look(self, angles: tuple[float, float, float, float]) -> bool:
+        """The head at the watching gaze (``look_at``), within ``look_tolerance_rad`` on each joint."""
+        pan, tilt, verge = self.config.look_at
+        return max(abs(a - b) for a, b in zip(angles, (pan, tilt, verge, verge), strict=True)) <= \
+            self.config.look_tolerance_rad
 
     def _elbow(self, rgb_l: np.ndarray, rgb_r: np.ndarray, track: task_view.HandTrack,
                angles: tuple[float, float, float, float],
@@ -318,6 +420,8 @@ class TaskImitator(Actor):
                                  elbow_lift_m=evidence.elbow_lift_m, elbow_frames=evidence.elbow_frames)
         log.info("task_imitator: demonstration %d: imitate at the %s level%s: %s", st.sequence, choice.level.value,
                  "" if choice.metric is None else f" ({choice.metric.value})", choice.reason)
+        st.plan = [{"object": m.object, "place": list(m.end)} for m in moves]
+        st.plan_for = st.sequence
         log.info("task_imitator: task %d: %d events, %d moves (%s), %d/%d frames with the hand", st.sequence,
                  len(events), len(moves), ", ".join(m.object for m in moves), st.hand_frames, st.frames)
         return [(TASK_OBSERVED_KEY, msg), (CHOICE_KEY, chosen)]

@@ -14,10 +14,16 @@ The schedule (:func:`schedule`): ``tasks`` tasks, task ``i`` with seed ``seed + 
 the script's length (:meth:`sim.demonstrator.task_demos.TaskTiming.duration`; its first second is the demonstrator
 at rest, while the blocks placed anew settle) plus ``gap_s``. Simulated time from the body's proprioception (a
 lockstep participant).
+
+With ``replay`` the robot takes its turn after each task (step 5 of section 4.2's algorithm): the caregiver puts
+the blocks back where the task started (``world/place`` with the task's seed: the same placement), cues
+``replay``, and waits for the robot's report (``imitator/replayed``) or ``replay_timeout_s``, then cues
+``replayed`` (the evaluator scores the blocks' places then) and goes on after the gap.
 """
 
 from __future__ import annotations
 
+import logging
 from enum import IntEnum
 
 import numpy as np
@@ -31,9 +37,12 @@ from schemas.base import Frozen, Message
 from schemas.body import JOINTS_KEY, JointState
 from schemas.imitation import GESTURE_KEY, GestureRequest
 from schemas.metrics import METRIC_KEY, Metric, metric_key
-from schemas.program import TASK_CUE_KEY, TASK_KEY, TaskCue, TaskCueEvent, TaskRequest
+from schemas.program import TASK_CUE_KEY, TASK_KEY, TASK_REPLAYED_KEY, TaskCue, TaskCueEvent, TaskReplayed, TaskRequest
+from schemas.world import PLACE_KEY, PlaceObjects
 from sim.demonstrator.script import demo_names, load_demo
 from sim.demonstrator.task_demos import TIMING
+
+log = logging.getLogger(__name__)
 
 
 class Lesson(Frozen):
@@ -59,6 +68,9 @@ class TaskTeacherConfig(ActorConfig):
                                                                   "each of gesture_azimuths_deg, mixed among the "
                                                                   "tasks (issue 12 section 5: a mixed set)")
     gesture_azimuths_deg: list[float] = Field(default_factory=lambda: [180.0])
+    replay: bool = Field(False, description="after each task the blocks go back to its start and the robot replays it")
+    replay_timeout_s: float = Field(900.0, gt=0, description="the longest the caregiver waits for a replay [sim s]")
+    settle_s: float = Field(1.0, ge=0, description="after putting the blocks back, before the replay cue [s]")
 
     @model_validator(mode="after")
     def _range(self) -> TaskTeacherConfig:
@@ -78,12 +90,16 @@ class Step(IntEnum):
     SHOWING = 1  #: the demonstrator is moving the blocks
     GAP = 2
     DONE = 3
+    RESET = 4  #: the blocks put back where the task started, settling
+    REPLAYING = 5  #: the robot's turn
 
 
 class TaskTeacherState(ActorState):
     step: Step = Step.PLACE
     lesson: int = 0
     t_next: float | None = None
+    replayed: list[int] = []
+    """Tasks whose replay the robot has reported."""
 
 
 def schedule(c: TaskTeacherConfig) -> list[Lesson]:
@@ -115,7 +131,8 @@ class TaskTeacher(Actor):
     Frame = TaskTeacherFrame
     State = TaskTeacherState
     state: TaskTeacherState
-    outputs = (TASK_KEY, GESTURE_KEY, TASK_CUE_KEY, METRIC_KEY)
+    inputs = {TASK_REPLAYED_KEY: "on_replayed"}
+    outputs = (TASK_KEY, GESTURE_KEY, TASK_CUE_KEY, METRIC_KEY, PLACE_KEY)
     Config = TaskTeacherConfig
 
     def __init__(self, config: TaskTeacherConfig | None = None) -> None:
@@ -123,14 +140,33 @@ class TaskTeacher(Actor):
         self.config: TaskTeacherConfig
         self.lessons = schedule(self.config)
 
+    def on_replayed(self, msg: TaskReplayed) -> Outputs:
+        self.state.replayed = [*self.state.replayed, msg.sequence]
+        return None
+
     def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
         assert isinstance(frame, TaskTeacherFrame)
         st, c = self.state, self.config
         if st.step == Step.DONE or frame.joints is None or frame.joints.header is None:
             return None
         now = frame.joints.header.sim_time
+        lesson = self.lessons[min(st.lesson, len(self.lessons) - 1)]
+        if st.step == Step.REPLAYING and lesson.sequence in st.replayed and st.t_next is not None:
+            # the robot is done: the last block let go settles, then the replay is over (no need to wait out the
+            # timeout)
+            st.t_next = min(st.t_next, now + c.settle_s)
         if st.t_next is not None and now < st.t_next:
             return None
+        if st.step == Step.RESET:
+            st.step, st.t_next = Step.REPLAYING, now + c.replay_timeout_s
+            return [(TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.REPLAY,
+                                           last=lesson.sequence == self.lessons[-1].sequence))]
+        if st.step == Step.REPLAYING:
+            if lesson.sequence not in st.replayed:
+                log.warning("task_teacher: task %d: no replay within %.0f s", lesson.sequence, c.replay_timeout_s)
+            st.step, st.t_next = Step.GAP, now + c.gap_s
+            return [(TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.REPLAYED,
+                                           last=lesson.sequence == self.lessons[-1].sequence))]
         if st.lesson >= len(self.lessons):
             st.step = Step.DONE
             return [(metric_key(self.name, "done"), Metric(name="done", value=1))]
@@ -151,9 +187,13 @@ class TaskTeacher(Actor):
             return [request, (TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.START, last=last,
                                                     shown=shown))]
         if st.step == Step.SHOWING:
+            end = [(TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.END, last=last,
+                                          shown=lesson.gesture or "task")),
+                   (metric_key(self.name, "tasks"), Metric(name="tasks", value=lesson.sequence))]
+            if c.replay and lesson.gesture is None:
+                st.step, st.t_next = Step.RESET, now + c.settle_s
+                return [*end, (PLACE_KEY, PlaceObjects(seed=lesson.seed))]
             st.step, st.t_next = Step.GAP, now + c.gap_s
-            return [(TASK_CUE_KEY, TaskCue(sequence=lesson.sequence, event=TaskCueEvent.END, last=last,
-                                           shown=lesson.gesture or "task")),
-                    (metric_key(self.name, "tasks"), Metric(name="tasks", value=lesson.sequence))]
+            return end
         st.step, st.lesson, st.t_next = Step.PLACE, st.lesson + 1, None
         return self.on_clock(tick, frame)  # the next task (or done) at the end of the gap, not a tick later

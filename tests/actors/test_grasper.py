@@ -591,3 +591,81 @@ def test_an_object_gone_after_a_failed_attempt_ends_the_trial_and_the_caregiver_
             break
     assert [p.seed for p in placed] == [actor.config.place_seed + 1] and REMAP_KEY not in keys
     assert (actor.state.trial, actor.state.attempt, actor.state.step) == (1, 0, Step.WAIT)
+
+
+def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_answers() -> None:
+    """``on_request`` (the program-level replay): a move request makes the map anew, the block is taken as in a
+    trial, then carried with the eyes on the place's gaze, servoed above it, lowered to the touch's height and let
+    go there; the answer is ``placed`` and the block rests at the place (the image centre of the place's gaze)."""
+    from actors.grasper import SHAPES
+    from schemas.program import MOVE_DONE_KEY, MoveOutcome, MoveRequest
+    from schemas.world import REMAP_KEY
+
+    sensors = ["thumb", "index", "middle", "ring", "little", "palm"]
+    toy_power = SHAPES["power"].model_copy(update={"offset_px": (0.0, 0.0, 0.0)})
+    actor = Grasper(GrasperConfig(on_request=True, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
+                                  grasp_types=["power"], close_ticks=3, lift_iterations=12, carry_ticks=3,
+                                  release_ticks=3, lift_rad={"arm_4": 0.25}, grasp_lift_rad=None,
+                                  shapes={"power": toy_power, "precision": SHAPES["precision"]}))
+    obj, obj_gaze = ready(actor)
+    place_gaze = gaze_of(np.array([-0.45, -0.35, -0.6, -1.05]))  # within the toy arm's reach, 5-10 cm away
+    request = MoveRequest(sequence=2, move=0, object="red", place=(0.47, -0.3, -0.5),
+                          place_gaze=tuple(float(x) for x in place_gaze))
+    (key, remap), = actor.on_move(request)
+    assert key == REMAP_KEY  # the blocks were put back: a fresh map for the replay's first move
+    assert actor.on_move(request.model_copy(update={"move": 1, "object": "blue"})) is None  # queued
+    actor.on_near_space(NearSpaceMap(tick=0, objects=[obj], complete=True, generation=actor.state.map_generation))
+    q = np.array([-0.617, -0.488, -0.84, -1.523])
+    held_gaze = obj_gaze
+    obj_world = obj_gaze.copy()  # where the block is, as a gaze that fixates it
+    grasped, closed, answers, remaps = None, False, [], 0
+    for tick in range(1200):
+        hand = features(gaze_of(q), held_gaze)
+        hand_gaze = gaze_of(q)
+        if grasped is not None:
+            obj_world = hand_gaze + grasped  # held: it moves with the hand
+        if not closed and grasped is not None:
+            grasped = None  # let go: it stays where it is
+        obj_y = features(obj_world, held_gaze)
+        # the hand touches the block once within 12 px above it (the toy world's touch); a closed hand holds it
+        touching = hand[1] >= obj_y[1] - 12.0
+        if closed and touching and grasped is None:
+            grasped = obj_world - hand_gaze
+        contact = [touching and (closed or s == "palm") for s in sensors]
+        frame = toy_frame(tick, q, hand, obj_y, dict(zip(sensors, contact, strict=True)))
+        frame = frame.model_copy(update={"blobs": frame.blobs.model_copy(update={"camera": (F, F, 160.0, 120.0)})})
+        for key, msg in actor.on_clock(tick, frame) or []:
+            if key == COMMAND_KEY:
+                named = dict(zip(msg.names, msg.values, strict=True))
+                if "m_fingers" in named:
+                    closed = named["m_fingers"] > 0.5
+                q = np.array([named.get(j, q[i]) for i, j in enumerate(JOINTS)])
+            elif key == GAZE_GOAL_KEY and msg.hold:
+                held_gaze = np.array([msg.pan, msg.tilt, msg.vergence])
+            elif key == MOVE_DONE_KEY:
+                answers.append(msg)
+            elif key == REMAP_KEY:
+                remaps += 1
+                actor.on_near_space(NearSpaceMap(tick=tick, objects=[], complete=True,
+                                                 generation=actor.state.map_generation))
+        if len(answers) == 2:
+            break
+    first, second = answers
+    assert (first.move, first.object, first.outcome) == (0, "red", MoveOutcome.PLACED), first.reason
+    # the block let go over the place: at the place gaze's image centre, to within the servo's tolerance and the
+    # lowering's last steps
+    at = features(obj_world, place_gaze)
+    assert abs(at[0] - 160.0) < 6.0 and abs(at[2]) < 6.0
+    assert abs(at[1] - (120.0 + GrasperConfig().lower_beyond_px)) < 8.0
+    # the second block is not in the map made after the first move: answered at once, nothing taken
+    assert (second.move, second.object, second.outcome) == (1, "blue", MoveOutcome.NOT_FOUND)
+    assert remaps >= 1 and actor.state.requests == []
+
+
+def test_a_move_request_without_on_request_is_ignored_with_a_warning(caplog) -> None:
+    from schemas.program import MoveRequest
+
+    actor = Grasper(GrasperConfig(trials=1))
+    assert actor.on_move(MoveRequest(sequence=1, move=0, object="red", place=(0.4, -0.3, -0.5),
+                                     place_gaze=(0.5, -1.0, 0.07))) is None
+    assert actor.state.requests == [] and "not configured on_request" in caplog.text

@@ -335,3 +335,68 @@ def test_a_choice_no_cue_named_is_not_scored(caplog) -> None:
     ev = TaskEvaluator()
     assert ev.on_choice(_choice(9, "none")) is None
     assert "no cue named" in caplog.text
+
+
+WORLD = (0.45, 0.0)  # the table centre in the world (the table not turned)
+
+
+def world(xy: tuple[float, float], dx: float = 0.0, dy: float = 0.0) -> list[float]:
+    return [xy[0] + WORLD[0] + dx, xy[1] + WORLD[1] + dy]
+
+
+def test_a_replay_succeeds_when_every_block_moved_as_shown_within_5_cm_and_the_relations_match() -> None:
+    from actors.task_evaluator import score_replay
+    from schemas.program import MoveOutcome, ReplayedMove, TaskReplayed
+
+    task = script()
+    start = {b.name: world(b.xy) for b in task.initial}
+    final = {b.name: world(b.xy) for b in task.final}
+    replayed = TaskReplayed(sequence=1, moves=[ReplayedMove(object="block_red", place=(0.5, 0.0, -0.5),
+                                                            outcome=MoveOutcome.PLACED)])
+    ok = score_replay(task, start, final, replayed, 0.05, MARGIN)
+    assert ok.success and ok.relations_correct and ok.max_error_m == pytest.approx(0.0, abs=1e-12)
+    assert (ok.placed, ok.moves) == (1, 2)
+    # 4 cm off: still within; 6 cm off along x (the order along y unchanged): not
+    near = dict(final, block_red=world(task.final[0].xy, dx=0.04))
+    assert score_replay(task, start, near, replayed, 0.05, MARGIN).success
+    far = dict(final, block_red=world(dict((b.name, b.xy) for b in task.final)["block_red"], dx=0.06))
+    s = score_replay(task, start, far, replayed, 0.05, MARGIN)
+    assert not s.success and s.relations_correct and s.max_error_m == pytest.approx(0.06)
+    # nothing moved: the blocks' relations are the start's, not the demonstration's end
+    s = score_replay(task, start, start, None, 0.05, MARGIN)
+    assert not s.success and not s.relations_correct and s.placed == 0
+    # a block lost from the poses (knocked off the world) fails
+    assert not score_replay(task, start, {k: v for k, v in final.items() if k != "block_blue"}, None, 0.05,
+                            MARGIN).success
+
+
+def test_with_replay_the_report_waits_for_the_last_replay_and_gives_the_success_rate() -> None:
+    import numpy as np
+
+    from schemas.base import NDArray
+    from schemas.program import REPLAY_SCORE_KEY, TaskReplayed
+    from schemas.truth import Poses
+
+    def poses(where: dict[str, tuple[float, float]]) -> Poses:
+        names = list(where)
+        pos = np.array([[*world(where[n]), 0.79] for n in names])
+        quat = np.tile([1.0, 0.0, 0.0, 0.0], (len(names), 1))
+        return Poses(tick=1, names=[*names, "arm_1"], position=NDArray.from_numpy(np.vstack([pos, np.zeros(3)])),
+                     quaternion=NDArray.from_numpy(np.vstack([quat, [1.0, 0.0, 0.0, 0.0]])))
+
+    ev = TaskEvaluator(TaskEvaluatorConfig(replay=True))
+    task = script()
+    ev.on_script(task)
+    out = ev.on_cue(TaskCue(sequence=1, event=TaskCueEvent.END, last=True)) or []
+    out += ev.on_observed(perfect(task)) or []
+    assert not [m for k, m in out if k == REPORT]  # the replay is still to come
+    ev.on_poses(poses({b.name: b.xy for b in task.initial}))
+    ev.on_cue(TaskCue(sequence=1, event=TaskCueEvent.REPLAY, last=True))
+    ev.on_replayed(TaskReplayed(sequence=1, moves=[]))
+    ev.on_poses(poses({b.name: b.xy for b in task.final}))
+    out = ev.on_cue(TaskCue(sequence=1, event=TaskCueEvent.REPLAYED, last=True)) or []
+    (s,) = [m for k, m in out if k == REPLAY_SCORE_KEY]
+    assert s.success
+    (rep,) = [m for k, m in out if k == REPORT]
+    data = json.loads(rep.data_json)
+    assert data["success_rate"] == 1.0 and len(data["replays"]) == 1 and data["segmentation_rate"] == 1.0

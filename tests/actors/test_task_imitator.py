@@ -270,3 +270,61 @@ def test_frames_before_start_an_end_of_another_task_and_a_replayed_tick() -> Non
     js = JointState(tick=8, names=["arm_1"], q=NDArray.from_numpy(np.zeros(1)), dq=NDArray.from_numpy(np.zeros(1)))
     assert actor.on_clock(8, f.model_copy(update={"joints": js.stamped(f.left.header)})) is None
     assert actor.state.frames == 0
+
+
+def _watch_for_replay(actor: TaskImitator, angles=ANGLES) -> list:
+    """START, the one-move demonstration seen with the head at ``angles``, END: what was said."""
+    said = list(actor.on_cue(TaskCue(sequence=4, event=TaskCueEvent.START)) or [])
+    for k in range(int(round(T_END / DT)) + 1):
+        f = frame(k, k * DT, demo(k * DT))
+        f = f.model_copy(update={"joints": joints(k, angles).stamped(f.joints.header)})
+        said += actor.on_clock(k, f) or []
+    return said + list(actor.on_cue(TaskCue(sequence=4, event=TaskCueEvent.END, last=True)) or [])
+
+
+def test_with_replay_it_asks_the_grasper_for_the_moves_in_turn_and_reports_the_replay() -> None:
+    from schemas.learning import GAZE_GOAL_KEY, GazeGoal
+    from schemas.program import (
+        MOVE_REQUEST_KEY,
+        TASK_REPLAYED_KEY,
+        MoveDone,
+        MoveOutcome,
+        MoveRequest,
+        TaskReplayed,
+    )
+    from skills.arm_features import project
+
+    actor = TaskImitator(TaskImitatorConfig(replay=True))
+    said = _watch_for_replay(actor)
+    # the gaze asked of the eyes (they command the head), held at the start and let go at the end; no arm command
+    goals = [m for k, m in said if k == GAZE_GOAL_KEY]
+    assert [g.hold for g in goals] == [True, True, False] and isinstance(goals[0], GazeGoal)
+    assert (goals[0].pan, goals[0].tilt, goals[0].vergence) == TaskImitatorConfig().look_at
+    assert not [k for k, _ in said if k.startswith("body/command")]
+    (obs,) = [m for k, m in said if k == TASK_OBSERVED_KEY]
+    assert [m.object for m in obs.moves] == ["block_red"]
+    ((key, req),) = actor.on_cue(TaskCue(sequence=4, event=TaskCueEvent.REPLAY))
+    assert key == MOVE_REQUEST_KEY and isinstance(req, MoveRequest)
+    assert (req.sequence, req.move, req.object) == (4, 0, "red")  # the grasper knows the block by its colour
+    assert np.linalg.norm(np.subtract(req.place, RED_1)) < 0.02  # where the demonstrator put it
+    pan, tilt, verge = req.place_gaze  # a gaze that fixates that place: at both image centres
+    fx, fy, cx, cy = CAMERA
+    uv_l, uv_r = project(np.asarray(req.place), pan, tilt, verge, verge, fx, fy, cx, cy, GEOMETRY.baseline,
+                         eye_offset=GEOMETRY.eye_offset)
+    np.testing.assert_allclose([*uv_l, *uv_r], [cx, cy, cx, cy], atol=1e-3)
+    assert actor.on_move_done(MoveDone(sequence=3, move=0, object="red", outcome=MoveOutcome.PLACED)) is None
+    ((key, done),) = actor.on_move_done(MoveDone(sequence=4, move=0, object="red", outcome=MoveOutcome.PLACED))
+    assert key == TASK_REPLAYED_KEY and isinstance(done, TaskReplayed)
+    assert [(m.object, m.outcome) for m in done.moves] == [("block_red", MoveOutcome.PLACED)] and done.skipped == 0
+    assert actor.state.replaying is None
+
+
+def test_a_replay_not_watched_is_reported_empty_and_frames_of_a_turning_head_do_not_count() -> None:
+    from schemas.program import TASK_REPLAYED_KEY
+
+    actor = TaskImitator(TaskImitatorConfig(replay=True))
+    said = _watch_for_replay(actor, angles=(0.3, -1.0, 0.05, 0.05))  # the head not yet at the watching gaze
+    (obs,) = [m for k, m in said if k == TASK_OBSERVED_KEY]
+    assert obs.frames == 0 and obs.moves == []
+    ((key, done),) = actor.on_cue(TaskCue(sequence=9, event=TaskCueEvent.REPLAY))  # task 9 was never watched
+    assert key == TASK_REPLAYED_KEY and done.sequence == 9 and done.moves == []

@@ -157,3 +157,35 @@ def test_a_mixed_set_shows_the_gestures_among_the_tasks_cued_with_what_was_shown
     assert [m.shown for m in starts] == [x.gesture or "task" for x in lessons]
     with pytest.raises(ValidationError, match="no gesture script"):
         TaskTeacherConfig(gestures=["juggle"])
+
+
+def test_with_replay_the_blocks_go_back_the_robot_is_cued_and_the_next_task_waits_for_its_report(caplog) -> None:
+    from schemas.program import TaskReplayed
+    from schemas.world import PLACE_KEY, PlaceObjects
+
+    c = TaskTeacherConfig(tasks=2, seed=7, moves_range=(1, 1), gap_s=0.5, replay=True, settle_s=1.0,
+                          replay_timeout_s=20.0)
+    actor = TaskTeacher(c)
+    first, second = schedule(c)
+    end_tick = int(first.duration / DT) + 2
+    out = run(actor, 0, end_tick + 1)
+    places = [(k, m) for k, key, m in out if key == PLACE_KEY]
+    ((k_place, place),) = places
+    assert isinstance(place, PlaceObjects) and place.seed == first.seed and place.only is None  # the task's start
+    cues = [(k, m.event) for k, key, m in out if key == TASK_CUE_KEY]
+    assert cues[-1] == (k_place, TaskCueEvent.END)
+    out = run(actor, end_tick + 1, end_tick + 200)  # settle, cue the replay, then wait for the robot
+    cues = [(k, m.event, m.sequence) for k, key, m in out if key == TASK_CUE_KEY]
+    ((k_replay, event, seq),) = cues
+    assert event == TaskCueEvent.REPLAY and seq == 1 and (k_replay - k_place) * DT == pytest.approx(1.0, abs=0.05)
+    assert not [m for _, key, m in out if key == TASK_KEY]  # the next task waits
+    assert actor.on_replayed(TaskReplayed(sequence=1, moves=[])) is None
+    out = run(actor, end_tick + 200, end_tick + 260)  # the last block settles (1 s), then the gap
+    cues = [(m.event, m.sequence) for _, key, m in out if key == TASK_CUE_KEY]
+    assert cues[0] == (TaskCueEvent.REPLAYED, 1) and (TaskCueEvent.START, 2) in cues  # after the gap
+    # the second replay is never reported: the caregiver's patience runs out, with one warning
+    out = run(actor, end_tick + 260, end_tick + 260 + int((second.duration + 1.0 + 20.0 + 1.0) / DT) + 5)
+    cues = [(m.event, m.sequence) for _, key, m in out if key == TASK_CUE_KEY]
+    assert (TaskCueEvent.REPLAY, 2) in cues and (TaskCueEvent.REPLAYED, 2) in cues
+    assert any("no replay within" in r.message for r in caplog.records)
+    assert actor.state.step.name == "DONE" or any(key == DONE_KEY for _, key, _ in out)

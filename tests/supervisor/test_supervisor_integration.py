@@ -14,6 +14,7 @@ import zenoh
 
 import schemas.all  # noqa: F401
 from runtime.zenoh_config import client_config
+from runtime.zenoh_transport import ZenohTransport
 from schemas.base import Header
 from schemas.demo import COUNT_KEY, PROCESSED_KEY, Processed
 from schemas.wire import decode, encode
@@ -31,14 +32,32 @@ def counters(status: dict, name: str) -> dict | None:
     return live[0]["counters"] if live else None
 
 
-def watch_handled(run: Run) -> tuple[zenoh.Session, list[float]]:
-    """Once the run answers: a session collecting every value of the worker's ``handled`` metric (close it)."""
-    run.wait_for_status(lambda s: True)
-    session = zenoh.open(client_config([run.endpoint]))
-    handled: list[float] = []
-    session.declare_subscriber("metrics/worker/handled",
-                               lambda s: handled.append(decode(str(s.key_expr), s.payload.to_bytes()).value))
-    return session, handled
+def watch_handled(run: Run, timeout_s: float = 30.0) -> tuple[ZenohTransport, list[tuple[int, float]]]:
+    """A session (close it) collecting every value of the worker's ``handled`` metric, in arrival order, with the
+    input it was for (the ``input_seq`` of the :class:`Processed` published just before it). It subscribes as soon
+    as the run's router takes a connection, before the actors (started after the router, a second or more to come
+    up) can publish: waiting for the first status answer could leave it seconds late on a loaded machine."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            bus = ZenohTransport(client_config([run.endpoint]))
+            break
+        except zenoh.ZError:
+            if run.proc.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"the run's router took no connection: {run.stop()}") from None
+            time.sleep(0.05)
+    handled: list[tuple[int, float]] = []
+    last_input = 0
+
+    def on_processed(key: str, payload: bytes) -> None:
+        nonlocal last_input
+        last_input = decode(key, payload).input_seq
+
+    # ZenohTransport keeps the arrival order across its subscriptions: a metric comes right after its Processed.
+    bus.subscribe(PROCESSED_KEY, on_processed)
+    bus.subscribe("metrics/worker/handled",
+                  lambda key, payload: handled.append((last_input, decode(key, payload).value)))
+    return bus, handled
 
 
 def test_stage_advances_and_shutdown_leaves_no_orphans(tmp_path, port):
@@ -72,17 +91,25 @@ def test_crashed_actor_restarts_from_its_checkpoint(tmp_path, port):
     session, handled = watch_handled(run)
     try:
         status = run.wait_for_status(lambda s: actor_state(s, "worker")["restarts"] >= 1
-                                     and (counters(s, "worker") or {}).get("messages_in", 0) > 5)
+                                     and (counters(s, "worker") or {}).get("messages_in", 0) > 5, timeout_s=90)
     finally:
         session.close()
         out = run.stop()
     assert "worker: crashed - exit code 3" in out and "worker: restarting" in out
     assert actor_state(status, "worker")["state"] == "running"
-    # What it learned before the crash (59 handled) survives: the metric never goes back or repeats, and the
-    # first input handled after the restart is the 60th. (Its last metric before os._exit, 59, may die unsent in
-    # the Zenoh session's queue: a hard crash flushes nothing.)
-    assert handled == sorted(set(handled))
-    assert 60 in handled and max(handled) > 60 and max(v for v in handled if v < 60) >= 58
+    values = [v for _, v in handled]
+    assert values == sorted(set(values)), handled  # the metric never goes back or repeats
+    before = [(i, v) for i, v in handled if i < 60]
+    after = [(i, v) for i, v in handled if i > 60]  # (input 60 crashed it)
+    assert before and after, handled
+    # The worker counts every input it handles, from the first that reached it: the counter, started first, may
+    # have sent a few before the worker subscribed. So before the crash handled = input - missed.
+    missed = {i - v for i, v in before}
+    assert len(missed) == 1, handled
+    # What it learned before the crash survives: its checkpoint after input 59 (59 - missed handled) is where it
+    # resumes, the first input handled after the restart being its (60 - missed)th. (Its last metrics before
+    # os._exit may die unsent in the Zenoh session's queue: a hard crash flushes nothing. They are not needed.)
+    assert after[0][1] == 60 - missed.pop(), handled
 
 
 def test_actor_that_keeps_crashing_is_given_up(tmp_path, port):
@@ -184,14 +211,15 @@ def test_a_stage_that_configures_an_actor_restarts_it_fresh_or_from_its_checkpoi
                                                  f"{{ crash_on = 100000 }}, fresh = {str(fresh).lower()} }} }}"))
     assert "configure" in config.read_text()
     run = Run(config, port)
-    session, handled = watch_handled(run)
+    session, inputs_handled = watch_handled(run)
     try:
         status = run.wait_for_status(lambda s: s["run"]["stage"] == "second"
-                                     and actor_state(s, "worker")["instance"] != "default-1"
-                                     and (counters(s, "worker") or {}).get("messages_in", 0) > 10)
+                                     and actor_state(s, "worker")["instance"] != "double-1"
+                                     and (counters(s, "worker") or {}).get("messages_in", 0) > 10, timeout_s=90)
     finally:
         session.close()
         out = run.stop()
+    handled = [v for _, v in inputs_handled]
     assert "worker: reconfigured" in out, out
     assert actor_state(status, "worker")["state"] == "running"
     kept = sorted(p.name for p in (tmp_path / "rec").glob("*/checkpoints/worker.before-second.ckpt*"))
