@@ -663,7 +663,9 @@ class Grasper(Actor):
         out = [self._move_done(request, outcome, st.put_failed or "")]
         st.requests, st.put_failed, st.target = st.requests[1:], None, None
         st.trial, st.attempt = st.trial + 1, 0
-        return out + self._remap("moved") + self._end_trial()
+        # the blocks have moved: a new map for the next move (none after the last: the eyes are then the
+        # watcher's, and a replay's first move asks for its own)
+        return out + (self._remap("moved") if st.requests else []) + self._end_trial()
 
     def _release(self) -> Outputs:
         st, c = self.state, self.config
@@ -854,7 +856,7 @@ class Grasper(Actor):
             if c.on_request and st.requests:  # a move whose grasp failed for good: nothing carried
                 out.append(self._move_done(st.requests[0], MoveOutcome.NOT_GRASPED, "the grasp failed"))
                 st.requests = st.requests[1:]
-                if st.near_space is not None:
+                if st.near_space is not None and st.requests:
                     out += self._remap("a grasp failed")
         else:
             st.attempt += 1

@@ -41,6 +41,7 @@ import numpy as np
 from pydantic import Field
 
 from runtime.actor import Actor, ActorConfig, Outputs
+from runtime.lockstep import TickFrame, port
 from runtime.registry import register
 from runtime.state import ActorState
 from schemas.base import Message
@@ -215,11 +216,16 @@ def replay_report(replays: list[dict[str, Any]]) -> dict[str, Any]:
             "max_error_median_m": float(np.median([r["max_error_m"] for r in replays])) if replays else None}
 
 
+class TaskEvaluatorFrame(TickFrame):
+    poses: Poses | None = port(POSES_KEY)
+
+
 @register
 class TaskEvaluator(Actor):
     name = "task_evaluator"
     inputs = {TASK_TRUTH_KEY: "on_script", TASK_OBSERVED_KEY: "on_observed", TASK_CUE_KEY: "on_cue",
-              CHOICE_KEY: "on_choice", POSES_KEY: "on_poses", TASK_REPLAYED_KEY: "on_replayed"}
+              CHOICE_KEY: "on_choice", TASK_REPLAYED_KEY: "on_replayed"}
+    Frame = TaskEvaluatorFrame
     State = TaskEvaluatorState
     state: TaskEvaluatorState
     outputs = (PROGRAM_SCORE_KEY, CHOICE_SCORE_KEY, REPLAY_SCORE_KEY, METRIC_KEY, REPORT_KEY)
@@ -229,6 +235,10 @@ class TaskEvaluator(Actor):
         super().__init__(config)
         self.config: TaskEvaluatorConfig
         self._blocks: dict[str, list[float]] = {}  # the latest true table-plane places (not kept: per tick)
+
+    def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
+        assert isinstance(frame, TaskEvaluatorFrame)
+        return None if frame.poses is None else self.on_poses(frame.poses)
 
     def on_poses(self, msg: Poses) -> Outputs:
         if not self.config.replay:

@@ -302,7 +302,9 @@ class TaskImitator(Actor):
         if angles is None:
             return None
         if self.config.replay and not self._at_look(angles):
-            return None  # the eyes still turning to the watching gaze: images and joints of a moving head
+            # the eyes still turning to the watching gaze (images and joints of a moving head: not used), or taken
+            # by another (the near-space map's search, or its end letting go of the eyes): asked for again
+            return self.on_start()
         if st.start_s is None:
             st.start_s = now  # the first frame watched
         t = now - st.start_s

@@ -326,5 +326,7 @@ def test_a_replay_not_watched_is_reported_empty_and_frames_of_a_turning_head_do_
     said = _watch_for_replay(actor, angles=(0.3, -1.0, 0.05, 0.05))  # the head not yet at the watching gaze
     (obs,) = [m for k, m in said if k == TASK_OBSERVED_KEY]
     assert obs.frames == 0 and obs.moves == []
+    # the watching gaze asked of the eyes again on every such frame (another actor may have taken them)
+    assert sum(k == "eyes/goal" and m.hold for k, m in said) >= int(round(T_END / DT))
     ((key, done),) = actor.on_cue(TaskCue(sequence=9, event=TaskCueEvent.REPLAY))  # task 9 was never watched
     assert key == TASK_REPLAYED_KEY and done.sequence == 9 and done.moves == []

@@ -17,6 +17,7 @@ from runtime.zenoh_config import client_config
 from runtime.zenoh_transport import ZenohTransport
 from schemas.base import Header
 from schemas.demo import COUNT_KEY, PROCESSED_KEY, Processed
+from schemas.metrics import Metric
 from schemas.wire import decode, encode
 from tests.supervisor.conftest import Run, cli, free_port, pid_alive, write_config
 
@@ -86,10 +87,20 @@ def test_a_stage_whose_protocol_ends_before_its_gate_ends_the_run_saying_why(tmp
 
 
 def test_crashed_actor_restarts_from_its_checkpoint(tmp_path, port):
-    run = Run(write_config(tmp_path / "c.toml", port, tmp_path / "rec", worker_config="{ crash_on = 60 }",
-                           threshold=1000), port)
+    config = write_config(tmp_path / "c.toml", port, tmp_path / "rec", worker_config="{ crash_on = 60 }",
+                          threshold=1000)
+    # The counter comes in stage second, on the test's word once the worker listens: started together, the worker
+    # could come up after the counter had sent input 60 (seen on a loaded machine), and never crash.
+    first = 'name = "first"\nactors = ["{}"]\nadvance = [{{ metric = "metrics/{}"'  # (its threshold stays 1000)
+    text = config.read_text()
+    config.write_text(text.replace(first.format('counter", "worker', "worker/handled"),
+                                   first.format("worker", "test/go")))
+    assert config.read_text() != text
+    run = Run(config, port)
     session, handled = watch_handled(run)
     try:
+        run.wait_for_status(lambda s: counters(s, "worker") is not None, timeout_s=90)  # (it subscribed, then answered)
+        session.publish("metrics/test/go", encode(Metric(name="go", value=1000).stamped(Header(seq=1, source="test"))))
         status = run.wait_for_status(lambda s: actor_state(s, "worker")["restarts"] >= 1
                                      and (counters(s, "worker") or {}).get("messages_in", 0) > 5, timeout_s=90)
     finally:
@@ -102,8 +113,8 @@ def test_crashed_actor_restarts_from_its_checkpoint(tmp_path, port):
     before = [(i, v) for i, v in handled if i < 60]
     after = [(i, v) for i, v in handled if i > 60]  # (input 60 crashed it)
     assert before and after, handled
-    # The worker counts every input it handles, from the first that reached it: the counter, started first, may
-    # have sent a few before the worker subscribed. So before the crash handled = input - missed.
+    # The worker counts every input it handles, from the first that reached it (the first one, as it listened before
+    # the counter started; this does not rely on it): before the crash, handled = input - missed.
     missed = {i - v for i, v in before}
     assert len(missed) == 1, handled
     # What it learned before the crash survives: its checkpoint after input 59 (59 - missed handled) is where it
