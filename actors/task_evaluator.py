@@ -49,6 +49,7 @@ from schemas.imitation import CHOICE_KEY, CHOICE_SCORE_KEY, ArmMetric, ChoiceSco
 from schemas.learning import REPORT_KEY, ExperimentReport, report_key
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.program import (
+    MOVE_DONE_KEY,
     PROGRAM_SCORE_KEY,
     REPLAY_SCORE_KEY,
     TASK_CUE_KEY,
@@ -56,6 +57,7 @@ from schemas.program import (
     TASK_REPLAYED_KEY,
     TASK_TRUTH_KEY,
     BlockXY,
+    MoveDone,
     MoveOutcome,
     ProgramScore,
     ReplayScore,
@@ -224,7 +226,7 @@ class TaskEvaluatorFrame(TickFrame):
 class TaskEvaluator(Actor):
     name = "task_evaluator"
     inputs = {TASK_TRUTH_KEY: "on_script", TASK_OBSERVED_KEY: "on_observed", TASK_CUE_KEY: "on_cue",
-              CHOICE_KEY: "on_choice", TASK_REPLAYED_KEY: "on_replayed"}
+              CHOICE_KEY: "on_choice", TASK_REPLAYED_KEY: "on_replayed", MOVE_DONE_KEY: "on_move_done"}
     Frame = TaskEvaluatorFrame
     State = TaskEvaluatorState
     state: TaskEvaluatorState
@@ -246,6 +248,14 @@ class TaskEvaluator(Actor):
         pos = msg.position.to_numpy()
         self._blocks = {n: [float(pos[i, 0]), float(pos[i, 1])] for i, n in enumerate(msg.names)
                         if n.startswith("block_")}
+        return None
+
+    def on_move_done(self, msg: MoveDone) -> Outputs:
+        """Logged with where the blocks truly are then (world x, y [cm]): what each move of a replay did."""
+        if self.config.replay:
+            log.info("task_evaluator: replay of task %d, move %d (%s): %s; the blocks at %s", msg.sequence, msg.move,
+                     msg.object, msg.outcome.value,
+                     ", ".join(f"{n[6:]} ({100 * xy[0]:.1f}, {100 * xy[1]:.1f})" for n, xy in self._blocks.items()))
         return None
 
     def on_replayed(self, msg: TaskReplayed) -> Outputs:
@@ -274,6 +284,8 @@ class TaskEvaluator(Actor):
             self.state.last = msg.sequence
         if self.config.replay and msg.event == TaskCueEvent.REPLAY:
             self.state.replay_start = {**self.state.replay_start, msg.sequence: dict(self._blocks)}
+            log.info("task_evaluator: replay of task %d starts; the blocks at %s", msg.sequence,
+                     ", ".join(f"{n[6:]} ({100 * xy[0]:.1f}, {100 * xy[1]:.1f})" for n, xy in self._blocks.items()))
         if self.config.replay and msg.event == TaskCueEvent.REPLAYED:
             return (self._score_replay(msg.sequence) or []) + (self._maybe_report() or [])
         return self._maybe_report()

@@ -1,12 +1,15 @@
 """``program``: program-level imitation of block-moving tasks (thesis sections 4.2 and 4.3.3, Figs. 4.5-4.6).
 
-One run of the ``program`` config: the caregiver has the demonstrator move the three blocks of the ``blocks`` scene
-in ``--trials`` random tasks (default 20) of 2-4 moves each, onto the target places and free spots; the robot
-watches with its own eyes and segments each task into grasp and release events and a chain of world states (the
-blocks' metric positions and their spatial relations). The task evaluator scores it against the script: event
-precision and recall (matched by object and kind within 1 s), the timing error, whether the moves (which block, in
-which order) and the final relations are the script's. Issue 12's target is replay success >= 90 %: the replay is
-not built yet, so ``success_rate`` is None.
+One run of the ``program`` config: the robot babbles (its arm-head maps), then the caregiver has the demonstrator
+move the three blocks of the ``blocks_reach`` scene in ``--trials`` random tasks (default 20) of 2-4 moves each,
+from place to place on a row of four within the robot's grasp; the robot watches with its own eyes and segments
+each task into grasp and release events and a chain of world states (the blocks' metric positions and their spatial
+relations); then the blocks are put back and the robot replays the task with its stage-2 grasp (step 5 of section
+4.2's algorithm). The task evaluator scores the segmentation against the script: event precision and recall
+(matched by object and kind within 1 s), the timing error, whether the moves (which block, in which order) and the
+final relations are the script's; and the replay against the demonstration, from the blocks' true places: the final
+relations the demonstration's and every block within 5 cm of where the demonstration left it (``success_rate``;
+issue 12's target: >= 90 %).
 """
 
 from __future__ import annotations
@@ -36,6 +39,18 @@ class TaskResult(Report):
     states: list[dict[str, Any]] = []
 
 
+class ReplayResult(Report):
+    sequence: int
+    success: bool
+    relations_correct: bool
+    max_error_m: float
+    tolerance_m: float
+    errors_m: list[dict[str, Any]] = []
+    relations: list[str] = []
+    placed: int
+    moves: int
+
+
 class ProgramReport(Report):
     tasks: list[TaskResult]
     n_tasks: int
@@ -44,17 +59,21 @@ class ProgramReport(Report):
     timing_error_median_s: float | None = None
     segmentation_rate: float | None = None
     success_rate: float | None = None  #: the replay's (None: not replayed)
+    replays: list[ReplayResult] = []
+    moves_placed: int | None = None
+    moves: int | None = None
+    max_error_median_m: float | None = None
 
 
 @register
 class Program(Experiment[ProgramReport]):
     name = "program"
-    description = "program-level imitation: segment block-moving tasks into events and world states (4.3.3)"
+    description = "program-level imitation: segment block-moving tasks into events and states, replay them (4.3.3)"
     reporter = "task_evaluator"
     report = ProgramReport
     config = "program"
     default_trials = 20
-    seconds_per_trial = 60.0  # a task of 4 moves is 24.6 s of sim time
+    seconds_per_trial = 300.0  # a task of 4 moves is 24.6 s of sim time, and its replay about a minute per move
 
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
         return {"task_teacher": {"tasks": max(1, trials)}}
@@ -81,4 +100,6 @@ class Program(Experiment[ProgramReport]):
                 f"median timing error {fmt(report.timing_error_median_s)} s",
                 f"  moves segmented right in {moves}/{report.n_tasks} tasks, final relations in {rel}/{report.n_tasks}",
                 f"  segmentation rate {pct(report.segmentation_rate)}; replay success "
-                f"{pct(report.success_rate) if report.success_rate is not None else 'not measured (no replay yet)'}"]
+                f"{pct(report.success_rate) if report.success_rate is not None else 'not measured (no replay)'}"
+                + ("" if report.moves is None else f", {report.moves_placed}/{report.moves} moves placed, median worst "
+                   f"block {fmt(None if report.max_error_median_m is None else 100 * report.max_error_median_m)} cm")]
