@@ -211,9 +211,14 @@ def program_report(scores: list[dict[str, Any]]) -> dict[str, Any]:
             "success_rate": None}
 
 
-def replay_report(replays: list[dict[str, Any]]) -> dict[str, Any]:
-    """The replay's part of the ``program`` report: per task its score, the success rate, the moves placed."""
+def replay_report(replays: list[dict[str, Any]], scores: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The replay's part of the ``program`` report: per task its score, the success rate, the moves placed; with the
+    segmentation's ``scores``, the success rate over the tasks whose moves and final relations were segmented right
+    (the replay's own share of the failures)."""
+    right = {s["sequence"] for s in scores or [] if s["moves_correct"] and s["relations_correct"]}
+    given = [r["success"] for r in replays if r["sequence"] in right]
     return {"replays": replays, "success_rate": float(np.mean([r["success"] for r in replays])) if replays else None,
+            "success_rate_segmented_right": float(np.mean(given)) if given else None,
             "moves_placed": sum(r["placed"] for r in replays), "moves": sum(r["moves"] for r in replays),
             "max_error_median_m": float(np.median([r["max_error_m"] for r in replays])) if replays else None}
 
@@ -358,7 +363,7 @@ class TaskEvaluator(Actor):
             st.reported = True
             report = program_report(st.scores)
             if self.config.replay:
-                report = {**report, **replay_report(st.replays)}
+                report = {**report, **replay_report(st.replays, st.scores)}
             out.append((report_key("program"), ExperimentReport(name="program", data_json=json.dumps(report))))
         if not st.choice_reported and any(c["sequence"] == st.last for c in st.choices):
             st.choice_reported = True

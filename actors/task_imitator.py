@@ -118,6 +118,9 @@ class TaskImitatorConfig(ActorConfig):
                                                            "chosen from it)")
     metric: ArmMetric | None = Field(None, description="the action level's metric (None: chosen from the elbow)")
     seed: int = Field(0, ge=0)
+    settle_s: float = Field(0.0, ge=0, description="the first this of a demonstration is not watched: the caregiver "
+                                                   "has just put the blocks at the task's start (the script's first "
+                                                   "second is the demonstrator at rest)")
     look_tolerance_rad: float = Field(0.05, gt=0, description="with ``replay``: frames count once the eyes hold "
                                                               "the watching gaze to within this on each joint")
     replay: bool = Field(False, description="replay each task at the caregiver's cue, through the grasper's moves "
@@ -308,6 +311,8 @@ class TaskImitator(Actor):
         if st.start_s is None:
             st.start_s = now  # the first frame watched
         t = now - st.start_s
+        if t < self.config.settle_s:
+            return None  # the blocks just placed anew (jumped there from where the last task left them) settle
         if st.last_time is not None and t <= st.last_time:
             return None  # a replayed tick
         rgb_l, rgb_r = frame.left.rgb.to_numpy(), frame.right.rgb.to_numpy()
@@ -422,7 +427,11 @@ class TaskImitator(Actor):
                                  elbow_lift_m=evidence.elbow_lift_m, elbow_frames=evidence.elbow_frames)
         log.info("task_imitator: demonstration %d: imitate at the %s level%s: %s", st.sequence, choice.level.value,
                  "" if choice.metric is None else f" ({choice.metric.value})", choice.reason)
-        st.plan = [{"object": m.object, "place": list(m.end)} for m in moves]
+        # the program (section 4.3.3's list): foveate on the object, grasp it, foveate on position k, release it;
+        # one request to the grasper per grasp, with the place that follows it
+        actions = task_program.replay_actions(task)
+        st.plan = [{"object": g.obj, "place": [float(x) for x in p.position]}
+                   for g, p in zip(actions[1::4], actions[2::4], strict=True) if p.position is not None]
         st.plan_for = st.sequence
         log.info("task_imitator: task %d: %d events, %d moves (%s), %d/%d frames with the hand", st.sequence,
                  len(events), len(moves), ", ".join(m.object for m in moves), st.hand_frames, st.frames)

@@ -60,6 +60,7 @@ class ProgramReport(Report):
     segmentation_rate: float | None = None
     success_rate: float | None = None  #: the replay's (None: not replayed)
     replays: list[ReplayResult] = []
+    success_rate_segmented_right: float | None = None
     moves_placed: int | None = None
     moves: int | None = None
     max_error_median_m: float | None = None
@@ -72,6 +73,7 @@ class Program(Experiment[ProgramReport]):
     reporter = "task_evaluator"
     report = ProgramReport
     config = "program"
+    all_stages = True  # babble, then watch and replay
     default_trials = 20
     seconds_per_trial = 300.0  # a task of 4 moves is 24.6 s of sim time, and its replay about a minute per move
 
