@@ -330,3 +330,11 @@ def test_a_replay_not_watched_is_reported_empty_and_frames_of_a_turning_head_do_
     assert sum(k == "eyes/goal" and m.hold for k, m in said) >= int(round(T_END / DT))
     ((key, done),) = actor.on_cue(TaskCue(sequence=9, event=TaskCueEvent.REPLAY))  # task 9 was never watched
     assert key == TASK_REPLAYED_KEY and done.sequence == 9 and done.moves == []
+
+
+def test_the_first_settle_s_of_a_demonstration_is_not_watched() -> None:
+    """The blocks were just put at the task's start (they jumped there): those frames feed no tracker."""
+    _, obs = watch(TaskImitator(TaskImitatorConfig(settle_s=0.3)), demo, T_END)
+    full = watch(TaskImitator(TaskImitatorConfig()), demo, T_END)[1]
+    assert full is not None and full.frames - obs.frames in (9, 10)  # 0.3 s of frames at 30 Hz (t = 0.3 s rounds)
+    assert [m.object for m in obs.moves] == ["block_red"]  # the move (from 0.4 s) still seen

@@ -34,7 +34,8 @@ def test_every_experiment_is_registered_with_its_reporter_and_config():
     assert all(lookup(n).variants(0) for n in SERVO + STAGE2)
     assert not any(lookup(n).variants(0) for n in STAGE1 + GRASPING)
     assert all(lookup(n).all_stages for n in GRASPING + RECOGNITION + IMITATION)
-    assert not any(lookup(n).all_stages for n in STAGE1 + SERVO + PROGRAM)  # one stage: watch
+    assert not any(lookup(n).all_stages for n in STAGE1 + SERVO + ["metric-choice"])  # one stage: watch
+    assert lookup("program").all_stages  # babble, then watch and replay
     assert [label for label, _ in lookup("near-space").variants(3, seed=7)] == ["7", "8", "9"]
     for n in names():
         exp = lookup(n)

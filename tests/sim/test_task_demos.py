@@ -179,3 +179,47 @@ def test_the_demonstrator_carries_the_blocks_there_and_a_restore_mid_task_is_bit
     assert again.tick == sim.tick
     for k, v in sim.state_arrays().items():
         assert np.array_equal(again.state_arrays()[k], v, equal_nan=True), k
+
+
+def test_in_the_blocks_reach_scene_every_move_takes_a_block_onto_the_free_place_within_the_robots_grasp() -> None:
+    """The replay's scene: four places in a row within the robot's grasp, no free spots; three blocks on places 0-2,
+    so each move goes to the one free place."""
+    scene = load_scene("blocks_reach")
+    dests = destinations(scene)
+    assert set(dests) == {"target_0", "target_1", "target_2", "target_3"}  # no spots: no `blocks` region
+    xs = {round(xy[0], 3) for xy in dests.values()}
+    ys = sorted(xy[1] for xy in dests.values())
+    assert xs == {0.02} and all(b - a >= 0.08 for a, b in zip(ys, ys[1:], strict=False))  # free: 8 cm apart
+    world = [scene.table.to_world((x, y, 0.0)) for x, y in dests.values()]
+    # within the robot's measured grasp strip (sim/scenes/grasp.toml: world x 0.45-0.50, y -0.19 to -0.46)
+    assert all(0.45 <= p[0] <= 0.50 and -0.46 <= p[1] <= -0.185 for p in world)
+    for seed in range(100, 120):
+        initial = {n: tuple(scene.table.to_local(p.position)[:2]) for n, p in place_objects(scene, seed).items()}
+        task = random_task(seed, initial, scene)
+        occupied = {n: min(dests, key=lambda d: np.hypot(*np.subtract(dests[d], xy))) for n, xy in initial.items()}
+        for m in task.moves:
+            free = set(dests) - set(occupied.values())
+            assert [m.dest] == sorted(free)  # the one free place
+            occupied[m.block] = m.dest
+
+
+@pytest.mark.sim
+def test_in_the_blocks_reach_scene_the_demonstrator_reaches_every_place_and_the_blocks_end_there(caplog) -> None:
+    from sim import robot as rb
+    from sim.body_sim import BodySim, BodySimConfig
+
+    scene = load_scene("blocks_reach")
+    hanging = {**rb.HOME, "arm_1": 0.0, "arm_2": 0.0, "arm_3": 0.0, "arm_4": 0.0}  # the robot's arm out of the way
+    config = BodySimConfig(scene="blocks_reach", render=False, initial=hanging)
+    sim = BodySim(config)
+    sim.step_control()
+    caplog.set_level("WARNING")
+    task = sim.demonstrate_task(100)  # four moves: every place is a destination
+    assert {m.dest for m in task.moves} == {"target_0", "target_1", "target_2", "target_3"}
+    for _ in range(math.ceil(task.duration / config.control_dt) + 10):
+        sim.step_control()
+    assert not sim.demo_playing
+    assert not [r.message for r in caplog.records if "cannot" in r.message]  # no reach fell short
+    for name, xy in task.final.items():
+        p = scene.table.to_local(sim.world.object_position(name))
+        assert math.dist(p[:2], xy) < 0.02, name
