@@ -84,7 +84,10 @@ class Program(Experiment[ProgramReport]):
         return {"task_teacher": {"tasks": max(1, trials)}, "learner": {"stop": "learned"}}
 
     def plot(self, fig: Any, report: ProgramReport) -> None:
-        ax = fig.subplots()
+        if report.replays:
+            ax, bx = fig.subplots(2, 1, sharex=True)
+        else:
+            ax, bx = fig.subplots(), None
         x = np.arange(len(report.tasks))
         ax.bar(x - 0.27, [t.scripted for t in report.tasks], 0.27, label="scripted events", color="0.6")
         ax.bar(x, [t.detected for t in report.tasks], 0.27, label="detected", color="tab:blue")
@@ -96,6 +99,21 @@ class Program(Experiment[ProgramReport]):
         ax.set(xlabel="task (x: moves or final relations segmented wrong)", ylabel="events",
                title=f"Task segmentation: precision {pct(report.event_precision)}, recall {pct(report.event_recall)}")
         ax.legend(loc="upper left", fontsize="small")
+        if bx is None:
+            return
+        by_seq = {r.sequence: r for r in report.replays}
+        rs = [by_seq.get(t.sequence) for t in report.tasks]
+        bx.bar(x - 0.2, [t.n_moves for t in report.tasks], 0.4, label="moves shown", color="0.6")
+        bx.bar(x + 0.2, [0 if r is None else r.placed for r in rs], 0.4, label="moves placed by the robot",
+               color="tab:blue")
+        for i, r in enumerate(rs):
+            if r is not None:
+                bx.annotate("ok" if r.success else f"{100 * r.max_error_m:.0f}", (i, max(r.moves, r.placed) + 0.2),
+                            ha="center", fontsize="x-small", color="tab:green" if r.success else "tab:red")
+        bx.set_xticks(x, [str(t.sequence) for t in report.tasks], fontsize="small")
+        bx.set(xlabel="task (ok: replayed; else the worst block's error [cm])", ylabel="moves",
+               title=f"Replay: success {pct(report.success_rate)} (relations and every block within 5 cm)")
+        bx.legend(loc="upper left", fontsize="small")
 
     def summary(self, report: ProgramReport) -> list[str]:
         moves = sum(t.moves_correct for t in report.tasks)
