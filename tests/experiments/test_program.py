@@ -1,6 +1,5 @@
-"""program: the stored result has the issue's keys, every task scored against its script and its replay against
-the demonstration, the pooled figures consistent with the per-task ones, and it plots (thesis section 4.3.3, issue
-12 section 4)."""
+"""program: the stored result has the issue's keys, every task scored against its script, the pooled figures
+consistent with the per-task ones, and it plots, with the replay too (thesis section 4.3.3, issue 12 section 4)."""
 
 from __future__ import annotations
 
@@ -27,17 +26,26 @@ def test_the_stored_result_has_every_task_and_the_pooled_figures() -> None:
     assert report.event_recall == matched / sum(t.scripted for t in report.tasks)
     ok = sum(t.moves_correct and t.relations_correct for t in report.tasks)
     assert report.segmentation_rate == ok / report.n_tasks
-    # the replay: one score per task, the success rate theirs, each from the blocks' true places
-    assert [r.sequence for r in report.replays] == [t.sequence for t in report.tasks]
-    assert report.success_rate == sum(r.success for r in report.replays) / len(report.replays)
-    for r in report.replays:
-        assert r.success == (r.relations_correct and r.max_error_m <= r.tolerance_m) and r.tolerance_m == 0.05
-        assert 0 <= r.placed <= r.moves == next(t.n_moves for t in report.tasks if t.sequence == r.sequence)
-    assert report.moves_placed == sum(r.placed for r in report.replays)
-    right = {t.sequence for t in report.tasks if t.moves_correct and t.relations_correct}
-    given = [r.success for r in report.replays if r.sequence in right]
-    assert report.success_rate_segmented_right == (sum(given) / len(given) if given else None)
+    # the stored run is the segmentation alone (`--config program_watch`): no replay, nothing claimed for it
+    assert report.success_rate is None and report.replays == []
 
 
 def test_the_report_plots(tmp_path) -> None:
     assert_png(write_outputs(lookup("program"), stored("program"), tmp_path)[1])
+
+
+def test_a_report_with_the_replay_plots_and_summarises_it(tmp_path) -> None:
+    from experiments.program import ProgramReport, ReplayResult
+
+    base = stored("program")
+    replays = [ReplayResult(sequence=t.sequence, success=t.sequence % 3 == 0, relations_correct=t.sequence % 3 == 0,
+                            max_error_m=0.02 if t.sequence % 3 == 0 else 0.2, tolerance_m=0.05, placed=1,
+                            moves=t.n_moves) for t in base.tasks]
+    report = ProgramReport(**{**base.model_dump(), "replays": [r.model_dump() for r in replays],
+                              "success_rate": sum(r.success for r in replays) / len(replays),
+                              "moves_placed": len(replays), "moves": sum(t.n_moves for t in base.tasks),
+                              "max_error_median_m": 0.2})
+    exp = lookup("program")
+    assert_png(write_outputs(exp, report, tmp_path)[1])
+    line = exp.summary(report)[-1]
+    assert f"{len(replays)}/{report.moves} moves placed" in line and "replay success 30" in line

@@ -191,8 +191,8 @@ def test_in_the_blocks_reach_scene_every_move_takes_a_block_onto_the_free_place_
     ys = sorted(xy[1] for xy in dests.values())
     assert xs == {0.02} and all(b - a >= 0.08 for a, b in zip(ys, ys[1:], strict=False))  # free: 8 cm apart
     world = [scene.table.to_world((x, y, 0.0)) for x, y in dests.values()]
-    # within the robot's grasp strip (sim/scenes/grasp.toml: world x 0.45-0.50; y -0.21 to -0.46, where it took blocks)
-    assert all(0.45 <= p[0] <= 0.50 and -0.465 <= p[1] <= -0.21 for p in world)
+    # within the robot's grasp strip (sim/scenes/grasp.toml: world x 0.45-0.50, y -0.19 to -0.46)
+    assert all(0.45 <= p[0] <= 0.50 and -0.46 <= p[1] <= -0.185 for p in world)
     for seed in range(100, 120):
         initial = {n: tuple(scene.table.to_local(p.position)[:2]) for n, p in place_objects(scene, seed).items()}
         task = random_task(seed, initial, scene)
