@@ -34,6 +34,15 @@ time if given) and the next trial waits for the new map; an object lost on the w
 (``world/remap``). Power grasps succeed in the simulator (32 of 33 in fig-3.2), precision grips in 5 of 17
 (RESULTS.md; issue 10).
 
+With ``on_request`` the trials are the moves of the program-level replay (thesis section 4.3.3, Fig. 4.13; issue
+12 section 4), asked for by the task imitator (:class:`~schemas.program.MoveRequest` on ``imitator/move``, queued):
+the block is taken as a trial's object (the map made anew at a replay's first move); once held, ``CARRY``: the eyes
+to the request's place gaze ("foveate on position k") and the arm to the arm-head map's posture above the place,
+raised by the lift primitive; ``PUT``: Table 3.1's servo of the marker to the place (the image centre, the eyes
+fixating it) plus the marker-to-object offset it had at the touch, ``approach_px`` above; ``LOWER``: down
+``descend_px`` per iteration to that height and ``lower_beyond_px`` on; ``RELEASE``: the hand opens. Each move is
+answered (:class:`~schemas.program.MoveDone` on ``grasper/moved``: placed, not grasped, not put, not found).
+
 With ``oriented_precision`` (the default) the precision grip's approach is section 3.1.3's two tasks
 (:data:`ORIENTED_PRECISION`): after the marker's servo to above the object, one exploratory move per joint (the
 arm's and the wrist's) measures the Jacobian of the thumb tip (the hand's lowest image point) and the marker; the
@@ -717,8 +726,10 @@ class Grasper(Actor):
         """The arm-head map's posture for the gaze of the point ``px`` above the object (or, given, the gaze
         ``(pan, tilt, vergence)``'s point) in the image."""
         st, c = self.state, self.config
-        pan, tilt0, vergence = gaze if gaze is not None else (lambda o: (o.pan, o.tilt, o.vergence))(
-            self._map_object())
+        if gaze is None:
+            obj = self._map_object()
+            gaze = (obj.pan, obj.tilt, obj.vergence)
+        pan, tilt0, vergence = gaze
         tilt = tilt0 + math.atan(px / c.fx)  # above in the image: up
         m = st.models["arm_head"]
         free = [j for j in m.inputs if j in c.joints]
