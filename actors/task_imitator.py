@@ -210,10 +210,8 @@ class TaskImitator(Actor):
         if msg.event == TaskCueEvent.REPLAY:
             return self._replay(msg.sequence)
         if msg.event == TaskCueEvent.REPLAYED:
-            if st.replaying == msg.sequence:  # the caregiver's patience ran out first
-                out = self._replayed()
-                return out
-            return None
+            # the caregiver's patience ran out first: what was done is reported
+            return self._replayed() if st.replaying == msg.sequence else None
         if msg.event == TaskCueEvent.START:
             hold = self.on_start() if self.config.replay else None
             st.sequence, st.start_s, st.frames, st.hand_frames, st.unknown = msg.sequence, None, 0, 0, []

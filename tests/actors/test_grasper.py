@@ -82,6 +82,14 @@ def toy_frame(tick: int, q: np.ndarray, hand: np.ndarray, obj_y: np.ndarray, con
     return GrasperFrame(tick=tick, joints=js, blobs=blobs(tick, hand, obj_y), touch=touch)
 
 
+def obey(cmd, q: np.ndarray) -> tuple[np.ndarray, bool | None]:
+    """A perfect arm and hand: the arm joints to the command's, and whether the fingers closed (None: the command
+    does not move them)."""
+    named = dict(zip(cmd.names, cmd.values, strict=True))
+    closed = named["m_fingers"] > 0.5 if "m_fingers" in named else None
+    return np.array([named.get(j, q[i]) for i, j in enumerate(JOINTS)]), closed
+
+
 def ready(actor: Grasper) -> tuple[NearSpaceObject, np.ndarray]:
     """Give ``actor`` the learned maps and a map with one red object; returns the object and its gaze."""
     for m in learned_maps():
@@ -509,10 +517,8 @@ def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_
         frame = toy_frame(tick, q, hand, obj_y, dict(zip(sensors, contact, strict=True)))
         for key, msg in actor.on_clock(tick, frame) or []:
             if key == COMMAND_KEY:
-                named = dict(zip(msg.names, msg.values, strict=True))
-                if "m_fingers" in named:
-                    closed = named["m_fingers"] > 0.5
-                q = np.array([named.get(j, q[i]) for i, j in enumerate(JOINTS)])
+                q, shut = obey(msg, q)
+                closed = closed if shut is None else shut
             elif key == TRIAL_KEY:
                 trials.append(msg)
             elif key == REACH_KEY:
@@ -636,10 +642,8 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
         frame = frame.model_copy(update={"blobs": frame.blobs.model_copy(update={"camera": (F, F, 160.0, 120.0)})})
         for key, msg in actor.on_clock(tick, frame) or []:
             if key == COMMAND_KEY:
-                named = dict(zip(msg.names, msg.values, strict=True))
-                if "m_fingers" in named:
-                    closed = named["m_fingers"] > 0.5
-                q = np.array([named.get(j, q[i]) for i, j in enumerate(JOINTS)])
+                q, shut = obey(msg, q)
+                closed = closed if shut is None else shut
             elif key == GAZE_GOAL_KEY and msg.hold:
                 held_gaze = np.array([msg.pan, msg.tilt, msg.vergence])
             elif key == MOVE_DONE_KEY:
