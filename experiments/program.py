@@ -110,6 +110,7 @@ class Program(Experiment[ProgramReport]):
             if r is not None:
                 bx.annotate("ok" if r.success else f"{100 * r.max_error_m:.0f}", (i, max(r.moves, r.placed) + 0.2),
                             ha="center", fontsize="x-small", color="tab:green" if r.success else "tab:red")
+        bx.set_ylim(0, max(t.n_moves for t in report.tasks) + 1.0)  # room for the labels
         bx.set_xticks(x, [str(t.sequence) for t in report.tasks], fontsize="small")
         bx.set(xlabel="task (ok: replayed; else the worst block's error [cm])", ylabel="moves",
                title=f"Replay: success {pct(report.success_rate)} (relations and every block within 5 cm)")
