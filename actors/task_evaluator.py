@@ -241,7 +241,7 @@ class TaskEvaluator(Actor):
     def __init__(self, config: TaskEvaluatorConfig | None = None) -> None:
         super().__init__(config)
         self.config: TaskEvaluatorConfig
-        self._blocks: dict[str, list[float]] = {}  # the latest true table-plane places (not kept: per tick)
+        self._blocks: dict[str, list[float]] = {}  # the blocks' latest true world (x, y) (not kept: per tick)
 
     def on_clock(self, tick: int, frame: TickFrame) -> Outputs:
         assert isinstance(frame, TaskEvaluatorFrame)
@@ -260,8 +260,12 @@ class TaskEvaluator(Actor):
         if self.config.replay:
             log.info("task_evaluator: replay of task %d, move %d (%s): %s; the blocks at %s", msg.sequence, msg.move,
                      msg.object, msg.outcome.value,
-                     ", ".join(f"{n[6:]} ({100 * xy[0]:.1f}, {100 * xy[1]:.1f})" for n, xy in self._blocks.items()))
+                     self._where())
         return None
+
+    def _where(self) -> str:
+        """The blocks' true places for the log: ``red (47.0, -19.0), ...`` (world x, y [cm])."""
+        return ", ".join(f"{n[6:]} ({100 * xy[0]:.1f}, {100 * xy[1]:.1f})" for n, xy in self._blocks.items())
 
     def on_replayed(self, msg: TaskReplayed) -> Outputs:
         self.state.replayed = {**self.state.replayed, msg.sequence: msg.model_dump(mode="json", exclude={"header"})}
@@ -289,8 +293,7 @@ class TaskEvaluator(Actor):
             self.state.last = msg.sequence
         if self.config.replay and msg.event == TaskCueEvent.REPLAY:
             self.state.replay_start = {**self.state.replay_start, msg.sequence: dict(self._blocks)}
-            log.info("task_evaluator: replay of task %d starts; the blocks at %s", msg.sequence,
-                     ", ".join(f"{n[6:]} ({100 * xy[0]:.1f}, {100 * xy[1]:.1f})" for n, xy in self._blocks.items()))
+            log.info("task_evaluator: replay of task %d starts; the blocks at %s", msg.sequence, self._where())
         if self.config.replay and msg.event == TaskCueEvent.REPLAYED:
             return (self._score_replay(msg.sequence) or []) + (self._maybe_report() or [])
         return self._maybe_report()
