@@ -76,7 +76,7 @@ from schemas.learning import (
 )
 from schemas.metrics import METRIC_KEY, Metric, metric_key
 from schemas.supervisor import CURRENT_KEY, StageInfo
-from schemas.vision import BLOBS_KEY, FEATURES_KEY, BlobFeatures, StereoFeatures
+from schemas.vision import BLOBS_KEY, FEATURES_KEY, GAZE_KEY, BlobFeatures, GazeState, StereoFeatures
 from skills import lwr
 
 log = logging.getLogger(__name__)
@@ -138,6 +138,8 @@ class LearnerConfig(ActorConfig):
     hand_every: int = Field(2, ge=1, description="ticks between two hand images kept for the hand map")
     baseline_m: float = Field(0.07, gt=0, description="innate head geometry: the eyes' baseline b [m]")
     eye_offset_m: float = Field(0.15, ge=0, description="innate head geometry: tilt axis ahead of pan [m]")
+    hand_target: str = Field("green", description="the hand marker: only the eyes' features of this target, "
+                             "while they track it, are hand samples")
     seed: int = 0
 
     @model_validator(mode="after")
@@ -186,6 +188,8 @@ class LearnerState(ActorState):
     seen: int = 0
     """Valid samples, training and held out."""
     lost: int = 0
+    not_tracking: int = 0
+    """Ticks whose hand direction was not learned: the eyes on something else, or held (see ``_sample``)."""
     heldout_keys: list[str] = []
     heldout: Array = np.zeros((0, 0))
     """Held-out samples, one row each, columns ``heldout_keys``."""
@@ -211,6 +215,7 @@ def fractions_within(errors: np.ndarray, bound: float = WITHIN_RAD) -> np.ndarra
 class LearnerFrame(TickFrame):
     joints: JointState | None = port(JOINTS_KEY)
     features: StereoFeatures | None = port(FEATURES_KEY)
+    gaze: GazeState | None = port(GAZE_KEY)
     blobs: BlobFeatures | None = port(BLOBS_KEY)
     motors: MotorState | None = port(MOTORS_KEY)
     left: EyeImage | None = port(EYE_KEYS["left"])
@@ -302,8 +307,17 @@ class ArmLearner(Actor):
             return None
         return dict(zip(msg.names, (float(x) for x in q), strict=True))
 
-    def _sample(self, q: dict[str, float] | None, f: StereoFeatures | None) -> dict[str, float] | None:
+    def _sample(self, q: dict[str, float] | None, f: StereoFeatures | None,
+                gaze: GazeState | None = None) -> dict[str, float] | None:
         if q is None or f is None:
+            return None
+        # A sample is the gaze that fixates the hand. The eyes' target_gaze linearises the hand's image offset,
+        # exact only near the fovea, so it is a sample only while the eyes' reflexes track the hand: not while
+        # another actor holds the gaze (the hand off-centre, at another depth), nor while the eyes attend to
+        # another target (a block's gaze is no hand's). Learned on after the babbling, those made the arm-head
+        # map's reaches 70-120 px off (RESULTS.md, program level).
+        if f.target != self.config.hand_target or (gaze is not None and gaze.mode == "holding"):
+            self.state.not_tracking += 1
             return None
         if f.lost or f.target_gaze is None:
             self.state.lost += 1
@@ -334,7 +348,7 @@ class ArmLearner(Actor):
         out: list[tuple[str, Message]] = []
         if st.phase == Phase.BABBLING or self.config.learn_after_ready:
             q = self._joints(frame.joints)
-            s = self._sample(q, frame.features)
+            s = self._sample(q, frame.features, frame.gaze)
             if s is not None:
                 st.seen += 1
                 out += self._learn(tick, s, q or {}, frame)

@@ -28,7 +28,7 @@ from runtime.memory import MemoryBus
 from schemas.base import Header, Message, NDArray
 from schemas.body import EYE_KEYS, JOINTS_KEY, MOTORS_KEY, EyeImage, JointState, MotorState
 from schemas.runtime import TICK_KEY, Tick
-from schemas.vision import BLOBS_KEY, FEATURES_KEY, BlobFeatures, StereoFeatures
+from schemas.vision import BLOBS_KEY, FEATURES_KEY, GAZE_KEY, BlobFeatures, GazeMode, GazeState, StereoFeatures
 from schemas.wire import decode, encode
 from sim import kinematics as kin
 from sim.robot import HOME
@@ -89,6 +89,12 @@ def features(tick: int, gaze: tuple[float, float, float] | None, lost: bool = Fa
     return stamped(msg, tick, tick + 1, "eyes")
 
 
+def gaze_state(tick: int, mode: GazeMode = "fixating") -> Message:
+    """The eyes' gaze of tick ``tick`` (the head at home), in reflex ``mode``."""
+    return stamped(GazeState(tick=tick, pan=HOME["head_pan"], tilt=HOME["head_tilt"], vergence=0.1, mode=mode),
+                   tick, tick + 1, "eyes")
+
+
 def no_blobs(tick: int) -> Message:
     return stamped(BlobFeatures(tick=tick, camera=(207.8, 207.8, 160.0, 120.0)), tick, tick + 1, "eyes")
 
@@ -107,7 +113,8 @@ def learner_inputs(tick: int, q4: Sequence[float], lost: bool = False) -> list[t
     """Everything the learner's frame takes in tick ``tick``, as the body and the eyes publish it (no blobs:
     the body maps get no data)."""
     return [(JOINTS_KEY, joint_state(tick, q4)), (FEATURES_KEY, features(tick, sense(q4), lost)),
-            (BLOBS_KEY, no_blobs(tick)), (MOTORS_KEY, motors(tick)), (EYE_KEYS["left"], left_image(tick))]
+            (GAZE_KEY, gaze_state(tick)), (BLOBS_KEY, no_blobs(tick)), (MOTORS_KEY, motors(tick)),
+            (EYE_KEYS["left"], left_image(tick))]
 
 
 def learner_frame(tick: int, q4: Sequence[float], lost: bool = False) -> LearnerFrame:

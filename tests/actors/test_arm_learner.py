@@ -31,7 +31,9 @@ from tests.actors.lockstep_rig import (
     BUDGET,
     BusRig,
     babble,
+    features,
     feed,
+    gaze_state,
     joint_state,
     learner_config,
     learner_frame,
@@ -200,10 +202,27 @@ def test_lost_features_give_no_sample():
     learner.on_clock(40, learner_frame(40, q[0]).model_copy(update={"features": no_gaze}))
     assert learner.samples == before and learner.state.lost == 11
     # A frame whose features did not arrive (the host's timeout) gives no sample and is not "lost".
-    frame = LearnerFrame(tick=41, joints=joint_state(41, q[0]), missing=("features", "blobs", "motors", "left"))
+    frame = LearnerFrame(tick=41, joints=joint_state(41, q[0]), missing=("features", "gaze", "blobs", "motors", "left"))
     out = learner.on_clock(41, frame)
     assert learner.samples == before and learner.state.lost == 11 and learner.state.seen == 30
     assert [type(m) for _, m in out] == [LearnerProgress]
+
+
+def test_no_sample_while_the_eyes_attend_to_another_target_or_are_held():
+    """A sample is the gaze that fixates the hand: the features of a block the eyes were sent to, or the hand's
+    while another actor holds the gaze (its image off-centre, the linearised target_gaze wrong), are not learned."""
+    learner = ArmLearner(learner_config(budget=10_000))
+    q = babble(3, seed=4)
+    learner.on_clock(0, learner_frame(0, q[0]))
+    assert learner.samples == 1 and learner.state.not_tracking == 0
+    block = features(1, sense(q[1])).model_copy(update={"target": "red"})
+    learner.on_clock(1, learner_frame(1, q[1]).model_copy(update={"features": block}))
+    held = learner_frame(2, q[2]).model_copy(update={"gaze": gaze_state(2, "holding")})
+    learner.on_clock(2, held)
+    assert learner.samples == 1 and learner.state.seen == 1 and learner.state.not_tracking == 2
+    # The same hand sample while the reflexes track it (any mode but holding) is learned.
+    learner.on_clock(3, learner_frame(3, q[2]).model_copy(update={"gaze": gaze_state(3, "pursuit")}))
+    assert learner.samples == 2
 
 
 # ------------------------------------------------------------------------------------------ when it is done
