@@ -276,6 +276,11 @@ class DemonstratorConfig(_Model):
     script: str | None = None
     start_s: NonNeg = 0.0
     loop: bool | None = None
+    rest_pose: Literal["rest", "hang"] = "rest"
+    """The arms' pose between demonstrations (the puppet's rest, a block task's first and last keyframes, of
+    ``sim/demos/poses.toml``): ``rest``, seated with the forearms on the table, or ``hang``, beside the body, off
+    the table (for a scene whose table the robot works on after the demonstration: the resting hands lie where
+    the robot reaches)."""
     body: DemonstratorBody = DemonstratorBody()
 
 

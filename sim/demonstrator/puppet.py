@@ -45,7 +45,7 @@ class Demonstrator(PlayerMixin, ReachMixin, GraspMixin):
         self.kin = Kinematics(self.config.body)
         self.root = demonstrator_root(self.scene_config, self.config)
         self.q = np.zeros(len(JOINT_NAMES))
-        self._apply_named(self.q, "rest", SIDES, "relaxed")
+        self._apply_named(self.q, self.config.rest_pose, SIDES, "relaxed")
         self._pinch = {side: self.kin.pinch_point(side) for side in SIDES}
         self.held: dict[str, Held] = {}
         self.events: list[DemoEvent] = []
@@ -139,7 +139,7 @@ class Demonstrator(PlayerMixin, ReachMixin, GraspMixin):
         self.playback = None
         for side in list(self.held):
             self._release(side, self.kin.palm(self.root, self.q, side))
-        self._apply_named(self.q, "rest", SIDES, "relaxed")
+        self._apply_named(self.q, self.config.rest_pose, SIDES, "relaxed")
         self.q[[JOINT_INDEX[n] for n in BODY_JOINTS]] = 0.0
         self.events.clear()
         self._write()

@@ -32,10 +32,11 @@ block follows the palm), lifts it :data:`LIFT_M` (12 cm), carries it over the de
 the table, opens and fires ``release`` (the block drops onto the table), lifts the empty hand 10 cm and draws it
 back 10 cm toward the demonstrator's shoulder, 15 cm above the table: the block stays still while the hand moves
 away (how the robot's segmenter sees a release; a grasp is where the block starts to move with the hand); then the
-next move; at the end both arms go back to rest. The head looks at the block, then at its destination. The hand:
-whichever reaches (:func:`task_arm`): the one on the side of the task's blocks and destinations as the demonstrator
-sees them, its left at azimuth 180 deg (the blocks lie on the robot's right). ``TaskMove.t_grasp`` / ``t_release``
-are the times of the script's ``grasp`` / ``release`` keyframes.
+next move; at the end both arms go back to rest (the scene's ``demonstrator.rest_pose``: the forearms on the
+table, or hanging beside the body where the robot replays on that table). The head looks at the block, then at its
+destination. The hand: whichever reaches (:func:`task_arm`): the one on the side of the task's blocks and
+destinations as the demonstrator sees them, its left at azimuth 180 deg (the blocks lie on the robot's right).
+``TaskMove.t_grasp`` / ``t_release`` are the times of the script's ``grasp`` / ``release`` keyframes.
 
 The robot's arm must be out of the way while the demonstrator works: at HOME its hand (world x 0.33-0.49, y -0.26 to
 -0.14) and forearm (from the wrist to x 0.16, y -0.41) lie 10 cm above the table, over target_1 and near spots 1-3,
@@ -289,7 +290,7 @@ def task_script(task: BlockTask, scene: SceneConfig, azimuth_deg: float = 180.0,
     idle = "r" if side == "left" else "l"
     lib = pose_library()
     idle_down = {f"{idle}_{j}": v for j, v in lib.arm[IDLE_ARM_POSE].items()}
-    rest = {"arm": "both", "pose": "rest", "hand": "relaxed",
+    rest = {"arm": "both", "pose": scene.demonstrator.rest_pose, "hand": "relaxed",
             "joints": {"waist_pitch": 0.0, "head_pan": 0.0, "head_tilt": 0.0}}
     kin = Kinematics(scene.demonstrator.body)
     shoulder = kin.fk(root, np.zeros(len(JOINT_NAMES)))[kin.link_index[f"{LINK_PREFIX}{side[0]}_shoulder_a"]][:3, 3]

@@ -223,3 +223,20 @@ def test_in_the_blocks_reach_scene_the_demonstrator_reaches_every_place_and_the_
     for name, xy in task.final.items():
         p = scene.table.to_local(sim.world.object_position(name))
         assert math.dist(p[:2], xy) < 0.02, name
+    # Done, its arms hang beside the body, off the table the robot replays on (resting, its fingertips lay
+    # against place 0's block); the robot's reach keeps clear of them.
+    names, positions, _ = sim.truth_poses()
+    palms = {n: p for n, p in zip(names, positions, strict=True) if n in ("demo_l_palm", "demo_r_palm")}
+    assert len(palms) == 2 and all(p[2] < scene.table.height - 0.1 for p in palms.values()), palms
+
+
+def test_the_demonstrators_pose_between_tasks_is_the_scenes_rest_pose() -> None:
+    """A block task starts and ends in the scene's ``rest_pose``: ``hang`` in the replay's scene, ``rest``
+    (forearms on the table) in the watch-only ``blocks`` scene."""
+    for name, pose in (("blocks_reach", "hang"), ("blocks", "rest")):
+        scene = load_scene(name)
+        initial = {n: tuple(scene.table.to_local(p.position)[:2]) for n, p in place_objects(scene, 100).items()}
+        script = task_script(random_task(100, initial, scene), scene)
+        first, last = script.keyframes[0], script.keyframes[-1]
+        assert scene.demonstrator.rest_pose == pose
+        assert (first.pose, last.pose) == (pose, pose) and first.t == 0.0 and last.t == script.duration
