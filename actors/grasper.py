@@ -132,6 +132,11 @@ class GrasperConfig(ActorConfig):
     grasp_types: list[GraspType] = Field(default_factory=lambda: ["power", "precision"],
                                          description="the grasps tried in turn: trial i (of n objects in reach) "
                                                      "takes grasp_types[(i // n) % len]")
+    attempt_types: list[GraspType] = Field(default_factory=list,
+                                           description="the grasp of each attempt of a trial, the last one for "
+                                                       "any further attempts (empty: the trial's, from grasp_for "
+                                                       "or grasp_types, for all): an object that affords both is "
+                                                       "tried with the other grasp when one fails")
     grasp_for: dict[str, GraspType] = Field(default_factory=dict,
                                             description="the experimenter's grasp per object id (fig-3.2); the "
                                                         "others take grasp_types in turn")
@@ -911,6 +916,8 @@ class Grasper(Actor):
 
     def _grasp_type(self) -> GraspType:
         c, st = self.config, self.state
+        if c.attempt_types:
+            return c.attempt_types[min(st.attempt, len(c.attempt_types) - 1)]
         if st.object in c.grasp_for:
             return c.grasp_for[st.object]
         # cycle the types per object, so that every object gets every type in turn

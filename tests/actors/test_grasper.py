@@ -484,11 +484,13 @@ def test_the_two_point_lift_steps_from_its_last_command_so_a_lagging_arm_still_g
     assert _two_point_lift(monkeypatch, sag=0.008, lead=0.0)[0] > 3.0
 
 
-@pytest.mark.parametrize("attempts", [1, 2])
-def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_placement(attempts: int) -> None:
+@pytest.mark.parametrize(("attempts", "attempt_types"), [(1, []), (2, []), (2, ["precision", "power"])])
+def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_placement(
+        attempts: int, attempt_types: list[str]) -> None:
     """The toy hand's first grasp slips (the object stays on the table: touch lost, no rise in the eyes). With
     ``attempts`` 2 the grasper asks for the map anew, waits for it, reaches again and grasps the same object in the
-    same trial (the caregiver does not place it anew); with 1, the trial fails and the run is done."""
+    same trial (the caregiver does not place it anew); with 1, the trial fails and the run is done. With
+    ``attempt_types`` each attempt takes its own grasp (here the toy's one shape under both names)."""
     from actors.grasper import SHAPES
     from schemas.grasp import TRIAL_KEY
     from schemas.world import PLACE_KEY, REMAP_KEY
@@ -498,7 +500,8 @@ def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_
     actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
                                   grasp_types=["power"], close_ticks=3, lift_iterations=12, attempts=attempts,
                                   place_each_trial=True, lift_rad={"arm_4": 0.25}, grasp_lift_rad=None,
-                                  shapes={"power": toy_power, "precision": SHAPES["precision"]}))
+                                  attempt_types=attempt_types, oriented_precision=False,
+                                  shapes={"power": toy_power, "precision": toy_power}))
     obj, obj_gaze = ready(actor)
     q = np.array([-0.617, -0.488, -0.84, -1.523])
     obj_y = features(obj_gaze, obj_gaze)
@@ -536,6 +539,7 @@ def test_a_grasp_sensed_as_failed_is_tried_again_from_a_fresh_map_without_a_new_
     assert [(r.trial, r.attempt) for r in reaches] == [(0, 0), (0, 1)][:attempts]
     assert len(remaps) == attempts - 1 and not placed  # the retry kept the object where it was
     assert "risen" in trials[0].reason or "moved" in trials[0].reason
+    assert [t.grasp for t in trials] == (attempt_types or ["power", "power"])[:attempts]
 
 
 def test_the_lift_after_a_grasp_flexes_the_shoulder_too_while_the_via_and_retreat_use_the_elbow_alone() -> None:
