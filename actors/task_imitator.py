@@ -153,7 +153,7 @@ class TaskImitatorState(ActorState):
     last_seen: dict[str, list[list[float]]] = {}
     """... and its last ``seen_frames``."""
     full_area: dict[str, list[float]] = {}
-    """Each block's largest blob area in each eye so far [px] (skills.task_view.full_areas)."""
+    """Each block's largest blob area in each eye so far, at 1 m [px m^2] (skills.task_view.full_areas)."""
     plan: list[dict[str, Any]] = []
     """The last demonstration's moves to replay: object, its end place [m]; with its sequence in ``plan_for``."""
     plan_for: int | None = None
@@ -318,9 +318,9 @@ class TaskImitator(Actor):
         found_l = [b for b in blobs.find_blobs(rgb_l, self._ranges).values() if b is not None]
         found_r = [b for b in blobs.find_blobs(rgb_r, self._ranges).values() if b is not None]
         full = task_view.full_areas({k: (v[0], v[1]) for k, v in st.full_area.items()}, found_l, found_r,
-                                    self._view)
+                                    self._view, angles, camera)
         st.full_area = {k: [a, b] for k, (a, b) in full.items()}
-        objects = task_view.object_positions(found_l, found_r, angles, camera, self._view, full)
+        objects = task_view.object_positions(found_l, found_r, angles, camera, self._view, full, scaled=True)
         for colour in task_view.unknown_colours(found_l, found_r, self._view):
             if colour not in st.unknown:
                 log.warning("task_imitator: a %s object that is none of the known blocks: reported, not replayed",

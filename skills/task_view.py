@@ -97,28 +97,45 @@ def _best(blobs: Sequence[BlobLike], colour: str, min_area: float) -> BlobLike |
     return max(cands, key=lambda b: b.area) if cands else None
 
 
+def _distance_scale(bl: BlobLike | None, br: BlobLike | None, angles: tuple[float, float, float, float] | None,
+                    camera: tuple[float, float, float, float] | None, head: HeadGeometry) -> float:
+    """``d^2`` [m^2], ``d`` the object's distance from the head base (triangulated from both blobs), so that
+    ``area * d^2`` is its size at 1 m whatever its distance; 1 without both blobs, the angles and the camera."""
+    if bl is None or br is None or angles is None or camera is None:
+        return 1.0
+    p = _stereo(angles, (bl.u, bl.v), (br.u, br.v), camera, head)
+    return 1.0 if p is None else float(np.dot(p, p))
+
+
 def full_areas(full: Mapping[str, tuple[float, float]], left: Sequence[BlobLike], right: Sequence[BlobLike],
-               config: TaskViewConfig = TaskViewConfig()) -> dict[str, tuple[float, float]]:
-    """The largest blob area [px] each known object has had in each eye, ``(left, right)``, updated with this
-    frame's blobs: what the object looks like unoccluded."""
+               config: TaskViewConfig = TaskViewConfig(), angles: tuple[float, float, float, float] | None = None,
+               camera: tuple[float, float, float, float] | None = None) -> dict[str, tuple[float, float]]:
+    """The largest blob area each known object has had in each eye, ``(left, right)``, updated with this frame's
+    blobs: what the object looks like unoccluded. With the head's ``angles`` and the ``camera``, areas at 1 m
+    (``area * d^2`` [px m^2], :func:`_distance_scale`): a block lifted toward the eyes looks larger (a quarter
+    larger, 12 cm up at 0.7 m), and its raw area would have put it at rest again under ``visible_fraction``,
+    never seen, its release never found. Without: raw areas [px]."""
     out = dict(full)
     for colour, name in config.objects.items():
         bl, br = _best(left, colour, config.min_area), _best(right, colour, config.min_area)
+        scale = _distance_scale(bl, br, angles, camera, config.head)
         a_l, a_r = out.get(name, (0.0, 0.0))
-        out[name] = (max(a_l, bl.area if bl is not None else 0.0), max(a_r, br.area if br is not None else 0.0))
+        out[name] = (max(a_l, scale * bl.area if bl is not None else 0.0),
+                     max(a_r, scale * br.area if br is not None else 0.0))
     return out
 
 
 def object_positions(left: Sequence[BlobLike], right: Sequence[BlobLike], angles: tuple[float, float, float, float],
                      camera: tuple[float, float, float, float], config: TaskViewConfig = TaskViewConfig(),
-                     full: Mapping[str, tuple[float, float]] | None = None,
+                     full: Mapping[str, tuple[float, float]] | None = None, scaled: bool = False,
                      ) -> dict[str, tuple[float, float, float] | None]:
     """Every known object's head-base position [m] (None: not seen by both eyes), by name.
 
-    With ``full`` (:func:`full_areas`), a partly hidden object is not seen either: its blob in an eye smaller than
-    ``visible_fraction`` of its full area there, or the two eyes' areas differing by more than that ratio. The
-    hand hides a block from one eye before the other; the two centroids are then of different parts of it and
-    their disparity is wrong by centimetres in depth (measured: 2-11 cm while the hand hovers over a block)."""
+    With ``full`` (:func:`full_areas`, made with the same ``scaled``), a partly hidden object is not seen either:
+    its blob in an eye smaller than ``visible_fraction`` of its full area there, or the two eyes' areas differing
+    by more than that ratio. The hand hides a block from one eye before the other; the two centroids are then of
+    different parts of it and their disparity is wrong by centimetres in depth (measured: 2-11 cm while the hand
+    hovers over a block). ``scaled``: the areas compared at 1 m (``full_areas`` given the angles and camera)."""
     out: dict[str, tuple[float, float, float] | None] = {}
     k = config.visible_fraction
     for colour, name in config.objects.items():
@@ -126,12 +143,15 @@ def object_positions(left: Sequence[BlobLike], right: Sequence[BlobLike], angles
         if bl is None or br is None:
             out[name] = None
             continue
+        p = _stereo(angles, (bl.u, bl.v), (br.u, br.v), camera, config.head)
         if full is not None and name in full:
             f_l, f_r = full[name]
-            if bl.area < k * f_l or br.area < k * f_r or min(bl.area, br.area) < k * max(bl.area, br.area):
+            scale = float(np.dot(p, p)) if scaled and p is not None else 1.0
+            a_l, a_r = scale * bl.area, scale * br.area
+            if a_l < k * f_l or a_r < k * f_r or min(a_l, a_r) < k * max(a_l, a_r):
                 out[name] = None
                 continue
-        out[name] = _stereo(angles, (bl.u, bl.v), (br.u, br.v), camera, config.head)
+        out[name] = p
     return out
 
 

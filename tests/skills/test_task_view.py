@@ -131,6 +131,27 @@ def test_a_block_partly_hidden_in_one_eye_is_not_seen() -> None:
     assert got == pytest.approx(tuple(p), abs=1e-6)
 
 
+def test_a_block_seen_larger_nearer_the_eyes_is_still_seen_at_rest_farther_when_areas_are_taken_at_1_m() -> None:
+    # carried nearer the eyes (a fifth of its distance), its blob is 1 / 0.8^2 = 1.56 times larger; back at rest
+    # the raw area is under 70 % of that largest one (not seen: its release would never be found); at 1 m the
+    # two sizes are the same
+    rest = np.array([0.62, -0.35, -0.55])
+    near = 0.8 * rest
+    def seen(p: np.ndarray, area: float) -> tuple[list[Blob], list[Blob]]:
+        return [Blob("red", *project(p, "left"), area=area)], [Blob("red", *project(p, "right"), area=area)]
+    left, right = seen(near, 200.0 / 0.64)
+    raw = task_view.full_areas({}, left, right)
+    at_1m = task_view.full_areas({}, left, right, angles=ANGLES, camera=CAMERA)
+    assert at_1m["block_red"][0] == pytest.approx(200.0 / 0.64 * float(near @ near), rel=1e-6)
+    left, right = seen(rest, 200.0)
+    assert task_view.object_positions(left, right, ANGLES, CAMERA, full=raw)["block_red"] is None
+    got = task_view.object_positions(left, right, ANGLES, CAMERA, full=at_1m, scaled=True)["block_red"]
+    assert got == pytest.approx(tuple(rest), abs=1e-6)
+    # half hidden at rest, it is still not seen
+    half = [Blob("red", left[0].u + 3, left[0].v, area=100.0)]
+    assert task_view.object_positions(half, right, ANGLES, CAMERA, full=at_1m, scaled=True)["block_red"] is None
+
+
 def test_the_elbow_marker_is_the_stereo_pair_whose_rays_meet_not_the_nearest_blob_in_each_eye() -> None:
     from skills.blobs import CYAN
 
