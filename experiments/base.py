@@ -63,6 +63,8 @@ class Experiment(ABC, Generic[R]):
     variant_timeout_s: ClassVar[float] = 600.0  #: variant experiments: the ceiling of one run
     seconds_per_trial: ClassVar[float] = 8.0  #: one-run experiments: the run's ceiling grows by this per trial
     all_stages: ClassVar[bool] = False  #: run every stage of the config with its gates (else the first, no gate)
+    #: the runner sets the learner's stop to its ``--samples`` budget (False: the config's own stop rule)
+    learner_budget: ClassVar[bool] = True
 
     def variants(self, trials: int, seed: int = 0) -> list[tuple[str, dict[str, dict[str, Any]]]]:
         """Several runs instead of one: ``(label, actor overrides)`` per run (an override may set ``impl``);

@@ -77,11 +77,12 @@ class Program(Experiment[ProgramReport]):
     default_trials = 20
     seconds_per_trial = 300.0  # a task of 4 moves is 24.6 s of sim time, and its replay about a minute per move
 
+    # the learner as the config has it (stop "learned": done once its maps meet the stage's gate), not the runner's
+    # fixed budget (the watch-only config has no learner)
+    learner_budget = False
+
     def overrides(self, trials: int) -> dict[str, dict[str, Any]]:
-        # the learner as the config has it (stop "learned": done once its maps meet the stage's gate), not the
-        # runner's fixed budget: learning on after the babbling, from the fixations the grasper's and the
-        # watcher's gazes give, spoilt the arm-head map (a dev run: open-loop errors 80-120 px, every reach lost)
-        return {"task_teacher": {"tasks": max(1, trials)}, "learner": {"stop": "learned"}}
+        return {"task_teacher": {"tasks": max(1, trials)}}
 
     def plot(self, fig: Any, report: ProgramReport) -> None:
         if report.replays:

@@ -53,7 +53,8 @@ def experiment_config(base: SupervisorConfig, exp: Experiment, *, seed: int, sam
     actors = {k: v.model_copy(deep=True) for k, v in base.actors.items()}
     # The thesis' experiments learn a fixed budget of samples (the developmental run learns until it has learned).
     runner: dict[str, dict[str, Any]] = {"body": {"seed": seed}, "babbler": {"seed": seed},
-                                         "learner": {"stop": "budget", "budget": samples, "seed": seed},
+                                         "learner": ({"stop": "budget", "budget": samples} if exp.learner_budget
+                                                     else {}) | {"seed": seed},
                                          "reacher": {"seed": seed + 1}, "servo": {"seed": seed}}
     values: dict[str, dict[str, Any]] = {}
     for actor, update in [*runner.items(), *BASE_OVERRIDES.items()]:

@@ -119,6 +119,9 @@ def full_areas(full: Mapping[str, tuple[float, float]], left: Sequence[BlobLike]
     for colour, name in config.objects.items():
         bl, br = _best(left, colour, config.min_area), _best(right, colour, config.min_area)
         scale = _distance_scale(bl, br, angles, camera, config.head)
+        if scale != 1.0 and min(bl.area, br.area) < config.visible_fraction * max(bl.area, br.area):
+            # (the eyes see different parts of it: its triangulated distance, and so its size at 1 m, is wrong)
+            continue
         a_l, a_r = out.get(name, (0.0, 0.0))
         out[name] = (max(a_l, scale * bl.area if bl is not None else 0.0),
                      max(a_r, scale * br.area if br is not None else 0.0))

@@ -91,3 +91,15 @@ def test_same_seed_same_report_other_seed_other_report(tmp_path):
     keys = ("true_rad", "predicted_rad", "fraction_within_0_05_rad", "held_out")
     assert all(getattr(a, k) == getattr(b, k) for k in keys), "lockstep runs with the same seed differ"
     assert a.true_rad != c.true_rad
+
+
+@pytest.mark.parametrize("config", ["program", "program_watch"])
+def test_the_program_experiment_keeps_the_configs_learner_and_builds_on_the_watch_only_config(tmp_path, config):
+    base = load_config(Path(config))
+    cfg = experiment_config(base, lookup("program"), seed=0, samples=2000, trials=3, out=tmp_path)
+    assert cfg.actors["task_teacher"].config["tasks"] == 3
+    if "learner" in base.actors:  # its stop rule and samples as the config has them, not the runner's budget
+        assert cfg.actors["learner"].config["stop"] == base.actors["learner"].config["stop"] == "learned"
+        assert "budget" not in cfg.actors["learner"].config
+    else:
+        assert "learner" not in cfg.actors
