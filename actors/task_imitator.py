@@ -317,8 +317,11 @@ class TaskImitator(Actor):
         camera = (frame.left.fx, frame.left.fy, frame.left.cx, frame.left.cy)
         found_l = [b for b in blobs.find_blobs(rgb_l, self._ranges).values() if b is not None]
         found_r = [b for b in blobs.find_blobs(rgb_r, self._ranges).values() if b is not None]
+        seg = task_program.SegmenterState.from_dict(st.segmenter) if st.segmenter else \
+            task_program.new_state(self.config.objects.values(), self._tracker, self._axis)
+        resting = [tr.name for tr in seg.tracks if tr.mode is task_program.ObjectState.REST]
         full = task_view.full_areas({k: (v[0], v[1]) for k, v in st.full_area.items()}, found_l, found_r,
-                                    self._view, angles, camera)
+                                    self._view, angles, camera, only=resting)
         st.full_area = {k: [a, b] for k, (a, b) in full.items()}
         objects = task_view.object_positions(found_l, found_r, angles, camera, self._view, full, scaled=True)
         for colour in task_view.unknown_colours(found_l, found_r, self._view):
@@ -351,8 +354,6 @@ class TaskImitator(Actor):
                 if len(first) < n:
                     st.first_seen = {**st.first_seen, name: [*first, list(p)]}
                 st.last_seen = {**st.last_seen, name: [*st.last_seen.get(name, []), list(p)][-n:]}
-        seg = task_program.SegmenterState.from_dict(st.segmenter) if st.segmenter else \
-            task_program.new_state(self.config.objects.values(), self._tracker, self._axis)
         seg, events = task_program.update(seg, task_program.Frame(time=t, hand=hand, objects=objects))
         for ev in events:
             log.info("task_imitator: task %s: %s %s at %.2f s", st.sequence, ev.kind.value, ev.obj, ev.time)

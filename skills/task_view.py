@@ -24,7 +24,7 @@ The positions feed :mod:`skills.task_program`'s trackers (metres, its defaults).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -109,14 +109,18 @@ def _distance_scale(bl: BlobLike | None, br: BlobLike | None, angles: tuple[floa
 
 def full_areas(full: Mapping[str, tuple[float, float]], left: Sequence[BlobLike], right: Sequence[BlobLike],
                config: TaskViewConfig = TaskViewConfig(), angles: tuple[float, float, float, float] | None = None,
-               camera: tuple[float, float, float, float] | None = None) -> dict[str, tuple[float, float]]:
+               camera: tuple[float, float, float, float] | None = None,
+               only: Collection[str] | None = None) -> dict[str, tuple[float, float]]:
     """The largest blob area each known object has had in each eye, ``(left, right)``, updated with this frame's
     blobs: what the object looks like unoccluded. With the head's ``angles`` and the ``camera``, areas at 1 m
     (``area * d^2`` [px m^2], :func:`_distance_scale`): a block lifted toward the eyes looks larger (a quarter
     larger, 12 cm up at 0.7 m), and its raw area would have put it at rest again under ``visible_fraction``,
-    never seen, its release never found. Without: raw areas [px]."""
+    never seen, its release never found. Without: raw areas [px]. ``only``: the objects to update (the others
+    kept), e.g. those at rest: a lifted block shows its sides too, a third larger even at 1 m."""
     out = dict(full)
     for colour, name in config.objects.items():
+        if only is not None and name not in only:
+            continue
         bl, br = _best(left, colour, config.min_area), _best(right, colour, config.min_area)
         scale = _distance_scale(bl, br, angles, camera, config.head)
         if scale != 1.0 and min(bl.area, br.area) < config.visible_fraction * max(bl.area, br.area):

@@ -150,6 +150,11 @@ def test_a_block_seen_larger_nearer_the_eyes_is_still_seen_at_rest_farther_when_
     # half hidden at rest, it is still not seen
     half = [Blob("red", left[0].u + 3, left[0].v, area=100.0)]
     assert task_view.object_positions(half, right, ANGLES, CAMERA, full=at_1m, scaled=True)["block_red"] is None
+    # a block not at rest (lifted, showing its sides) does not set its size: only the named ones are updated
+    larger = task_view.full_areas(at_1m, [Blob("red", *project(near, "left"), area=500.0)],
+                                  [Blob("red", *project(near, "right"), area=500.0)], angles=ANGLES, camera=CAMERA,
+                                  only=["block_blue"])
+    assert larger["block_red"] == at_1m["block_red"]
 
 
 def test_the_elbow_marker_is_the_stereo_pair_whose_rays_meet_not_the_nearest_blob_in_each_eye() -> None:
