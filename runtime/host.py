@@ -110,6 +110,8 @@ class ActorHost:
         self.last_tick = -1
         """Non-clock: the last tick answered (on_clock ran). Clock: the last tick published."""
         self._ticks: dict[int, tuple[Tick, float]] = {}
+        self._deferred: list[tuple[int, str, bytes]] = []
+        """Tick-stamped events waiting for this actor's on_clock of their tick (:meth:`_defers`)."""
         self._out_tick: int | None = None
         self._cache: dict[int, list[tuple[str, bytes]]] = {}
         self._emitted_keys: set[str] = set()
@@ -245,9 +247,15 @@ class ActorHost:
             return
         self._dispatch(key, msg)
 
-    def _dispatch(self, key: str, msg: Message) -> None:
+    def _dispatch(self, key: str, msg: Message, defer: bool = True) -> None:
         h = msg.header
         framed = self.frames is not None and self.frames.takes(key)
+        if defer and not framed and self._defers(msg):
+            assert h.tick is not None
+            self._deferred.append((h.tick, key, encode(msg)))
+            if self.actor.checkpoint_on == "message":
+                self._save_checkpoint()  # held, not yet handled: in the checkpoint, so a restart loses nothing
+            return
         if self.barrier is not None and framed:
             # The clock: a replayed copy of a command it already stepped with has a sequence number at or below
             # the cut, and a tick it has stepped; a late command from a lagging participant has a new one and acts
@@ -312,6 +320,22 @@ class ActorHost:
 
     # ---------------------------------------------------------------- lockstep: participants and observers
 
+    def _defers(self, msg: Message) -> bool:
+        """Lockstep determinism: an event another actor published in its tick ``t`` (stamped ``t``) reaches an actor
+        that runs ticks before or after its own ``on_clock(t)``, as the processes happen to run. It is handled after
+        it, always (it arrives before tick ``t + 1``'s frame can complete: its sender's ack precedes the tick)."""
+        t = msg.header.tick
+        return (self.frames is not None and self.barrier is None and t is not None and t > self.last_tick
+                and not isinstance(msg, Tick | TickAck))
+
+    def _flush_deferred(self, k: int) -> None:
+        """Handle, in arrival order, the deferred events of ticks up to ``k`` (just run)."""
+        due = [(key, payload) for t, key, payload in self._deferred if t <= k]
+        if due:
+            self._deferred = [d for d in self._deferred if d[0] > k]
+            for key, payload in due:
+                self._dispatch(key, decode(key, payload, self.registry), defer=False)
+
     def _on_tick_msg(self, tick: Tick) -> None:
         if self.barrier is not None:
             return  # the clock does not answer ticks
@@ -375,6 +399,7 @@ class ActorHost:
         frame = self.frames.take(k) if self.frames is not None else TickFrame(tick=k)
         self._call_on_clock(k, frame)
         self.last_tick = k
+        self._flush_deferred(k)  # (their outputs precede the ack, as the tick's own)
         participant = self.name in tick.participants
         if participant:  # the ack's number goes into the checkpoint, which is written before the ack goes out
             key = ack_key(self.name)
@@ -657,6 +682,7 @@ class ActorHost:
             "impl": self.actor.impl, "out_seq": self.out_seq, "last_tick": self.last_tick,
             "seen_tick": self.seen_tick, "clock_cut": self.clock_cut,
             "cache": {str(t): [[k, p] for k, p in items] for t, items in self._cache.items()},
+            "deferred": [[t, k, p] for t, k, p in self._deferred],
             "state": self._state_tree(),
         })
 
@@ -681,6 +707,7 @@ class ActorHost:
         self.seen_tick = {k: {s: int(t) for s, t in v.items()} for k, v in saved.get("seen_tick", {}).items()}
         self.clock_cut = {k: {s: int(q) for s, q in v.items()} for k, v in saved.get("clock_cut", {}).items()}
         self._cache = {int(t): [(k, bytes(p)) for k, p in items] for t, items in saved.get("cache", {}).items()}
+        self._deferred = [(int(t), k, bytes(p)) for t, k, p in saved.get("deferred", [])]
         if self.frames is not None:
             self.frames.restore(self.last_tick if not self.actor.is_clock else self.last_tick - 1)
         log.info("actor=%s resumed from checkpoint %s at tick %d", self.name, self.checkpoint_path, self.last_tick)

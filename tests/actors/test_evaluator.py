@@ -203,25 +203,30 @@ def got(rig: BusRig, since: int = 0) -> dict[str, Message]:
 def test_over_the_bus():
     rig = BusRig(ReachEvaluator(), participant=False)  # it watches; the clock does not wait for it
     rig.tick(0, [(POSES_KEY, poses(0, (0.3, 0.1, 0.9)))])
-    # The reacher's trial of tick 5 comes before the evaluator has tick 5's poses: it waits for them.
+    # The reacher's trial of tick 5 comes before the evaluator has run tick 5: the host holds it until then
+    # (lockstep: an event of tick t is handled after the receiver's own tick t, whenever it arrives).
     rig.publish(TRIAL_KEY, trial(0, 0, 5))
     rig.host.drain()
-    assert got(rig) == {} and len(rig.actor.state.waiting) == 1
+    assert got(rig) == {} and len(rig.host._deferred) == 1 and not rig.actor.state.trials
     for k in range(1, 6):
         rig.tick(k, [(POSES_KEY, poses(k, (0.3, 0.1, 0.9 + 0.012 * k)))])
     h = rig.host
     assert h.counters["handler_errors"] == 0 and h.counters["rejected"] == 0 and h.last_tick == 5
+    assert not h._deferred
     out = got(rig)
     assert out["metrics/evaluator/reach_within_8cm"].value == 1.0
     assert out["metrics/evaluator/reach_distance_median"].value == pytest.approx(0.06)
     assert out["metrics/evaluator/reach_distance_median"].unit == "m"
     assert "experiment/report/reach" in out
-    assert all(m.header.tick == 5 for m in out.values())  # published by on_clock(5)
+    assert all(m.header.tick is None for m in out.values())  # the held trial's own outputs, right after tick 5
     assert not any(k.startswith("clock/ack/") for k, _ in rig.outputs())  # not a participant: no acks
-    # A trial whose poses are in is evaluated on arrival (event outputs, no tick).
+    # A trial whose poses are in is evaluated once the evaluator has run the tick it was sent in (event outputs,
+    # no tick).
     mark = rig.mark()
     rig.publish(TRIAL_KEY, trial(1, 1, 4, sent=6))
     rig.host.drain()
+    assert got(rig, mark) == {}
+    rig.tick(6, [(POSES_KEY, poses(6, (0.3, 0.1, 0.9)))])
     out = got(rig, mark)
     n = out["metrics/evaluator/reach_trials"]
     assert n.value == 2 and n.header.tick is None
@@ -233,11 +238,12 @@ def test_restarted_from_its_checkpoint_it_continues_like_an_undisturbed_one(tmp_
     for rig in (ref, a):
         for k in range(4):
             rig.tick(k, [(POSES_KEY, poses(k, (0.3, 0.1, 0.9 + 0.01 * k)))])
-        rig.publish(TRIAL_KEY, trial(0, 1, 6))  # waits for tick 6
+        rig.publish(TRIAL_KEY, trial(0, 1, 6))  # of tick 6: held until the evaluator has run tick 6
         rig.host.drain()
-    assert len(a.actor.state.waiting) == 1
+    assert len(a.host._deferred) == 1
     b = BusRig(ReachEvaluator(), path, participant=False)  # killed between ticks 3 and 4
-    assert b.host.last_tick == 3 and len(b.actor.state.waiting) == 1 and list(b.actor.state.ticks) == [0, 1, 2, 3]
+    # the held trial came through the checkpoint
+    assert b.host.last_tick == 3 and len(b.host._deferred) == 1 and list(b.actor.state.ticks) == [0, 1, 2, 3]
     mark = ref.mark()
     for rig in (ref, b):
         for k in range(4, 8):
@@ -254,11 +260,11 @@ def test_killed_mid_tick_after_an_event_it_reruns_the_tick_with_its_inputs(tmp_p
     for k in range(5):
         a.tick(k, [(POSES_KEY, poses(k, (0.3, 0.1, 0.9)))])
     a.publish(POSES_KEY, poses(5, (0.3, 0.1, 0.95)))  # tick 5's poses arrive...
-    a.publish(TRIAL_KEY, trial(0, 0, 5))  # ...then a trial (an event: checkpointed after it)...
+    a.publish(TRIAL_KEY, trial(0, 0, 5))  # ...then a trial of tick 5 (held for it, and checkpointed)...
     a.host.drain()
     assert a.host.last_tick == 4  # ...and it is killed before the clock's Tick(5)
     b = BusRig(ReachEvaluator(), path, participant=False)
-    assert len(b.actor.state.waiting) == 1  # the trial came through the checkpoint
+    assert len(b.host._deferred) == 1  # the trial came through the checkpoint
     # The restarted clock replays tick 5: the same poses (same header), then Tick(5, replay).
     b.tick(5, [(POSES_KEY, poses(5, (0.3, 0.1, 0.95)))], replay=True)
     assert b.host.last_tick == 5

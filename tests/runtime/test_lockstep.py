@@ -30,6 +30,7 @@ A_KEY = KEYS.declare("test/lockstep/a", Reading)
 B_KEY = KEYS.declare("test/lockstep/b", Reading)
 MANY_KEY = KEYS.declare("test/lockstep/many/*", Note)
 OUT_KEY = KEYS.declare("test/lockstep/out", Reading)
+CUE_KEY = KEYS.declare("test/lockstep/cue", Note)
 
 
 class Frame(TickFrame):
@@ -169,6 +170,46 @@ def test_the_host_joins_tick_frames_and_acknowledges_after_the_outputs():
     order = [k for k, _ in bus.published if k in (OUT_KEY, ack_key("summer"))]
     assert order == [OUT_KEY, ack_key("summer")] * 2
     assert [decode(k, p).tick for k, p in bus.published if k == ack_key("summer")] == [0, 1]
+
+
+class Listener(Summer):
+    """The summer with an event input: it notes the order of its ticks and its cues."""
+
+    inputs = {CUE_KEY: "on_cue"}
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: list[str] = []
+
+    def on_clock(self, tick, frame):
+        self.calls.append(f"tick {tick}")
+        return super().on_clock(tick, frame)
+
+    def on_cue(self, m: Note) -> None:
+        self.calls.append(m.text)
+
+
+def test_an_event_of_tick_t_is_handled_after_the_actors_own_tick_t_whenever_it_arrives():
+    """Lockstep determinism: a cue another actor published in its tick 0 may arrive before this actor's tick-0
+    frame is complete or after; either way it is handled after ``on_clock(0)`` (and before the ack). A cue of a
+    tick already run, or with no tick, is handled at once."""
+    bus = MemoryBus()
+    host = ActorHost(Listener(), bus.transport(), clock=Clock())
+    host.start()
+    tick(bus, 0)
+    send(bus, CUE_KEY, Note(text="cue of tick 0, early"), 0, source="teacher")
+    host.drain()
+    assert host.actor.calls == []  # its frame is not complete: the cue waits for the tick
+    send(bus, A_KEY, Reading(value=1.0), 0)
+    send(bus, B_KEY, Reading(value=0.0), 0, source="peer")
+    host.drain()
+    assert host.actor.calls == ["tick 0", "cue of tick 0, early"]
+    order = [k for k, _ in bus.published if k in (OUT_KEY, ack_key("summer"))]
+    assert order == [OUT_KEY, ack_key("summer")]
+    send(bus, CUE_KEY, Note(text="cue of tick 0, late"), 0, source="caregiver")
+    bus.transport().publish(CUE_KEY, encode(Note(text="untimed").stamped(Header(seq=9, source="supervisor"))))
+    host.drain()
+    assert host.actor.calls[2:] == ["cue of tick 0, late", "untimed"]
 
 
 def test_a_participant_runs_without_the_missing_port_after_its_timeout(caplog):
