@@ -251,8 +251,7 @@ class ActorHost:
         h = msg.header
         framed = self.frames is not None and self.frames.takes(key)
         if defer and not framed and self._defers(msg):
-            assert h.tick is not None
-            self._deferred.append((h.tick, key, encode(msg)))
+            self._deferred.append((h.tick or 0, key, encode(msg)))
             if self.actor.checkpoint_on == "message":
                 self._save_checkpoint()  # held, not yet handled: in the checkpoint, so a restart loses nothing
             return

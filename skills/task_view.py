@@ -97,14 +97,12 @@ def _best(blobs: Sequence[BlobLike], colour: str, min_area: float) -> BlobLike |
     return max(cands, key=lambda b: b.area) if cands else None
 
 
-def _distance_scale(bl: BlobLike | None, br: BlobLike | None, angles: tuple[float, float, float, float] | None,
-                    camera: tuple[float, float, float, float] | None, head: HeadGeometry) -> float:
+def _distance_scale(bl: BlobLike, br: BlobLike, angles: tuple[float, float, float, float],
+                    camera: tuple[float, float, float, float], head: HeadGeometry) -> float | None:
     """``d^2`` [m^2], ``d`` the object's distance from the head base (triangulated from both blobs), so that
-    ``area * d^2`` is its size at 1 m whatever its distance; 1 without both blobs, the angles and the camera."""
-    if bl is None or br is None or angles is None or camera is None:
-        return 1.0
+    ``area * d^2`` is its size at 1 m whatever its distance; None where the rays do not meet."""
     p = _stereo(angles, (bl.u, bl.v), (br.u, br.v), camera, head)
-    return 1.0 if p is None else float(np.dot(p, p))
+    return None if p is None else float(np.dot(p, p))
 
 
 def full_areas(full: Mapping[str, tuple[float, float]], left: Sequence[BlobLike], right: Sequence[BlobLike],
@@ -122,10 +120,11 @@ def full_areas(full: Mapping[str, tuple[float, float]], left: Sequence[BlobLike]
         if only is not None and name not in only:
             continue
         bl, br = _best(left, colour, config.min_area), _best(right, colour, config.min_area)
-        scale = _distance_scale(bl, br, angles, camera, config.head)
-        if scale != 1.0 and min(bl.area, br.area) < config.visible_fraction * max(bl.area, br.area):
-            # (the eyes see different parts of it: its triangulated distance, and so its size at 1 m, is wrong)
-            continue
+        scale = 1.0
+        if angles is not None and camera is not None and bl is not None and br is not None:
+            if min(bl.area, br.area) < config.visible_fraction * max(bl.area, br.area):
+                continue  # the eyes see different parts of it: its distance, and so its size at 1 m, is wrong
+            scale = _distance_scale(bl, br, angles, camera, config.head) or 1.0
         a_l, a_r = out.get(name, (0.0, 0.0))
         out[name] = (max(a_l, scale * bl.area if bl is not None else 0.0),
                      max(a_r, scale * br.area if br is not None else 0.0))
