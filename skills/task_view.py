@@ -121,10 +121,14 @@ def full_areas(full: Mapping[str, tuple[float, float]], left: Sequence[BlobLike]
             continue
         bl, br = _best(left, colour, config.min_area), _best(right, colour, config.min_area)
         scale = 1.0
-        if angles is not None and camera is not None and bl is not None and br is not None:
-            if min(bl.area, br.area) < config.visible_fraction * max(bl.area, br.area):
-                continue  # the eyes see different parts of it: its distance, and so its size at 1 m, is wrong
-            scale = _distance_scale(bl, br, angles, camera, config.head) or 1.0
+        if angles is not None and camera is not None:
+            if bl is None or br is None or min(bl.area, br.area) < config.visible_fraction * max(bl.area, br.area):
+                # in one eye only it has no distance; where the eyes see different parts of it, a wrong one
+                continue
+            d2 = _distance_scale(bl, br, angles, camera, config.head)
+            if d2 is None:
+                continue
+            scale = d2
         a_l, a_r = out.get(name, (0.0, 0.0))
         out[name] = (max(a_l, scale * bl.area if bl is not None else 0.0),
                      max(a_r, scale * br.area if br is not None else 0.0))

@@ -155,6 +155,10 @@ def test_a_block_seen_larger_nearer_the_eyes_is_still_seen_at_rest_farther_when_
                                   [Blob("red", *project(near, "right"), area=500.0)], angles=ANGLES, camera=CAMERA,
                                   only=["block_blue"])
     assert larger["block_red"] == at_1m["block_red"]
+    # seen by one eye only it has no distance: its raw area does not enter the sizes at 1 m
+    one_eye = task_view.full_areas(at_1m, [Blob("red", *project(rest, "left"), area=500.0)], [], angles=ANGLES,
+                                   camera=CAMERA)
+    assert one_eye["block_red"] == at_1m["block_red"]
 
 
 def test_the_elbow_marker_is_the_stereo_pair_whose_rays_meet_not_the_nearest_blob_in_each_eye() -> None:
