@@ -10,10 +10,12 @@ hand-over.
 ``on_clock(k, frame)``, stamps its outputs with ``header.tick = k``, checkpoints, and acknowledges the tick
 if the actor is a participant. The outputs of the last two ticks are kept (and checkpointed): on a replayed
 tick (the clock restarted, or a participant came alive) the host publishes them again and re-acknowledges,
-so the newcomer gets its frame and a restarted clock its commands. A tick-stamped message is a duplicate,
-and dropped, when a message of the same or a later tick from the same source on the same key was already
-received. A restarted actor resumes from the checkpoint of the last tick it answered and re-runs the
-interrupted one: same inputs, same state, same outputs.
+so the newcomer gets its frame and a restarted clock its commands. Events an actor's handlers send are stamped
+with its next tick (:meth:`ActorHost._event_tick`), and a receiver handles an event of tick t after its own
+``on_clock(t)`` (:meth:`ActorHost._defers`). A tick-stamped event is a duplicate, and dropped, when one with the
+same or a later (tick, seq) from the same source on the same key was already received. A restarted actor
+resumes from the checkpoint of the last tick it answered and re-runs the interrupted one: same inputs, same
+state, same outputs, same sequence numbers (what its ``on_start`` sends waits until after that tick).
 
 For the clock actor (the body) the host runs the :class:`~runtime.lockstep.Barrier`: publish tick k, wait for
 the participants' acknowledgements (their commands come before them), call ``on_clock(k + 1, frame of k)``.
@@ -72,6 +74,14 @@ _KEEP_TICKS = 2
 """Ticks whose outputs are kept for replays: a lag-1 port needs the tick before the replayed one."""
 
 
+def _seen_pair(saved: Any) -> tuple[int, int]:
+    """A checkpoint's newest (tick, seq) of one key and source; a checkpoint from before seq was kept has the
+    tick only, and then every message of that tick counts as seen."""
+    if isinstance(saved, list | tuple):
+        return int(saved[0]), int(saved[1])
+    return int(saved), 2**62
+
+
 class ActorHost:
     def __init__(
         self,
@@ -100,10 +110,10 @@ class ActorHost:
         self.duplicates = 0
         self.last_in: dict[str, dict[str, int]] = {}
         self.out_seq: dict[str, int] = {}
-        self.seen_tick: dict[str, dict[str, int]] = {}
+        self.seen_tick: dict[str, dict[str, tuple[int, int]]] = {}
+        """Per input key and source, the newest (tick, seq) received (tick-stamped events only)."""
         self.clock_cut: dict[str, dict[str, int]] = {}
         """The clock: per input key and source, the last sequence number of a message it has stepped with."""
-        """Per input key and source, the newest tick received (tick-stamped messages only)."""
         self.sim_time = 0.0
         self.stopped = threading.Event()
         self.frames = FrameAssembler(actor.Frame) if actor.Frame is not None else None
@@ -115,6 +125,8 @@ class ActorHost:
         self._out_tick: int | None = None
         self._cache: dict[int, list[tuple[str, bytes]]] = {}
         self._emitted_keys: set[str] = set()
+        self._held_start: list[tuple[str, Message]] = []
+        """A restored actor's on_start outputs, sent after the tick it re-runs (:meth:`_go_active`)."""
         self.barrier: Barrier | None = None
         self._replay_due = False
         self._next_realtime = 0.0
@@ -152,7 +164,13 @@ class ActorHost:
 
     def _go_active(self) -> None:
         self.state = "active"
-        self._emit(self._guard(self.actor.on_start))
+        outputs = self._guard(self.actor.on_start)
+        if self.frames is not None and self.barrier is None and self.last_tick >= 0:
+            # Restored: the interrupted tick runs again first, so its outputs get the sequence numbers they had
+            # (receivers drop them as copies by (tick, seq)); what on_start sends follows it, stamped as an event.
+            self._held_start = list(outputs or ())
+        else:
+            self._emit(outputs)
         if self.actor.is_clock and self.last_tick >= 0:
             self._replay_due = True  # restored: repeat the last tick once the stage (participants) is known
 
@@ -265,12 +283,14 @@ class ActorHost:
                 self.duplicates += 1
                 return
         elif h.tick is not None and not isinstance(msg, Tick | TickAck) and not framed:
-            # Frames drop their own duplicates (one message per port and tick, the first); events need this.
+            # Frames drop their own duplicates (one message per port and tick, the first); events need this. A
+            # sender's tick and its sequence number on the key both grow: one at or below the newest pair seen is
+            # a replayed copy (a restarted sender re-running a tick sends the same pairs again).
             seen = self.seen_tick.setdefault(key, {})
-            if h.tick <= seen.get(h.source, -1):
+            if (h.tick, h.seq) <= seen.get(h.source, (-1, 0)):
                 self.duplicates += 1  # a replayed tick's output we already have
                 return
-            seen[h.source] = h.tick
+            seen[h.source] = (h.tick, h.seq)
         self.last_in.setdefault(key, {})[h.source] = h.seq
         self.sim_time = max(self.sim_time, h.sim_time)
         if isinstance(msg, Tick) and key == TICK_KEY:
@@ -399,6 +419,9 @@ class ActorHost:
         self._call_on_clock(k, frame)
         self.last_tick = k
         self._flush_deferred(k)  # (their outputs precede the ack, as the tick's own)
+        if self._held_start:
+            held, self._held_start = self._held_start, []
+            self._emit(held)
         participant = self.name in tick.participants
         if participant:  # the ack's number goes into the checkpoint, which is written before the ack goes out
             key = ack_key(self.name)
@@ -545,8 +568,21 @@ class ActorHost:
                                 self._out_tick)
                     continue
                 self._emitted_keys.add(key)
-            self._publish(key, msg, tick=self._out_tick)
+            self._publish(key, msg, tick=self._out_tick if self._out_tick is not None else self._event_tick())
             self.counters["messages_out"] += 1
+
+    def _event_tick(self) -> int | None:
+        """The tick stamped on what a lockstep actor's event handlers send: the next one, ``last_tick + 1``.
+
+        An event of tick ``t`` is handled after this actor's ``on_clock(t)`` and before its ``on_clock(t + 1)``
+        (:meth:`_defers`), maybe after its ack of ``t``: what it sends is published before its ack of ``t + 1``,
+        so a receiver has it before its own ``on_clock(t + 2)``, and, stamped ``t + 1``, handles it after its
+        ``on_clock(t + 1)``, whenever it arrives. Each hop of a chain of events takes one tick, the same in every
+        run; unstamped, the receiver handled it before or after a tick as the processes happened to run.
+        The clock and actors without ticks send unstamped."""
+        if self.frames is None or self.barrier is not None or self.last_tick < 0:
+            return None
+        return self.last_tick + 1
 
     def _publish(self, key: str, msg: Message, tick: int | None = None, seq: int | None = None) -> None:
         if seq is None:
@@ -703,7 +739,7 @@ class ActorHost:
         # Sequence numbers continue, so a restart looks to subscribers like a pause, not a new source.
         self.out_seq = {k: int(v) for k, v in saved.get("out_seq", {}).items()}
         self.last_tick = int(saved.get("last_tick", -1))
-        self.seen_tick = {k: {s: int(t) for s, t in v.items()} for k, v in saved.get("seen_tick", {}).items()}
+        self.seen_tick = {k: {s: _seen_pair(t) for s, t in v.items()} for k, v in saved.get("seen_tick", {}).items()}
         self.clock_cut = {k: {s: int(q) for s, q in v.items()} for k, v in saved.get("clock_cut", {}).items()}
         self._cache = {int(t): [(k, bytes(p)) for k, p in items] for t, items in saved.get("cache", {}).items()}
         self._deferred = [(int(t), k, bytes(p)) for t, k, p in saved.get("deferred", [])]

@@ -343,7 +343,8 @@ def test_over_the_bus_stage_announcement_resends_models():
     rig.host.drain()
     sent = [(key, m) for key, m in rig.outputs(mark) if key.startswith(MODEL_KEY[:-1])]
     assert sorted(m.map for _, m in sent) == ["arm_head", "head_arm", "min_order_smm"]
-    assert all(m.version == 1 and m.header.tick is None for _, m in sent)  # events, not tick outputs
+    # events, not tick 7's outputs: stamped with the next tick, which receivers handle them after
+    assert all(m.version == 1 and m.header.tick == 8 for _, m in sent)
 
 
 # ------------------------------------------------------------------------------------------ checkpoints
@@ -393,12 +394,21 @@ def test_restarted_from_its_checkpoint_it_continues_like_an_undisturbed_one(tmp_
     assert new is not old and again.host.last_tick == 119
     assert counts(new) == counts(old)
     assert_same_maps(old, new, q[120:])
-    # On start it re-sent the maps it had published (events, for late subscribers).
-    resent = [m for key, m in again.outputs() if key.startswith("learner/model/")]
-    assert sorted(m.map for m in resent) == ["arm_head", "head_arm", "min_order_smm"]
-    assert all(m.header.tick is None and m.version == old.maps[m.map].version for m in resent)
+    # On start it re-sends the maps it had published (events, for late subscribers), after the tick it re-runs:
+    # that tick's outputs keep the sequence numbers a receiver may have seen already, and are dropped as copies.
+    assert not [m for key, m in again.outputs() if key.startswith("learner/model/")]
     mark_ref, mark_new = ref.mark(), again.mark()
-    for k in range(120, 260):
+    ref.tick(120, learner_inputs(120, q[120]))
+    again.tick(120, learner_inputs(120, q[120]))
+    first_new = again.outputs(mark_new)
+    resent = [(key, m) for key, m in first_new if key.startswith("learner/model/") and m.header.tick == 121]
+    assert sorted(m.map for _, m in resent) == ["arm_head", "head_arm", "min_order_smm"]
+    assert all(m.version == old.maps[m.map].version for _, m in resent)
+    original = {key: m.header.seq for key, m in rig.outputs() if m.header.tick == 120}
+    assert all(m.header.seq == original.get(key, m.header.seq) for key, m in first_new if m.header.tick == 120)
+    assert plain([o for o in first_new if o not in resent]) == plain(ref.outputs(mark_ref))
+    mark_ref, mark_new = ref.mark(), again.mark()
+    for k in range(121, 260):
         ref.tick(k, learner_inputs(k, q[k]))
         again.tick(k, learner_inputs(k, q[k]))
     assert new.phase == ref.actor.phase == "ready" and new.samples == ref.actor.samples == 150
@@ -410,7 +420,7 @@ def test_restarted_from_its_checkpoint_it_continues_like_an_undisturbed_one(tmp_
     assert plain(after_new) == plain(after_ref)
     last_before = {key: m.header.seq for key, m in rig.outputs()}
     assert all(m.header.seq > last_before.get(key, 0) for key, m in not_acks(after_new))
-    assert [m.tick for key, m in after_new if key == "clock/ack/learner"] == list(range(120, 260))
+    assert [m.tick for key, m in first_new + after_new if key == "clock/ack/learner"] == list(range(120, 260))
     assert new.report("learning-curve") == ref.actor.report("learning-curve")
 
 

@@ -218,10 +218,10 @@ def test_over_the_bus():
     assert out["metrics/evaluator/reach_distance_median"].value == pytest.approx(0.06)
     assert out["metrics/evaluator/reach_distance_median"].unit == "m"
     assert "experiment/report/reach" in out
-    assert all(m.header.tick is None for m in out.values())  # the held trial's own outputs, right after tick 5
+    assert all(m.header.tick == 6 for m in out.values())  # the held trial's outputs, right after tick 5: events
     assert not any(k.startswith("clock/ack/") for k, _ in rig.outputs())  # not a participant: no acks
     # A trial whose poses are in is evaluated once the evaluator has run the tick it was sent in (event outputs,
-    # no tick).
+    # stamped with the next tick).
     mark = rig.mark()
     rig.publish(TRIAL_KEY, trial(1, 1, 4, sent=6))
     rig.host.drain()
@@ -229,7 +229,7 @@ def test_over_the_bus():
     rig.tick(6, [(POSES_KEY, poses(6, (0.3, 0.1, 0.9)))])
     out = got(rig, mark)
     n = out["metrics/evaluator/reach_trials"]
-    assert n.value == 2 and n.header.tick is None
+    assert n.value == 2 and n.header.tick == 7
 
 
 def test_restarted_from_its_checkpoint_it_continues_like_an_undisturbed_one(tmp_path):

@@ -212,6 +212,78 @@ def test_an_event_of_tick_t_is_handled_after_the_actors_own_tick_t_whenever_it_a
     assert host.actor.calls[2:] == ["cue of tick 0, late", "untimed"]
 
 
+ECHO_KEY = KEYS.declare("test/lockstep/echo", Note)
+
+
+class Relay(Listener):
+    """Answers each cue with an echo: an event sent by an event handler, the next link of a chain."""
+
+    outputs = (OUT_KEY, ECHO_KEY)
+
+    def on_cue(self, m: Note):
+        super().on_cue(m)
+        return [(ECHO_KEY, Note(text=f"echo of {m.text}"))]
+
+
+class EchoListener(Listener):
+    inputs = {ECHO_KEY: "on_cue"}
+
+
+def feed_tick(bus: MemoryBus, k: int, participants=("summer",)) -> None:
+    send(bus, A_KEY, Reading(value=1.0), k)
+    send(bus, B_KEY, Reading(value=0.0), k, source="peer")
+    tick(bus, k, participants)
+
+
+def test_what_an_event_handler_sends_is_stamped_with_the_next_tick_and_handled_after_the_receivers_next_tick():
+    """Lockstep determinism along a chain of events: the relay handles a cue of tick 0 after its ``on_clock(0)``;
+    its echo is stamped tick 1, so the listener handles it after its own ``on_clock(1)``, whether the echo
+    reaches it before its tick 0 or between its ticks 0 and 1. Unstamped, it was handled at once: in a different
+    place among the listener's ticks in each case."""
+    relay_bus = MemoryBus()
+    relay = ActorHost(Relay(), relay_bus.transport(), clock=Clock())
+    relay.start()
+    feed_tick(relay_bus, 0)
+    send(relay_bus, CUE_KEY, Note(text="cue"), 0, source="teacher")
+    relay.drain()
+    assert relay.actor.calls == ["tick 0", "cue"]
+    (echo_key, echo), = [(k, p) for k, p in relay_bus.published if k == ECHO_KEY]
+    assert decode(echo_key, echo).header.tick == 1
+
+    calls = []
+    for echo_first in (True, False):
+        bus = MemoryBus()
+        host = ActorHost(EchoListener(), bus.transport(), clock=Clock())
+        host.start()
+        if echo_first:
+            bus.transport().publish(ECHO_KEY, echo)
+            feed_tick(bus, 0)
+        else:
+            feed_tick(bus, 0)
+            host.drain()
+            bus.transport().publish(ECHO_KEY, echo)
+        host.drain()
+        feed_tick(bus, 1)
+        host.drain()
+        calls.append(host.actor.calls)
+    assert calls[0] == calls[1] == ["tick 0", "tick 1", "echo of cue"]
+
+
+def test_two_events_of_one_tick_on_one_key_are_both_handled_and_a_replayed_copy_once():
+    """The duplicate rule for events compares (tick, seq): a sender may send twice on a key in one tick (its
+    ``on_clock`` and an event handler); a copy with the same tick and sequence number is a replay."""
+    bus = MemoryBus()
+    host = ActorHost(Listener(), bus.transport(), clock=Clock())
+    host.start()
+    feed_tick(bus, 0)
+    host.drain()
+    send(bus, CUE_KEY, Note(text="first"), 0, source="teacher", seq=1)
+    send(bus, CUE_KEY, Note(text="second"), 0, source="teacher", seq=2)
+    send(bus, CUE_KEY, Note(text="first"), 0, source="teacher", seq=1)  # replayed
+    host.drain()
+    assert host.actor.calls == ["tick 0", "first", "second"] and host.duplicates == 1
+
+
 def test_a_participant_runs_without_the_missing_port_after_its_timeout(caplog):
     bus, clock = MemoryBus(), Clock()
     host = ActorHost(Summer(), bus.transport(), clock=clock)
