@@ -11,8 +11,9 @@ hand-over.
 if the actor is a participant. The outputs of the last two ticks are kept (and checkpointed): on a replayed
 tick (the clock restarted, or a participant came alive) the host publishes them again and re-acknowledges,
 so the newcomer gets its frame and a restarted clock its commands. Events an actor's handlers send are stamped
-with its next tick (:meth:`ActorHost._event_tick`), and a receiver handles an event of tick t after its own
-``on_clock(t)`` (:meth:`ActorHost._defers`). A tick-stamped event is a duplicate, and dropped, when one with the
+with its next tick (:meth:`ActorHost._event_tick`), and a receiver holds the events of tick t and handles them,
+in an order that does not depend on their arrival, just before its ``on_clock(t + 1)``
+(:meth:`ActorHost._defers`). A tick-stamped event is a duplicate, and dropped, when one with the
 same or a later (tick, seq) from the same source on the same key was already received. A restarted actor
 resumes from the checkpoint of the last tick it answered and re-runs the interrupted one: same inputs, same
 state, same outputs, same sequence numbers (what its ``on_start`` sends waits until after that tick).
@@ -43,9 +44,10 @@ import numpy as np
 from runtime import checkpoint
 from runtime.actor import Actor, Outputs
 from runtime.inbox import Inbox
-from runtime.lockstep import Barrier, ClockMode, FrameAssembler, TickFrame
+from runtime.lockstep import Barrier, ClockMode, FrameAssembler, GateStep, StageGate, TickFrame
 from runtime.transport import Payload, Reply, Transport
 from schemas.base import Header, Message, NDArray
+from schemas.metrics import METRIC_KEY, Metric
 from schemas.registry import KEYS, KeyRegistry, key_matches
 from schemas.runtime import (
     ACK_KEY,
@@ -72,6 +74,13 @@ log = logging.getLogger("baltazar.host")
 _STOP = object()
 _KEEP_TICKS = 2
 """Ticks whose outputs are kept for replays: a lag-1 port needs the tick before the replayed one."""
+
+
+def _deferred_entry(saved: list[Any]) -> tuple[int, str, str, bytes]:
+    """A checkpoint's held event; one from before the source was kept sorts first among its tick's."""
+    if len(saved) == 3:
+        return int(saved[0]), "", str(saved[1]), bytes(saved[2])
+    return int(saved[0]), str(saved[1]), str(saved[2]), bytes(saved[3])
 
 
 def _seen_pair(saved: Any) -> tuple[int, int]:
@@ -120,8 +129,9 @@ class ActorHost:
         self.last_tick = -1
         """Non-clock: the last tick answered (on_clock ran). Clock: the last tick published."""
         self._ticks: dict[int, tuple[Tick, float]] = {}
-        self._deferred: list[tuple[int, str, bytes]] = []
-        """Tick-stamped events waiting for this actor's on_clock of their tick (:meth:`_defers`)."""
+        self._deferred: list[tuple[int, str, str, bytes]] = []
+        """Tick-stamped events (tick, source, key, payload), in arrival order, waiting for this actor's next
+        on_clock (:meth:`_defers`)."""
         self._out_tick: int | None = None
         self._cache: dict[int, list[tuple[str, bytes]]] = {}
         self._emitted_keys: set[str] = set()
@@ -133,6 +143,7 @@ class ActorHost:
         if actor.is_clock:
             self.settings = actor.clock_settings()
             self.barrier = Barrier(self.settings)
+            self.gate = StageGate(timeout_s=max(self.settings.ack_timeout_s, 10.0))
         self._validate_declarations()
 
     # ---------------------------------------------------------------- lifecycle
@@ -145,7 +156,7 @@ class ActorHost:
         keys = list(self.actor.inputs)
         if self.frames is not None:
             keys += [k for k in self.frames.keys() if k not in keys]
-        extra = (ACK_KEY, CURRENT_KEY) if self.actor.is_clock else (TICK_KEY,)
+        extra = (ACK_KEY, CURRENT_KEY, METRIC_KEY) if self.actor.is_clock else (TICK_KEY,)
         # A pattern already covering the key (the recorder's ``**``) must not bring it twice.
         return keys + [k for k in extra if not any(key_matches(p, k) for p in keys)]
 
@@ -199,6 +210,8 @@ class ActorHost:
             if self.settings.mode == ClockMode.REALTIME:
                 return max(0.0, min(0.1, self._next_realtime - self.clock()))
             if self.last_tick >= 0 and not self._replay_due and not self.barrier.missing():
+                if self.gate.passed is not None:
+                    return 0.05  # held at a stage's gate: the next stage's announcement comes in the inbox
                 return 0.0  # nobody to wait for: step at once (a 2 ms poll per tick was most of the body's overhead)
             return self.settings.poll_s
         return 0.1 if not self._ticks else 0.02
@@ -269,7 +282,7 @@ class ActorHost:
         h = msg.header
         framed = self.frames is not None and self.frames.takes(key)
         if defer and not framed and self._defers(msg):
-            self._deferred.append((h.tick or 0, key, encode(msg)))
+            self._deferred.append((h.tick or 0, h.source, key, encode(msg)))
             if self.actor.checkpoint_on == "message":
                 self._save_checkpoint()  # held, not yet handled: in the checkpoint, so a restart loses nothing
             return
@@ -302,6 +315,10 @@ class ActorHost:
             return
         if self.barrier is not None and isinstance(msg, StageInfo) and key == CURRENT_KEY:
             self._on_stage(msg)
+        if self.barrier is not None and isinstance(msg, Metric) and key_matches(METRIC_KEY, key):
+            self.gate.offer(key, h.tick, msg.value)  # the clock's copy of the stage's gate
+            if self._handler_for(key) is None:
+                return
         if framed:
             assert self.frames is not None
             self.counters["messages_in"] += 1
@@ -341,18 +358,21 @@ class ActorHost:
 
     def _defers(self, msg: Message) -> bool:
         """Lockstep determinism: an event another actor published in its tick ``t`` (stamped ``t``) reaches an actor
-        that runs ticks before or after its own ``on_clock(t)``, as the processes happen to run. It is handled after
-        it, always (it arrives before tick ``t + 1``'s frame can complete: its sender's ack precedes the tick)."""
+        that runs ticks before or after its own ``on_clock(t)``, and after or before other actors' events of the
+        same tick, as the processes happen to run. Every event of tick ``t`` or later is held, and handled just
+        before this actor's next ``on_clock`` after ``t`` (:meth:`_flush_deferred`): by then all have arrived (a
+        participant's events of ``t`` precede its ack of ``t``, and so tick ``t + 1``'s frame)."""
         t = msg.header.tick
-        return (self.frames is not None and self.barrier is None and t is not None and t > self.last_tick
+        return (self.frames is not None and self.barrier is None and t is not None and t >= self.last_tick
                 and not isinstance(msg, Tick | TickAck))
 
     def _flush_deferred(self, k: int) -> None:
-        """Handle, in arrival order, the deferred events of ticks up to ``k`` (just run)."""
-        due = [(key, payload) for t, key, payload in self._deferred if t <= k]
+        """Before ``on_clock(k)``: handle the held events of ticks before ``k``, by tick, then source, then in
+        the order their source sent them (arrival order within one source): the same order in every run."""
+        due = sorted((d for d in self._deferred if d[0] < k), key=lambda d: (d[0], d[1]))
         if due:
-            self._deferred = [d for d in self._deferred if d[0] > k]
-            for key, payload in due:
+            self._deferred = [d for d in self._deferred if d[0] >= k]
+            for _, _, key, payload in due:
                 self._dispatch(key, decode(key, payload, self.registry), defer=False)
 
     def _on_tick_msg(self, tick: Tick) -> None:
@@ -416,9 +436,9 @@ class ActorHost:
         del self._ticks[k]
         self.sim_time = max(self.sim_time, tick.header.sim_time)
         frame = self.frames.take(k) if self.frames is not None else TickFrame(tick=k)
+        self._flush_deferred(k)  # (what they send is stamped k: last_tick + 1)
         self._call_on_clock(k, frame)
         self.last_tick = k
-        self._flush_deferred(k)  # (their outputs precede the ack, as the tick's own)
         if self._held_start:
             held, self._held_start = self._held_start, []
             self._emit(held)
@@ -449,8 +469,18 @@ class ActorHost:
 
     def _on_stage(self, msg: StageInfo) -> None:
         """A stage transition, or an actor came alive: note the participants; a participant that has not
-        acknowledged the published tick (one that just started missed it) gets it again, as a replay."""
+        acknowledged the published tick (one that just started missed it) gets it again, as a replay. Running
+        in lockstep, the next stage waits for the tick at which the current stage's gate passes
+        (:class:`~runtime.lockstep.StageGate`, :meth:`_enter_stage`)."""
         assert self.barrier is not None
+        running = self.state == "active" and self.last_tick >= 0 and not self._replay_due
+        if running and self.settings.mode == ClockMode.LOCKSTEP:
+            if not self.gate.announce(msg, self.clock()):
+                log.info("clock: stage %s announced at tick %d; entered at the tick stage %s's gate holds",
+                         msg.stage, self.last_tick, self.gate.stage)
+                return
+        else:
+            self.gate.reset(msg)
         new = list(msg.participants)
         if new != self.barrier.participants:
             log.info("clock: stage %s, lockstep participants %s", msg.stage, new or "none")
@@ -493,7 +523,21 @@ class ActorHost:
         if self._replay_due:
             return  # restored: waits for the stage, then replays the tick it stopped at
         if b.may_advance(now):
-            self._clock_step()
+            step = self.gate.step(self.last_tick, now)
+            if step == GateStep.ENTER:
+                self._enter_stage(self.gate.enter_next())
+            elif step == GateStep.STEP:
+                self._clock_step()
+
+    def _enter_stage(self, msg: StageInfo) -> None:
+        """The next stage, at the tick its predecessor's gate passed: that tick is published again for the new
+        participants (an actor of the new stage starts at it, whenever its process comes up) and waited for."""
+        assert self.barrier is not None
+        log.info("clock: stage %s from tick %d, lockstep participants %s", msg.stage, self.last_tick,
+                 msg.participants or "none")
+        self.barrier.set_participants(list(msg.participants))
+        self.barrier.published(self.last_tick, self.clock())
+        self._publish_replay(list(self.barrier.tick_participants))
 
     def _clock_step(self) -> None:
         """``on_clock(k + 1, frame of tick k)``: apply what the participants sent for k, step, publish tick k+1."""
@@ -574,12 +618,13 @@ class ActorHost:
     def _event_tick(self) -> int | None:
         """The tick stamped on what a lockstep actor's event handlers send: the next one, ``last_tick + 1``.
 
-        An event of tick ``t`` is handled after this actor's ``on_clock(t)`` and before its ``on_clock(t + 1)``
-        (:meth:`_defers`), maybe after its ack of ``t``: what it sends is published before its ack of ``t + 1``,
-        so a receiver has it before its own ``on_clock(t + 2)``, and, stamped ``t + 1``, handles it after its
-        ``on_clock(t + 1)``, whenever it arrives. Each hop of a chain of events takes one tick, the same in every
-        run; unstamped, the receiver handled it before or after a tick as the processes happened to run.
-        The clock and actors without ticks send unstamped."""
+        The held events of tick ``t`` are handled just before this actor's ``on_clock(t + 1)`` (:meth:`_defers`),
+        whose own outputs are stamped ``t + 1``: what they send is stamped so too, published before this actor's
+        ack of ``t + 1``, and handled by a receiver just before its ``on_clock(t + 2)``, whenever it arrives. Each
+        hop of a chain of events takes one tick, the same in every run; unstamped, the receiver handled it before
+        or after one of its ticks as the processes happened to run. The clock and actors without ticks send
+        unstamped.
+        """
         if self.frames is None or self.barrier is not None or self.last_tick < 0:
             return None
         return self.last_tick + 1
@@ -717,7 +762,7 @@ class ActorHost:
             "impl": self.actor.impl, "out_seq": self.out_seq, "last_tick": self.last_tick,
             "seen_tick": self.seen_tick, "clock_cut": self.clock_cut,
             "cache": {str(t): [[k, p] for k, p in items] for t, items in self._cache.items()},
-            "deferred": [[t, k, p] for t, k, p in self._deferred],
+            "deferred": [[t, src, k, p] for t, src, k, p in self._deferred],
             "state": self._state_tree(),
         })
 
@@ -742,7 +787,7 @@ class ActorHost:
         self.seen_tick = {k: {s: _seen_pair(t) for s, t in v.items()} for k, v in saved.get("seen_tick", {}).items()}
         self.clock_cut = {k: {s: int(q) for s, q in v.items()} for k, v in saved.get("clock_cut", {}).items()}
         self._cache = {int(t): [(k, bytes(p)) for k, p in items] for t, items in saved.get("cache", {}).items()}
-        self._deferred = [(int(t), k, bytes(p)) for t, k, p in saved.get("deferred", [])]
+        self._deferred = [_deferred_entry(d) for d in saved.get("deferred", [])]
         if self.frames is not None:
             self.frames.restore(self.last_tick if not self.actor.is_clock else self.last_tick - 1)
         log.info("actor=%s resumed from checkpoint %s at tick %d", self.name, self.checkpoint_path, self.last_tick)

@@ -13,7 +13,10 @@ has acknowledged it (:class:`Barrier`): a participant silent for ``ack_timeout_s
 lagging and no longer waited for until it acknowledges a current tick. Before tick 0 the clock waits for the
 first stage announcement (``stage_timeout_s``) and then ``start_timeout_s`` for the first acks.
 
-Both are pure: no transport, no threads, time passed in. :mod:`runtime.host` drives them.
+**Stage gate** (:class:`StageGate`): the clock enters the next stage at the tick its gate passed, the same in
+every run.
+
+All are pure: no transport, no threads, time passed in. :mod:`runtime.host` drives them.
 """
 
 from __future__ import annotations
@@ -252,3 +255,108 @@ class Barrier:
         log.warning("clock: tick %d not acknowledged within %.1f s by %s; going on without waiting for them "
                     "until they catch up", self.tick, timeout, ", ".join(missing))
         return True
+
+
+class GateStep(StrEnum):
+    """What the lockstep clock does once every participant has acknowledged tick k (:meth:`StageGate.step`)."""
+
+    STEP = "step"
+    """Publish tick k + 1."""
+    HOLD = "hold"
+    """The stage's gate passed on what was measured up to tick k: wait at k for the next stage's announcement."""
+    ENTER = "enter"
+    """Enter the announced next stage at tick k (:meth:`StageGate.enter_next`): its participants answer tick k."""
+
+
+_GATE_OPS = {">=": float.__ge__, ">": float.__gt__, "<=": float.__le__, "<": float.__lt__}
+
+
+class StageGate:
+    """Lockstep determinism at a stage transition: the clock's own copy of the current stage's gate.
+
+    The supervisor judges the gate on metrics as they reach it and announces the next stage whenever that is;
+    the clock would take the announcement at whatever tick it had reached, and the next stage's actors would
+    start at that tick: a different one in every run. So the clock judges the same gate (the announcement's
+    ``advance``) on the metrics stamped up to tick k, once every participant has acknowledged k (their tick-k
+    metrics came before their acks), and enters the next stage at the first such k at which it holds: an
+    announcement that came earlier waits for that tick, and at that tick the clock waits for the announcement
+    (:class:`GateStep`). Either wait ends after ``timeout_s`` with a warning (a gate on metrics the clock never
+    sees). Metrics without a tick count at once. Pure: time passed in."""
+
+    def __init__(self, timeout_s: float = 30.0) -> None:
+        self.timeout_s = timeout_s
+        self.stage: str | None = None
+        self.advance: tuple[Any, ...] = ()
+        """The current stage's gate conditions (``metric``, ``op``, ``threshold``)."""
+        self.latest: dict[str, float] = {}
+        self._pending: list[tuple[int, str, float]] = []
+        self.next_stage: Any = None
+        """The next stage's announcement, waiting for this stage's gate."""
+        self._announced_at = 0.0
+        self.passed: tuple[int, float] | None = None
+        """(tick, wall time) at which the gate passed, while waiting for the next stage."""
+
+    def offer(self, key: str, tick: int | None, value: float) -> None:
+        """A metric's value, published in ``tick`` (None: counts at once)."""
+        if tick is None:
+            self.latest[key] = value
+        else:
+            self._pending.append((tick, key, value))
+
+    def _fold(self, k: int) -> None:
+        due = sorted((t, i) for i, (t, _, _) in enumerate(self._pending) if t <= k)
+        for _, i in due:
+            _, key, value = self._pending[i]
+            self.latest[key] = value
+        if due:
+            self._pending = [p for p in self._pending if p[0] > k]
+
+    def holds(self) -> bool:
+        return bool(self.advance) and all(
+            c.metric in self.latest and _GATE_OPS[c.op](float(self.latest[c.metric]), float(c.threshold))
+            for c in self.advance)
+
+    def announce(self, info: Any, now: float) -> bool:
+        """A stage announcement (a :class:`~schemas.supervisor.StageInfo`). True: it applies now (the first one,
+        the current stage's again, or a stage without a gate before it); False: it waits for the gate."""
+        if self.stage is None or info.stage == self.stage or not self.advance:
+            self._enter(info)
+            return True
+        self.next_stage, self._announced_at = info, now
+        return False
+
+    def step(self, k: int, now: float) -> GateStep:
+        """Every participant has acknowledged tick ``k``: step, hold at ``k``, or enter the next stage at ``k``."""
+        self._fold(k)
+        if self.passed is None and self.holds():
+            self.passed = (k, now)
+            log.info("clock: stage %s's gate holds on the metrics up to tick %d", self.stage, k)
+        if self.passed is not None:
+            if self.next_stage is not None:
+                return GateStep.ENTER
+            if now - self.passed[1] < self.timeout_s:
+                return GateStep.HOLD
+            log.warning("clock: stage %s's gate passed at tick %d and no next stage came within %.0f s; going on",
+                        self.stage, self.passed[0], self.timeout_s)
+            self.advance, self.passed = (), None
+            return GateStep.STEP
+        if self.next_stage is not None and now - self._announced_at >= self.timeout_s:
+            log.warning("clock: stage %s announced; stage %s's gate has not held on the metrics the clock has "
+                        "within %.0f s: entering it at tick %d", self.next_stage.stage, self.stage, self.timeout_s, k)
+            return GateStep.ENTER
+        return GateStep.STEP
+
+    def enter_next(self) -> Any:
+        """The announced next stage, now current."""
+        info = self.next_stage
+        self._enter(info)
+        return info
+
+    def reset(self, info: Any) -> None:
+        """The stage as announced, with no wait (before tick 0, a restored clock, realtime)."""
+        self._enter(info)
+
+    def _enter(self, info: Any) -> None:
+        if info.stage != self.stage:
+            self.passed, self.next_stage = None, None
+        self.stage, self.advance = info.stage, tuple(info.advance)

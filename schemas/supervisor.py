@@ -17,12 +17,24 @@ class StageTransition(Message):
     metrics: dict[str, float] = {}
 
 
+class GateCondition(Frozen):
+    """One condition of a stage's gate: the latest value of the metric ``metric`` (a key such as
+    ``metrics/learner/samples``) compared with ``threshold``."""
+
+    metric: str
+    op: Literal[">=", ">", "<=", "<"] = ">="
+    threshold: float
+
+
 class StageInfo(Message):
     """The current stage and its lockstep participants: published on every transition and whenever an
-    actor comes alive, so a late starter (the body) learns whom to wait for."""
+    actor comes alive, so a late starter (the body) learns whom to wait for. ``advance``: the stage's gate
+    (empty for the last stage), with which the lockstep clock enters the next stage at the tick the gate passed
+    (:class:`runtime.lockstep.StageGate`)."""
 
     stage: str
     participants: list[str] = []
+    advance: list[GateCondition] = []
 
 
 class LifecycleEvent(Message):

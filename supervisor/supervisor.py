@@ -33,6 +33,7 @@ from schemas.supervisor import (
     EVENT_KEY,
     STAGE_KEY,
     ActorSummary,
+    GateCondition,
     LifecycleEvent,
     RunStatus,
     StageInfo,
@@ -309,7 +310,11 @@ class Supervisor:
 
     def _announce_stage(self) -> None:
         stage = self.config.stages[self.stage.index]
-        self.publish(CURRENT_KEY, StageInfo(stage=stage.name, participants=stage.participants))
+        last = self.stage.index + 1 >= len(self.config.stages)
+        # The gate goes with it: the lockstep clock enters the next stage at the tick it passed (runtime.lockstep).
+        advance = [] if last else [GateCondition(metric=c.metric, op=c.op, threshold=c.threshold)
+                                   for c in stage.advance]
+        self.publish(CURRENT_KEY, StageInfo(stage=stage.name, participants=stage.participants, advance=advance))
 
     # ---------------------------------------------------------------- main loop
 

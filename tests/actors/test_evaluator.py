@@ -203,30 +203,32 @@ def got(rig: BusRig, since: int = 0) -> dict[str, Message]:
 def test_over_the_bus():
     rig = BusRig(ReachEvaluator(), participant=False)  # it watches; the clock does not wait for it
     rig.tick(0, [(POSES_KEY, poses(0, (0.3, 0.1, 0.9)))])
-    # The reacher's trial of tick 5 comes before the evaluator has run tick 5: the host holds it until then
-    # (lockstep: an event of tick t is handled after the receiver's own tick t, whenever it arrives).
+    # The reacher's trial of tick 5 comes before the evaluator has run tick 5: the host holds it until just before
+    # its tick 6 (lockstep: the events of tick t are handled then, whenever they arrive).
     rig.publish(TRIAL_KEY, trial(0, 0, 5))
     rig.host.drain()
     assert got(rig) == {} and len(rig.host._deferred) == 1 and not rig.actor.state.trials
     for k in range(1, 6):
         rig.tick(k, [(POSES_KEY, poses(k, (0.3, 0.1, 0.9 + 0.012 * k)))])
+    assert got(rig) == {} and len(rig.host._deferred) == 1
+    rig.tick(6, [(POSES_KEY, poses(6, (0.3, 0.1, 0.9)))])
     h = rig.host
-    assert h.counters["handler_errors"] == 0 and h.counters["rejected"] == 0 and h.last_tick == 5
+    assert h.counters["handler_errors"] == 0 and h.counters["rejected"] == 0 and h.last_tick == 6
     assert not h._deferred
     out = got(rig)
     assert out["metrics/evaluator/reach_within_8cm"].value == 1.0
     assert out["metrics/evaluator/reach_distance_median"].value == pytest.approx(0.06)
     assert out["metrics/evaluator/reach_distance_median"].unit == "m"
     assert "experiment/report/reach" in out
-    assert all(m.header.tick == 6 for m in out.values())  # the held trial's outputs, right after tick 5: events
+    assert all(m.header.tick == 6 for m in out.values())  # the held trial's outputs, before tick 6's: events
     assert not any(k.startswith("clock/ack/") for k, _ in rig.outputs())  # not a participant: no acks
-    # A trial whose poses are in is evaluated once the evaluator has run the tick it was sent in (event outputs,
-    # stamped with the next tick).
+    # A trial whose poses are in is evaluated once the evaluator has run the tick it was sent in, before the next
+    # (event outputs, stamped with that one).
     mark = rig.mark()
     rig.publish(TRIAL_KEY, trial(1, 1, 4, sent=6))
     rig.host.drain()
     assert got(rig, mark) == {}
-    rig.tick(6, [(POSES_KEY, poses(6, (0.3, 0.1, 0.9)))])
+    rig.tick(7, [(POSES_KEY, poses(7, (0.3, 0.1, 0.9)))])
     out = got(rig, mark)
     n = out["metrics/evaluator/reach_trials"]
     assert n.value == 2 and n.header.tick == 7
@@ -267,7 +269,8 @@ def test_killed_mid_tick_after_an_event_it_reruns_the_tick_with_its_inputs(tmp_p
     assert len(b.host._deferred) == 1  # the trial came through the checkpoint
     # The restarted clock replays tick 5: the same poses (same header), then Tick(5, replay).
     b.tick(5, [(POSES_KEY, poses(5, (0.3, 0.1, 0.95)))], replay=True)
-    assert b.host.last_tick == 5
+    b.tick(6, [(POSES_KEY, poses(6, (0.3, 0.1, 0.9)))])
+    assert b.host.last_tick == 6
     assert got(b)["metrics/evaluator/reach_distance_median"].value == pytest.approx(0.05)
 
 

@@ -193,6 +193,7 @@ def test_over_the_bus():
     for k in range(0, 90):
         rig.tick(k, [(POSES_KEY, poses(k, stamp=True))])
         rig.publish(IMITATION_KEY, stamped(state(k, 0, "no person" if k < 3 else None), k, k + 1, "imitator"))
+    rig.tick(90, [(POSES_KEY, poses(90, stamp=True))])  # the imitator's state of tick 89 is handled before it
     mark = rig.mark()
     rig.event(GESTURE_CUE_KEY, cue(0, GestureEvent.END, last=True), "teacher")
     rig.host.drain()

@@ -189,27 +189,35 @@ class Listener(Summer):
         self.calls.append(m.text)
 
 
-def test_an_event_of_tick_t_is_handled_after_the_actors_own_tick_t_whenever_it_arrives():
-    """Lockstep determinism: a cue another actor published in its tick 0 may arrive before this actor's tick-0
-    frame is complete or after; either way it is handled after ``on_clock(0)`` (and before the ack). A cue of a
-    tick already run, or with no tick, is handled at once."""
+def test_the_events_of_tick_t_are_handled_just_before_the_actors_tick_t_plus_1_in_an_order_not_of_arrival():
+    """Lockstep determinism: cues other actors published in their tick 0 may arrive before this actor's tick 0
+    or after it, in either order; they are held, and handled just before ``on_clock(1)``, by source (the caregiver
+    before the teacher) and in their sender's order. A cue of an older tick, or with no tick, is handled at once."""
     bus = MemoryBus()
     host = ActorHost(Listener(), bus.transport(), clock=Clock())
     host.start()
     tick(bus, 0)
-    send(bus, CUE_KEY, Note(text="cue of tick 0, early"), 0, source="teacher")
+    send(bus, CUE_KEY, Note(text="teacher's, early"), 0, source="teacher", seq=1)
     host.drain()
-    assert host.actor.calls == []  # its frame is not complete: the cue waits for the tick
+    assert host.actor.calls == []  # its frame is not complete: the cue waits
     send(bus, A_KEY, Reading(value=1.0), 0)
     send(bus, B_KEY, Reading(value=0.0), 0, source="peer")
     host.drain()
-    assert host.actor.calls == ["tick 0", "cue of tick 0, early"]
-    order = [k for k, _ in bus.published if k in (OUT_KEY, ack_key("summer"))]
-    assert order == [OUT_KEY, ack_key("summer")]
-    send(bus, CUE_KEY, Note(text="cue of tick 0, late"), 0, source="caregiver")
+    assert host.actor.calls == ["tick 0"]
+    send(bus, CUE_KEY, Note(text="teacher's, late"), 0, source="teacher", seq=2)
+    send(bus, CUE_KEY, Note(text="caregiver's"), 0, source="caregiver")
     bus.transport().publish(CUE_KEY, encode(Note(text="untimed").stamped(Header(seq=9, source="supervisor"))))
     host.drain()
-    assert host.actor.calls[2:] == ["cue of tick 0, late", "untimed"]
+    assert host.actor.calls == ["tick 0", "untimed"]
+    assert len(host._deferred) == 3
+    send(bus, A_KEY, Reading(value=1.0), 1)
+    send(bus, B_KEY, Reading(value=0.0), 1, source="peer")
+    tick(bus, 1)
+    host.drain()
+    assert host.actor.calls == ["tick 0", "untimed", "caregiver's", "teacher's, early", "teacher's, late", "tick 1"]
+    send(bus, CUE_KEY, Note(text="stale"), 0, source="observer")
+    host.drain()
+    assert host.actor.calls[-1] == "stale" and not host._deferred
 
 
 ECHO_KEY = KEYS.declare("test/lockstep/echo", Note)
@@ -235,10 +243,10 @@ def feed_tick(bus: MemoryBus, k: int, participants=("summer",)) -> None:
     tick(bus, k, participants)
 
 
-def test_what_an_event_handler_sends_is_stamped_with_the_next_tick_and_handled_after_the_receivers_next_tick():
-    """Lockstep determinism along a chain of events: the relay handles a cue of tick 0 after its ``on_clock(0)``;
-    its echo is stamped tick 1, so the listener handles it after its own ``on_clock(1)``, whether the echo
-    reaches it before its tick 0 or between its ticks 0 and 1. Unstamped, it was handled at once: in a different
+def test_what_an_event_handler_sends_is_stamped_with_the_next_tick_and_handled_before_the_receivers_tick_after():
+    """Lockstep determinism along a chain of events: the relay handles a cue of tick 0 just before its
+    ``on_clock(1)``; its echo is stamped tick 1, so the listener handles it just before its own ``on_clock(2)``,
+    whether the echo reaches it before its tick 1 or after. Unstamped, it was handled at once: in a different
     place among the listener's ticks in each case."""
     relay_bus = MemoryBus()
     relay = ActorHost(Relay(), relay_bus.transport(), clock=Clock())
@@ -246,7 +254,10 @@ def test_what_an_event_handler_sends_is_stamped_with_the_next_tick_and_handled_a
     feed_tick(relay_bus, 0)
     send(relay_bus, CUE_KEY, Note(text="cue"), 0, source="teacher")
     relay.drain()
-    assert relay.actor.calls == ["tick 0", "cue"]
+    assert relay.actor.calls == ["tick 0"]
+    feed_tick(relay_bus, 1)
+    relay.drain()
+    assert relay.actor.calls == ["tick 0", "cue", "tick 1"]
     (echo_key, echo), = [(k, p) for k, p in relay_bus.published if k == ECHO_KEY]
     assert decode(echo_key, echo).header.tick == 1
 
@@ -255,18 +266,20 @@ def test_what_an_event_handler_sends_is_stamped_with_the_next_tick_and_handled_a
         bus = MemoryBus()
         host = ActorHost(EchoListener(), bus.transport(), clock=Clock())
         host.start()
+        feed_tick(bus, 0)
+        host.drain()
         if echo_first:
             bus.transport().publish(ECHO_KEY, echo)
-            feed_tick(bus, 0)
+            feed_tick(bus, 1)
         else:
-            feed_tick(bus, 0)
+            feed_tick(bus, 1)
             host.drain()
             bus.transport().publish(ECHO_KEY, echo)
         host.drain()
-        feed_tick(bus, 1)
+        feed_tick(bus, 2)
         host.drain()
         calls.append(host.actor.calls)
-    assert calls[0] == calls[1] == ["tick 0", "tick 1", "echo of cue"]
+    assert calls[0] == calls[1] == ["tick 0", "tick 1", "echo of cue", "tick 2"]
 
 
 def test_two_events_of_one_tick_on_one_key_are_both_handled_and_a_replayed_copy_once():
@@ -280,8 +293,9 @@ def test_two_events_of_one_tick_on_one_key_are_both_handled_and_a_replayed_copy_
     send(bus, CUE_KEY, Note(text="first"), 0, source="teacher", seq=1)
     send(bus, CUE_KEY, Note(text="second"), 0, source="teacher", seq=2)
     send(bus, CUE_KEY, Note(text="first"), 0, source="teacher", seq=1)  # replayed
+    feed_tick(bus, 1)
     host.drain()
-    assert host.actor.calls == ["tick 0", "first", "second"] and host.duplicates == 1
+    assert host.actor.calls == ["tick 0", "first", "second", "tick 1"] and host.duplicates == 1
 
 
 def test_a_participant_runs_without_the_missing_port_after_its_timeout(caplog):
@@ -432,3 +446,86 @@ def test_the_clock_hears_a_participant_started_afresh_but_not_a_replay_of_what_i
     host.drain()
     assert host.last_tick == 4 and host.actor.seen[-1] == (4, ["new-3"])
     assert host.duplicates == 1
+
+
+# ------------------------------------------------------------------------------------------- stage gate
+
+
+def _gated_clock():
+    from schemas.supervisor import CURRENT_KEY, GateCondition, StageInfo
+
+    bus, clock = MemoryBus(), Clock()
+    host = ActorHost(ClockActor(), bus.transport(), clock=clock)
+    host.start()
+    gate = [GateCondition(metric="metrics/p/m", op=">=", threshold=1.0)]
+    send(bus, CURRENT_KEY, StageInfo(stage="a", participants=["p"], advance=gate), 0, source="supervisor")
+    host.drain()
+    return bus, clock, host
+
+
+def _announce_b(bus):
+    from schemas.supervisor import CURRENT_KEY, StageInfo
+
+    bus.transport().publish(CURRENT_KEY, encode(StageInfo(stage="b", participants=["p", "q"]).stamped(
+        Header(seq=5, source="supervisor"))))
+
+
+def _ticks(bus):
+    return [(t.tick, t.participants, t.replay) for t in (decode(k, p) for k, p in bus.published if k == TICK_KEY)]
+
+
+def test_a_stage_announced_early_is_entered_at_the_tick_the_gate_holds_on_the_metrics_up_to():
+    """Lockstep determinism at a transition: the supervisor announces stage b as soon as it sees the metric,
+    here before the clock has the acks of tick 1; the clock enters b at tick 2, the tick of the metric, once
+    every participant acknowledged it, and publishes tick 2 again for b's participants (q starts there)."""
+    from schemas.metrics import Metric
+
+    bus, clock, host = _gated_clock()
+    send(bus, ack_key("p"), TickAck(tick=0), 0, source="p")
+    host.drain()
+    assert host.last_tick == 1
+    _announce_b(bus)
+    send(bus, "metrics/p/m", Metric(name="m", value=1.0), 2, source="p")  # measured in p's tick 2
+    send(bus, ack_key("p"), TickAck(tick=1), 1, source="p")
+    host.drain()
+    assert host.last_tick == 2 and _ticks(bus)[-1] == (2, ["p"], False)  # the gate does not hold on tick 1
+    send(bus, ack_key("p"), TickAck(tick=2), 2, source="p")
+    host.drain()
+    assert host.last_tick == 2 and _ticks(bus)[-1] == (2, ["p", "q"], True)  # b from tick 2: q gets it
+    clock.t = 1.0
+    host.drain()
+    assert host.last_tick == 2  # waits for q
+    send(bus, ack_key("q"), TickAck(tick=2), 2, source="q")
+    host.drain()
+    assert host.last_tick == 3 and _ticks(bus)[-1] == (3, ["p", "q"], False)
+
+
+def test_the_clock_holds_at_the_tick_the_gate_passed_until_the_next_stage_is_announced():
+    from schemas.metrics import Metric
+
+    bus, clock, host = _gated_clock()
+    send(bus, "metrics/p/m", Metric(name="m", value=1.0), 0, source="p")
+    send(bus, ack_key("p"), TickAck(tick=0), 0, source="p")
+    host.drain()
+    clock.t = 5.0
+    host.drain()
+    assert host.last_tick == 0 and host.gate.passed == (0, 0.0)  # held: every ack is in, the gate passed
+    _announce_b(bus)
+    host.drain()
+    assert _ticks(bus)[-1] == (0, ["p", "q"], True)
+    send(bus, ack_key("q"), TickAck(tick=0), 0, source="q")
+    host.drain()
+    assert host.last_tick == 1 and host.gate.stage == "b" and host.gate.passed is None
+
+
+def test_a_gate_that_passed_with_no_next_stage_holds_the_clock_only_until_its_timeout(caplog):
+    from schemas.metrics import Metric
+
+    bus, clock, host = _gated_clock()
+    send(bus, "metrics/p/m", Metric(name="m", value=2.0), 0, source="p")
+    send(bus, ack_key("p"), TickAck(tick=0), 0, source="p")
+    host.drain()
+    assert host.last_tick == 0
+    clock.t = host.gate.timeout_s + 0.1
+    host.drain()
+    assert host.last_tick == 1 and any("no next stage came" in r.getMessage() for r in caplog.records)

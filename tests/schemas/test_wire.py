@@ -86,6 +86,7 @@ from schemas.runtime import Ack, ActorStatus, Counters, HandlerFailed, Handover,
 from schemas.servo import Outcome, ServoEpisode, ServoLaw, ServoPhase, ServoStatus
 from schemas.supervisor import (
     ActorSummary,
+    GateCondition,
     LifecycleEvent,
     RunStatus,
     StageInfo,
@@ -263,7 +264,8 @@ EXAMPLES: list[Message] = [
                      state="gave_up"),
     ]),
     SwapResult(ok=False, detail="no such impl"),
-    StageInfo(stage="babbling", participants=["eyes", "learner"]),
+    StageInfo(stage="babbling", participants=["eyes", "learner"],
+              advance=[GateCondition(metric="metrics/learner/samples", op=">=", threshold=450.0)]),
     JointState(tick=3, names=["head_pan", "arm_1"], q=NDArray.from_numpy(np.array([0.1, -0.2])),
                dq=NDArray.from_numpy(np.zeros(2))),
     MotorState(tick=3, names=["m_index"], position=NDArray.from_numpy(np.array([0.5])),

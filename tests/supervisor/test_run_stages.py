@@ -173,6 +173,23 @@ def test_a_fresh_run_starts_in_the_first_stage_or_the_one_named(tmp_path: Path) 
     assert sup._pick_stage() == "run started" and sup.stage_name == "first"
 
 
+def test_the_stage_announcement_carries_its_gate_for_the_lockstep_clock_but_the_last_stages_has_none(
+        tmp_path: Path) -> None:
+    from schemas.supervisor import CURRENT_KEY, StageInfo
+
+    sup = supervisor(tmp_path)
+    sup._pick_stage()
+    sent: list[tuple[str, object]] = []
+    sup.publish = lambda key, msg: sent.append((key, msg))  # type: ignore[method-assign]
+    sup._announce_stage()
+    sup.stage = type(sup.stage)(1)
+    sup._announce_stage()
+    first, second = [m for k, m in sent if k == CURRENT_KEY]
+    assert isinstance(first, StageInfo) and first.stage == "first"
+    assert [(c.metric, c.op) for c in first.advance] == [("metrics/worker/handled", ">=")]
+    assert second.stage == "second" and second.advance == []
+
+
 def test_resuming_enters_the_named_stage_with_the_old_checkpoints(tmp_path: Path) -> None:
     old_run(tmp_path, "first")
     sup = supervisor(tmp_path, resume="old")
