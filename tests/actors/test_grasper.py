@@ -317,6 +317,41 @@ def test_the_oriented_precision_approach_probes_its_jacobian_then_descends_only_
     assert touch[1] > above[1] + 3.0  # the way down is down in the image
 
 
+def test_an_oriented_approach_that_finds_no_touch_says_why_in_its_verdict(monkeypatch) -> None:
+    """The two-point approach's verdict "no touch" names how far down it got, the grip point's last distance
+    from its target, and its iterations with a hand point unseen, with no step and aligned: what a replay's
+    failed grasp is diagnosed from (the recording's images are JPEG, in which the hand's colour test fails)."""
+    from schemas.grasp import TRIAL_KEY
+
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, servo_ticks=1,
+                                  orient_joints=[], oriented_iterations=12))
+    obj, _ = ready(actor)
+    actor.state.object = obj.id
+    q = np.array([-0.6, -0.4, -0.8, -1.1])
+    actor.state.servo = lj.init_state(actor._params(), actor._first_jacobian(q)).to_dict()
+    actor._finish(0, lj.replace(lj.LocalJacobiansState.from_dict(actor.state.servo), outcome="converged"))
+    y_obj = np.array([160.0, 120.0, 0.0])
+    actor.state.object_y = y_obj.tolist()
+    far = actor._point_target(y_obj) + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    far[:3] += [25.0, 0.0, 0.0]  # the grip point 25 px beside its target, and the hand never moves
+    views = iter([None] * 3 + [far[:3]] * 100)  # a hand point unseen in the first three iterations
+    monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: next(views))
+    verdicts = []
+    for t in range(1, 40):
+        js = JointState(tick=t, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+        out = actor.on_clock(t, GrasperFrame(tick=t, joints=js, blobs=blobs(t, far[3:], y_obj))) or []
+        verdicts += [m for k, m in out if k == TRIAL_KEY]
+        if verdicts:
+            break
+    (trial,) = verdicts
+    assert not trial.success and trial.reason.startswith("no touch while approaching: ")
+    assert f"{actor.config.descend_from:.2f} of the way down" in trial.reason  # never aligned: never descended
+    assert "the grip point 25.0 px from its target" in trial.reason
+    unseen, still, aligned = actor.state.approach_counts
+    assert unseen >= 1 and aligned == 0 and unseen + still <= 12
+    assert f"{unseen} with a hand point unseen, {still} with no step, 0 aligned" in trial.reason
+
+
 def test_the_oriented_approach_keeps_the_most_complete_view_and_ignores_touches_far_above(monkeypatch) -> None:
     """The hand coming over a small object hides part of it: the object's features are taken from its largest
     blob since the gaze hold; a finger touching the table long before the planned touch does not close the hand."""
