@@ -425,6 +425,11 @@ class GrasperState(ActorState):
     """Approach iterations so far with a touch that is not the grasp's ``close_on``."""
     unseen: int = 0
     """Approach iterations so far without the object in view (it was last seen at ``object_y``)."""
+    approach_counts: list[int] = [0, 0, 0]
+    """The two-point approach's iterations so far with a hand point unseen, with no step (the servo's step below
+    the least motion), and with the grip point aligned over its target (then it descends): why it found no touch."""
+    approach_error: float | None = None
+    """... and the grip point's last distance from its target [px, with the feature weights]."""
     object_seen: list[float] | None = None
     """The object's stereo features from its most complete view in this trial (the two-point approach's)."""
     object_area: float = 0.0
@@ -851,6 +856,7 @@ class Grasper(Actor):
             st.descent, st.probe_k, st.probe_y, st.probe_J = self.config.descend_from, -1, None, None
             st.point_region, st.point_last = None, None  # a fresh Jacobian each trial, from the probe
             st.touched, st.unseen, st.q_prev, st.close_k, st.hand_hold = 0, 0, None, 0, None
+            st.approach_counts, st.approach_error = [0, 0, 0], None
             st.tick_closed = None
             return out
         if self.config.grasp:  # no grasp without the hand at the object: a failed trial, not a failed grasp
@@ -978,6 +984,15 @@ class Grasper(Actor):
         st.point_last = [q.tolist(), y.tolist()]
         return self._move_approach((q if base is None else base) + dq)
 
+    def _approach_summary(self) -> str:
+        """Why the two-point approach found no touch, for its verdict: how far down it got, how far the grip point
+        was from its target, and its iterations with a point unseen, with no step and aligned."""
+        st = self.state
+        unseen, still, aligned = st.approach_counts
+        error = "unseen" if st.approach_error is None else f"{st.approach_error:.1f} px"
+        return (f": {st.descent:.2f} of the way down, the grip point {error} from its target; of {st.iterations - 1} "
+                f"iterations, {unseen} with a hand point unseen, {still} with no step, {aligned} aligned")
+
     def _point_target(self, y_obj: np.ndarray, descent: float | None = None) -> np.ndarray:
         """Both points' targets ``(6,)`` [px], the grip point's then the marker's: ``descent`` (default: the
         state's) of the way from above the object (0) to the touch (1), along a straight line in feature space (the
@@ -1084,7 +1099,8 @@ class Grasper(Actor):
                 # knocked over or rolled out of view: the map is made anew
                 return [*self._remap("lost while approaching"), *self._judged(tick, "object lost while approaching")]
             if st.iterations > (c.oriented_iterations if shape.two_point else c.approach_iterations):
-                return self._judged(tick, "no touch while approaching")
+                return self._judged(tick, "no touch while approaching" + (self._approach_summary()
+                                                                          if shape.two_point else ""))
             st.q_prev = q.tolist()
             y_obj = np.asarray(st.object_y)
             if not shape.two_point:
@@ -1099,10 +1115,19 @@ class Grasper(Actor):
                     y_obj = np.asarray(st.object_seen)
                 target = self._point_target(y_obj)
                 w = np.ones(3) if c.weights is None else np.asarray(c.weights)
-                if both is not None and np.linalg.norm(w * (target[:3] - both[:3])) <= c.align_px:
+                counts = list(st.approach_counts)
+                if both is None:
+                    counts[0] += 1
+                else:
+                    st.approach_error = float(np.linalg.norm(w * (target[:3] - both[:3])))
+                if both is not None and st.approach_error is not None and st.approach_error <= c.align_px:
+                    counts[2] += 1
                     st.descent = min(st.descent + 1.0 / c.descend_steps, c.descend_beyond)
                     target = self._point_target(y_obj)
                 move = self._orient_to(qx, both, target)
+                if move is None and both is not None:
+                    counts[1] += 1
+                st.approach_counts = counts
             st.wait = c.servo_ticks
             return [move] if move is not None else None
         if st.step == Step.CLOSE:

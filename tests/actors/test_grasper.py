@@ -332,7 +332,7 @@ def test_an_oriented_approach_that_finds_no_touch_says_why_in_its_verdict(monkey
     actor._finish(0, lj.replace(lj.LocalJacobiansState.from_dict(actor.state.servo), outcome="converged"))
     y_obj = np.array([160.0, 120.0, 0.0])
     actor.state.object_y = y_obj.tolist()
-    far = actor._point_target(y_obj) + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    far = actor._point_target(y_obj).copy()
     far[:3] += [25.0, 0.0, 0.0]  # the grip point 25 px beside its target, and the hand never moves
     views = iter([None] * 3 + [far[:3]] * 100)  # a hand point unseen in the first three iterations
     monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: next(views))
