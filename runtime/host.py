@@ -763,6 +763,7 @@ class ActorHost:
             "seen_tick": self.seen_tick, "clock_cut": self.clock_cut,
             "cache": {str(t): [[k, p] for k, p in items] for t, items in self._cache.items()},
             "deferred": [[t, src, k, p] for t, src, k, p in self._deferred],
+            "gate": dict(self.gate.latest) if self.barrier is not None else {},
             "state": self._state_tree(),
         })
 
@@ -788,6 +789,8 @@ class ActorHost:
         self.clock_cut = {k: {s: int(q) for s, q in v.items()} for k, v in saved.get("clock_cut", {}).items()}
         self._cache = {int(t): [(k, bytes(p)) for k, p in items] for t, items in saved.get("cache", {}).items()}
         self._deferred = [_deferred_entry(d) for d in saved.get("deferred", [])]
+        if self.barrier is not None:  # a restarted clock judges the stage's gate on what it had seen
+            self.gate.latest = {k: float(v) for k, v in saved.get("gate", {}).items()}
         if self.frames is not None:
             self.frames.restore(self.last_tick if not self.actor.is_clock else self.last_tick - 1)
         log.info("actor=%s resumed from checkpoint %s at tick %d", self.name, self.checkpoint_path, self.last_tick)

@@ -529,3 +529,25 @@ def test_a_gate_that_passed_with_no_next_stage_holds_the_clock_only_until_its_ti
     clock.t = host.gate.timeout_s + 0.1
     host.drain()
     assert host.last_tick == 1 and any("no next stage came" in r.getMessage() for r in caplog.records)
+
+
+def test_a_restarted_clock_judges_the_gate_on_the_metrics_it_had_seen(tmp_path):
+    from schemas.metrics import Metric
+    from schemas.supervisor import CURRENT_KEY, GateCondition, StageInfo
+
+    class StatefulClock(ClockActor):
+        State = SumState
+
+    path = tmp_path / "clock.ckpt"
+    bus = MemoryBus()
+    host = ActorHost(StatefulClock(), bus.transport(), clock=Clock(), checkpoint_path=path)
+    host.start()
+    gate = [GateCondition(metric="metrics/p/m", op=">=", threshold=1.0)]
+    send(bus, CURRENT_KEY, StageInfo(stage="a", participants=["p"], advance=gate), 0, source="supervisor")
+    send(bus, "metrics/p/m", Metric(name="m", value=0.5), 0, source="p")
+    send(bus, ack_key("p"), TickAck(tick=0), 0, source="p")
+    host.drain()
+    assert host.last_tick == 1 and host.gate.latest == {"metrics/p/m": 0.5}
+    again = ActorHost(StatefulClock(), MemoryBus().transport(), clock=Clock(), checkpoint_path=path)
+    again.start()
+    assert again.last_tick == 1 and again.gate.latest == {"metrics/p/m": 0.5}
