@@ -118,6 +118,11 @@ class GrasperConfig(ActorConfig):
     hand_colour: str = "green"
     approach_px: float = Field(30.0, description="the hand marker's target this far above the object's [px]")
     settle_ticks: int = Field(20, ge=1)
+    reach_ramp_ticks: int = Field(0, ge=0, description="the open-loop reach goes from the via posture to its own "
+                                                       "along a straight line in joint space over this many ticks, "
+                                                       "then settles (0: one position command, which the drives "
+                                                       "follow as fast as they can: a block under the hand's way "
+                                                       "down is struck, in a program replay thrown at 3 m/s)")
     servo_ticks: int = Field(3, ge=1, description="ticks per servo iteration (the arm moves, then is measured)")
     trials: int = Field(0, ge=0, description="reaches to make (0: none)")
     step_rad: float = Field(0.03, gt=0, description="K of Table 3.1 [rad]")
@@ -410,6 +415,10 @@ class GrasperState(ActorState):
     descent: float = 0.0
     """With an approach point other than the marker: how far down the way from above to the touch (0 .. 1, and
     from ``descend_from`` below 0 to ``descend_beyond`` above 1)."""
+    ramp: list[list[float]] | None = None
+    """The open-loop reach's ramp (``reach_ramp_ticks``): the joints it started from and the posture it goes to."""
+    ramp_k: int = 0
+    """... and the ticks of it done."""
     lift_y0: list[float] | None = None
     """The two-point lift: both points' features when it began [px] (6,)."""
     lift_q: list[float] | None = None
@@ -588,6 +597,8 @@ class Grasper(Actor):
         if st.step == Step.VIA:
             return self._reach(tick, q)
         if st.step == Step.REACH:
+            if st.ramp is not None:
+                return self._ramp_step()
             return self._start_servo(tick, q, frame.blobs)
         if st.step == Step.SERVO:
             return self._servo_step(tick, q, frame.blobs)
@@ -768,10 +779,28 @@ class Grasper(Actor):
                 self._move(self._raised(self._posture_above(q, c.approach_px)), hand)]
 
     def _reach(self, tick: int, q: np.ndarray) -> Outputs:
-        """Open loop: the arm-head map at the gaze of the point ``approach_px`` above the object."""
+        """Open loop: the arm-head map at the gaze of the point ``approach_px`` above the object; in one command, or
+        along a ramp of ``reach_ramp_ticks`` (:meth:`_ramp_step`)."""
         st, c = self.state, self.config
         st.step, st.wait = Step.REACH, c.settle_ticks
-        return [self._move(self._posture_above(q, c.approach_px))]
+        posture = self._posture_above(q, c.approach_px)
+        if c.reach_ramp_ticks == 0:
+            return [self._move(posture)]
+        st.ramp, st.ramp_k = [q.tolist(), posture.tolist()], 0
+        return self._ramp_step()
+
+    def _ramp_step(self) -> Outputs:
+        """One tick of the reach's ramp: ``k / reach_ramp_ticks`` of the way; at its end the arm settles."""
+        st, c = self.state, self.config
+        assert st.ramp is not None
+        st.ramp_k += 1
+        a = min(1.0, st.ramp_k / c.reach_ramp_ticks)
+        start, end = (np.asarray(v) for v in st.ramp)
+        if st.ramp_k >= c.reach_ramp_ticks:
+            st.ramp, st.wait = None, c.settle_ticks
+        else:
+            st.wait = 1
+        return [self._move(start + a * (end - start))]
 
     def _first_jacobian(self, q: np.ndarray) -> np.ndarray:
         """``dy/dq`` (3 x n) from the learned head_arm map: gaze per joint, in pixels."""

@@ -140,6 +140,40 @@ def test_reaches_open_loop_then_servoes_the_hand_to_the_object() -> None:
     np.testing.assert_allclose(np.array(arm[2].values) - arm[3].values, [0.0, 0.0, 0.0, -0.4], atol=1e-6)
 
 
+def test_the_open_loop_reach_can_go_down_a_ramp_to_the_same_posture() -> None:
+    """``reach_ramp_ticks``: the reach from the via posture goes to the open-loop posture along a straight line in
+    joint space, one step a tick, instead of one command the drives follow as fast as they can (which threw a
+    block in a program replay); it ends where the single command goes, and the servo starts from there."""
+    def run(ramp: int):
+        actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=60,
+                                      reach_ramp_ticks=ramp))
+        obj, obj_gaze = ready(actor)
+        q = np.array([-0.617, -0.488, -0.84, -1.523])
+        arm, reaches = [], []
+        for tick in range(200):
+            js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+            frame = GrasperFrame(tick=tick, joints=js,
+                                 blobs=blobs(tick, features(gaze_of(q), obj_gaze), features(obj_gaze, obj_gaze)))
+            for key, msg in actor.on_clock(tick, frame) or []:
+                if key == COMMAND_KEY and "arm_1" in msg.names:
+                    q = np.array([dict(zip(msg.names, msg.values, strict=True))[j] for j in JOINTS])
+                    arm.append(q)
+                elif key == REACH_KEY:
+                    reaches.append(msg)
+            if reaches:
+                break
+        return arm, reaches[0]
+
+    one, reach_one = run(0)
+    ramped, reach_ramped = run(5)
+    via, posture = one[2], one[3]  # (after the rest posture, sent twice)
+    np.testing.assert_allclose(ramped[2], via)
+    assert not np.allclose(via, posture)
+    np.testing.assert_allclose(ramped[3:8], [via + k / 5 * (posture - via) for k in range(1, 6)], atol=1e-9)
+    assert reach_ramped.open_loop_error_px == pytest.approx(reach_one.open_loop_error_px)
+    assert reach_ramped.tick_open_loop > reach_one.tick_open_loop  # four ticks more on the way down
+
+
 @pytest.mark.parametrize("first", ["palm", "index"])
 def test_after_the_servo_it_approaches_until_touch_closes_lifts_and_judges(first: str) -> None:
     """A power grasp closes when the palm touches; a finger touching first lets the approach go on
