@@ -30,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.base import Message
 from schemas.registry import key_matches
+from schemas.supervisor import gate_holds
 
 log = logging.getLogger("baltazar.lockstep")
 
@@ -268,9 +269,6 @@ class GateStep(StrEnum):
     """Enter the announced next stage at tick k (:meth:`StageGate.enter_next`): its participants answer tick k."""
 
 
-_GATE_OPS = {">=": float.__ge__, ">": float.__gt__, "<=": float.__le__, "<": float.__lt__}
-
-
 class StageGate:
     """Lockstep determinism at a stage transition: the clock's own copy of the current stage's gate.
 
@@ -312,9 +310,7 @@ class StageGate:
             self._pending = [p for p in self._pending if p[0] > k]
 
     def holds(self) -> bool:
-        return bool(self.advance) and all(
-            c.metric in self.latest and _GATE_OPS[c.op](float(self.latest[c.metric]), float(c.threshold))
-            for c in self.advance)
+        return bool(self.advance) and all(gate_holds(c, self.latest) for c in self.advance)
 
     def announce(self, info: Any, now: float) -> bool:
         """A stage announcement (a :class:`~schemas.supervisor.StageInfo`). True: it applies now (the first one,

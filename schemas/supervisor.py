@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Literal
+import operator
+from collections.abc import Mapping
+from typing import Any, Literal
 
 from schemas.base import Frozen, Message
 from schemas.registry import KEYS
@@ -24,6 +26,17 @@ class GateCondition(Frozen):
     metric: str
     op: Literal[">=", ">", "<=", "<"] = ">="
     threshold: float
+
+
+_GATE_OPS = {">=": operator.ge, ">": operator.gt, "<=": operator.le, "<": operator.lt}
+
+
+def gate_holds(condition: Any, latest: Mapping[str, float]) -> bool:
+    """Whether a gate condition (``metric``, ``op``, ``threshold``: a :class:`GateCondition` or the config's
+    ``supervisor.config.Condition``) holds on the latest value of its metric; False while it has none. The one
+    comparison the supervisor and the lockstep clock both make."""
+    value = latest.get(condition.metric)
+    return value is not None and bool(_GATE_OPS[condition.op](float(value), float(condition.threshold)))
 
 
 class StageInfo(Message):

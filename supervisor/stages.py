@@ -7,13 +7,11 @@ latest value of its metric. The last stage never advances. A stage whose protoco
 
 from __future__ import annotations
 
-import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+from schemas.supervisor import gate_holds
 from supervisor.config import Condition, StageSpec
-
-_OPS = {">=": operator.ge, ">": operator.gt, "<=": operator.le, "<": operator.lt}
 
 
 @dataclass(frozen=True)
@@ -31,8 +29,7 @@ class Transition:
 
 
 def holds(condition: Condition, latest: Mapping[str, float]) -> bool:
-    value = latest.get(condition.metric)
-    return value is not None and _OPS[condition.op](value, condition.threshold)
+    return gate_holds(condition, latest)
 
 
 def observe(
