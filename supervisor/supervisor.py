@@ -6,7 +6,9 @@ locks are needed and every decision happens in one place.
 
 from __future__ import annotations
 
+import faulthandler
 import logging
+import os
 import queue
 import secrets
 import shutil
@@ -101,6 +103,9 @@ class Supervisor:
         self.metrics: dict[str, float] = {}
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.stop_requested = threading.Event()
+        self.stop_signal: str | None = None  # the signal's name, said by the main loop (not in the handler)
+        self.stopping = threading.Event()  # a signal came or shutdown began: the watchdog's clock starts
+        self.stopped = threading.Event()  # shutdown finished
         self.stop_at: float | None = None  # set when run.stop_at_stage is entered or a protocol is over
         self.stop_message = ""
         self.stop_cancellable = False  # a stage's protocol over before its gate: a late gate still advances
@@ -336,6 +341,8 @@ class Supervisor:
                 self._handle(item)
             self._watch_processes()
             self._say_progress(time.monotonic())
+        if self.stop_signal is not None:
+            self.say("info", f"{self.stop_signal}: shutting down")
         return 0
 
     def _say_progress(self, now: float) -> None:
@@ -529,23 +536,57 @@ class Supervisor:
 
     def shutdown(self) -> None:
         """Stop actors in reverse start order, the recorder last so it records every stop."""
-        for name in reversed(self.order):
-            if name != RECORDER and self.actors[name].state in ("running", "backoff", "swapping"):
-                self._stop_actor(name)
-        if RECORDER in self.actors and self.actors[RECORDER].state == "running":
-            time.sleep(0.2)  # let the last events reach the recorder before it closes the file
-            processes.terminate(self.actors[RECORDER].proc, timeout_s=15.0)
-            self.actors[RECORDER].state = "stopped"
-        if self.bus:
-            self.bus.close()
-        if self.session:
-            self.session.close()
+        self.stopping.set()
+        try:
+            for name in reversed(self.order):
+                if name != RECORDER and self.actors[name].state in ("running", "backoff", "swapping"):
+                    self._stop_actor(name)
+            if RECORDER in self.actors and self.actors[RECORDER].state == "running":
+                time.sleep(0.2)  # let the last events reach the recorder before it closes the file
+                processes.terminate(self.actors[RECORDER].proc, timeout_s=15.0)
+                self.actors[RECORDER].state = "stopped"
+        finally:
+            # Whatever happened above: a session left open with Python callbacks can hang the interpreter's exit.
+            try:
+                if self.bus:
+                    self.bus.close()
+            finally:
+                if self.session:
+                    self.session.close()
+                self.stopped.set()
+
+    def shutdown_budget_s(self) -> float:
+        """The longest an orderly shutdown may take: each actor's SIGTERM wait and SIGKILL (5 + 2 s), the
+        recorder's (15 + 2 s), and 10 s for the sessions to close."""
+        others = [n for n in self.actors if n != RECORDER]
+        return 7.0 * len(others) + (17.0 if RECORDER in self.actors else 0.0) + 10.0
+
+    def _watch_shutdown(self) -> None:
+        """A daemon thread: once stopping, wait the shutdown budget; if shutdown has not finished by then, say
+        where every thread is, kill the actors and exit, so that a stop always ends the process."""
+        self.stopping.wait()
+        budget = self.shutdown_budget_s()
+        if self.stopped.wait(budget):
+            return
+        # os.write and faulthandler: the stuck thread may hold the locks of sys.stdout and sys.stderr.
+        os.write(2, f"supervisor: shutdown did not finish within {budget:g} s; killing the actors. Where each "
+                    "thread was:\n".encode())
+        faulthandler.dump_traceback(file=2, all_threads=True)
+        for managed in self.actors.values():
+            if managed.proc is not None and managed.proc.poll() is None:
+                managed.proc.kill()
+        os._exit(3)
 
     def install_signal_handlers(self) -> None:
         def handler(signum, frame):  # noqa: ARG001
-            self.say("info", f"{signal.Signals(signum).name}: shutting down")
+            # Only flags: printing or publishing here could re-enter a stream or a lock the interrupted code
+            # holds. The main loop says it when it stops; the watchdog bounds what follows.
+            if self.stop_signal is None:
+                self.stop_signal = signal.Signals(signum).name
             self.stop_requested.set()
+            self.stopping.set()
 
+        threading.Thread(target=self._watch_shutdown, name="shutdown-watchdog", daemon=True).start()
         signal.signal(signal.SIGINT, handler)
         signal.signal(signal.SIGTERM, handler)
 

@@ -62,6 +62,7 @@ class Run:
 
     def __init__(self, config: Path, port: int, *extra: str) -> None:
         self.port = port
+        self.config = config
         self.endpoint = f"tcp/127.0.0.1:{port}"
         self.proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "run", "--config", str(config), *extra],
                                      cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -84,9 +85,33 @@ class Run:
     def stop(self, sig: int = signal.SIGINT, timeout_s: float = 40.0) -> str:
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
-        out, _ = self.proc.communicate(timeout=timeout_s)
+        try:
+            out, _ = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            # Say where it hung: the supervisor's last lines and each actor log's, not a truncated repr.
+            self.proc.kill()
+            out, _ = self.proc.communicate(timeout=10)
+            self.output += out or ""
+            raise AssertionError(f"the supervisor did not stop within {timeout_s:g} s of {signal.Signals(sig).name}"
+                                 f"\n--- its output:\n{self.output[-3000:]}\n{self.log_tails()}") from None
         self.output += out
         return self.output
+
+    def log_tails(self, lines: int = 8) -> str:
+        """The last lines of every actor log of this run's out_dir (``<out_dir>/<run-id>/logs/*.log``)."""
+        import tomllib
+
+        try:
+            out_dir = Path(tomllib.loads(self.config.read_text())["run"]["out_dir"])
+        except (OSError, KeyError, tomllib.TOMLDecodeError):
+            return ""
+        if not out_dir.is_absolute():
+            out_dir = REPO / out_dir
+        parts = []
+        for log in sorted(out_dir.glob("*/logs/*.log")):
+            tail = log.read_text(errors="replace").splitlines()[-lines:]
+            parts.append(f"--- {log.name}:\n" + "\n".join(tail))
+        return "\n".join(parts)
 
 
 def pid_alive(pid: int) -> bool:
