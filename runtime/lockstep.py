@@ -302,9 +302,9 @@ class StageGate:
             self._pending.append((tick, key, value))
 
     def _fold(self, k: int) -> None:
-        due = sorted((t, i) for i, (t, _, _) in enumerate(self._pending) if t <= k)
-        for _, i in due:
-            _, key, value = self._pending[i]
+        # by tick; within one, in arrival order (a stable sort)
+        due = sorted((p for p in self._pending if p[0] <= k), key=lambda p: p[0])
+        for _, key, value in due:
             self.latest[key] = value
         if due:
             self._pending = [p for p in self._pending if p[0] > k]
@@ -316,7 +316,7 @@ class StageGate:
         """A stage announcement (a :class:`~schemas.supervisor.StageInfo`). True: it applies now (the first one,
         the current stage's again, or a stage without a gate before it); False: it waits for the gate."""
         if self.stage is None or info.stage == self.stage or not self.advance:
-            self._enter(info)
+            self.reset(info)
             return True
         self.next_stage, self._announced_at = info, now
         return False
@@ -345,14 +345,11 @@ class StageGate:
     def enter_next(self) -> Any:
         """The announced next stage, now current."""
         info = self.next_stage
-        self._enter(info)
+        self.reset(info)
         return info
 
     def reset(self, info: Any) -> None:
-        """The stage as announced, with no wait (before tick 0, a restored clock, realtime)."""
-        self._enter(info)
-
-    def _enter(self, info: Any) -> None:
+        """The stage as announced, with no wait (before tick 0, a restored clock, realtime; and once entered)."""
         if info.stage != self.stage:
             self.passed, self.next_stage = None, None
         self.stage, self.advance = info.stage, tuple(info.advance)
