@@ -96,9 +96,12 @@ from schemas.world import (
 from skills import grasp_outcome as go
 from skills import local_jacobians as lj
 from skills import lwr
+from skills import put_down as pd
+from skills.arm_features import fixating_gaze
 from skills.hand_segment import hand_vector, lowest_point, segment_hand
 from skills.orienting import orienting_step, probe_column
 from skills.stereo import stereo_features
+from skills.task_view import HeadGeometry
 
 log = logging.getLogger(__name__)
 
@@ -243,10 +246,24 @@ class GrasperConfig(ActorConfig):
                                                 "go (CARRY, PUT, LOWER, RELEASE), answering on grasper/moved; "
                                                 "``trials`` is then not used")
     carry_ticks: int = Field(40, ge=1, description="the carry's move to above the place, open loop [ticks]")
+    carry_ramp_ticks: int = Field(0, ge=0, description="the carry goes along a joint-space ramp of this many ticks "
+                                                       "(then carry_ticks to settle), not one position command "
+                                                       "(0): a block held at its top swings less")
     lower_beyond_px: float = Field(4.0, ge=0.0, description="the put-down lowers the hand this far below where it "
                                                             "touched the block on the table [px], pressing it "
                                                             "down before letting go")
     release_ticks: int = Field(20, ge=1, description="ticks for the hand to open at the place")
+    raise_after_put: bool = Field(False, description="once the hand has opened, servo it back up the way it was "
+                                                     "lowered (descend_px per iteration, to approach_px above the "
+                                                     "touch) before the retreat and the answer: the retreat's "
+                                                     "elbow flexion from down at the block dragged it")
+    put_correction: bool = Field(True, description="aim each put-down at the place less the median miss of the "
+                                                   "put-downs before it, seen in the next move's near-space map "
+                                                   "(skills.put_down)")
+    put_miss_max_m: float = Field(0.06, gt=0, description="a block seen farther than this from where it was put "
+                                                          "down was pushed after: no miss [m]")
+    head: HeadGeometry = Field(default_factory=HeadGeometry, description="the innate head model that fixates a "
+                                                                         "corrected place (skills.arm_features)")
 
 
 class HandPoint(StrEnum):
@@ -385,6 +402,7 @@ class Step(StrEnum):
     RETREAT = "retreat"
     PLACED = "placed"
     CARRY = "carry"  #: held and lifted: the arm goes above the place, the eyes to the place's gaze
+    RAISE = "raise"  #: let go: the open hand servoed back up the way it was lowered (``raise_after_put``)
     PUT = "put"  #: the servo brings the held block above the place
     LOWER = "lower"  #: down to the height where it was taken
     RELEASE = "release"  #: the hand opens
@@ -468,6 +486,13 @@ class GrasperState(ActorState):
     requests: list[MoveRequest] = []
     """With ``on_request``: the moves asked for and not yet done, the first being made."""
     put_failed: str | None = None
+    put_gaze: list[float] | None = None
+    """The gaze of this put-down's place: the request's, or that of the place less the misses so far (pan, tilt,
+    vergence) [rad]."""
+    last_put: list[Any] | None = None
+    """The last block put down and not yet seen again: [colour, place (3,) [m], the map generation then]."""
+    put_misses: list[list[float]] = []
+    """Where the put-downs landed, less their places (N x 2, head base x, y) [m] (skills.put_down)."""
     """Why the put-down did not get over the place (the hand lets go where it is)."""
     touch_offset: list[float] | None = None
     """The marker's stereo features minus the object's when the hand touched it [px]: where the marker is when
@@ -524,9 +549,28 @@ class Grasper(Actor):
         return None
 
     def on_near_space(self, msg: NearSpaceMap) -> Outputs:
-        if msg.complete and msg.generation >= self.state.map_generation:
-            self.state.near_space = msg
+        st = self.state
+        if msg.complete and msg.generation >= st.map_generation:
+            st.near_space = msg
+            if st.last_put is not None and msg.generation > st.last_put[2]:
+                self._see_put_down(msg)
         return None
+
+    def _see_put_down(self, msg: NearSpaceMap) -> None:
+        """The first map made after a put-down: where that block lies, less its place, is the put-down's miss."""
+        st, c = self.state, self.config
+        colour, place, _ = st.last_put
+        st.last_put = None
+        seen = next((o.head_xyz for o in msg.objects if o.colour == colour), None)
+        seen = None if seen is None else pd.task_frame(seen)
+        miss = None if seen is None else pd.put_miss(seen, place, c.put_miss_max_m)
+        if miss is not None:
+            st.put_misses = [*st.put_misses, list(miss)]
+        where = "out of the map" if seen is None else f"at ({seen[0]:.3f}, {seen[1]:.3f}) m, " + (
+            f"({100 * miss[0]:+.1f}, {100 * miss[1]:+.1f}) cm from its place" if miss is not None else
+            f"over {100 * c.put_miss_max_m:.0f} cm from its place ({place[0]:.3f}, {place[1]:.3f}): pushed after, "
+            "no miss")
+        log.info("grasper: the %s block put down lies %s", colour, where)
 
     def on_move(self, msg: MoveRequest) -> Outputs:
         """A move of the replay (``on_request``): queued, made after those before it."""
@@ -536,6 +580,8 @@ class Grasper(Actor):
         st = self.state
         if st.step == Step.DONE:
             st.step = Step.WAIT
+        if msg.move == 0:
+            st.last_put = None  # a new replay: the blocks were put back
         first = not st.requests
         st.requests = [*st.requests, msg]
         # the first of a replay: the blocks were put back since the last map, which is made anew for it
@@ -602,7 +648,7 @@ class Grasper(Actor):
             return self._start_servo(tick, q, frame.blobs)
         if st.step == Step.SERVO:
             return self._servo_step(tick, q, frame.blobs)
-        if st.step in (Step.CARRY, Step.PUT, Step.LOWER, Step.RELEASE):
+        if st.step in (Step.CARRY, Step.PUT, Step.LOWER, Step.RELEASE, Step.RAISE):
             return self._put_step(tick, q, frame)
         return self._grasp_step(tick, q, frame)
 
@@ -617,9 +663,14 @@ class Grasper(Actor):
         request = st.requests[0]
         if request.object not in self._objects():
             st.requests = st.requests[1:]
-            log.warning("grasper: move %d.%d: no %s in the near-space map", request.sequence, request.move,
-                        request.object)
-            return [self._move_done(request, MoveOutcome.NOT_FOUND, "not in the near-space map")]
+            mapped = next((o for o in st.near_space.objects if o.colour == request.object), None) \
+                if st.near_space is not None else None
+            # in the map but beyond the reach (the farthest hand fixation seen, and the fingers' margin): a block
+            # put down or pushed out there is not reached for
+            reason = "not in the near-space map" if mapped is None else \
+                f"in the near-space map {mapped.distance_m:.2f} m away, beyond reach"
+            log.warning("grasper: move %d.%d: %s %s", request.sequence, request.move, request.object, reason)
+            return [self._move_done(request, MoveOutcome.NOT_FOUND, reason)]
         st.object, st.empty_maps, st.touch_offset = request.object, 0, None
         st.step, st.wait = Step.REST, c.settle_ticks
         return [self._move(None, c.rest)]
@@ -641,22 +692,29 @@ class Grasper(Actor):
         one position command, to the arm-head map's posture above the place raised by the lift primitive (the held
         block clear of the others); the hand stays closed."""
         st, c = self.state, self.config
-        pan, tilt, vergence = st.requests[0].place_gaze
+        pan, tilt, vergence = st.put_gaze = self._put_gaze(st.requests[0])
         st.step, st.wait, st.target, st.put_failed = Step.CARRY, c.carry_ticks, None, None
-        return [(GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=vergence)),
-                self._move(self._raised(self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence))))]
+        above = self._raised(self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence)))
+        gaze = (GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=vergence))
+        if c.carry_ramp_ticks == 0:
+            return [gaze, self._move(above)]
+        st.ramp, st.ramp_k = [q.tolist(), above.tolist()], 0
+        return [gaze, *self._ramp_step(c.carry_ramp_ticks, c.carry_ticks)]
 
     def _put_step(self, tick: int, q: np.ndarray, frame: GrasperFrame) -> Outputs:
         """CARRY -> PUT (Table 3.1's servo of the marker to above the place, the touch's offset kept) -> LOWER
         (down ``descend_px`` per iteration to the touch's height and ``lower_beyond_px`` on) -> RELEASE (the hand
-        opens; the move is answered, the map made anew: the blocks have moved) -> the retreat and rest."""
+        opens) -> RAISE (with ``raise_after_put``: back up the way down) -> the move is answered, the map made anew (the
+        blocks have moved) -> the retreat and rest."""
         st, c = self.state, self.config
         request = st.requests[0]
         y_place = self._place_features(frame.blobs)
         offset = np.asarray(st.touch_offset if st.touch_offset is not None else self._shape().offset_px)
         hand = _features(frame.blobs, c.hand_colour)
+        if st.step == Step.CARRY and st.ramp is not None:
+            return self._ramp_step(c.carry_ramp_ticks, c.carry_ticks)
         if st.step == Step.CARRY:
-            pan, tilt, vergence = request.place_gaze
+            pan, tilt, vergence = st.put_gaze or request.place_gaze
             st.step, st.wait = Step.PUT, c.settle_ticks
             return [self._move(self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence)))]
         if st.step == Step.PUT:
@@ -688,14 +746,40 @@ class Grasper(Actor):
             move = self._servo_to(q, hand, y_place + offset - np.array([0.0, st.approach_left, 0.0]))
             st.wait = c.servo_ticks
             return [move] if move is not None else None
-        # RELEASE: the hand has opened
+        if st.step == Step.RELEASE and c.raise_after_put and not st.put_failed:
+            st.step = Step.RAISE  # the hand has opened: back up the way it came down, then the retreat
+        if st.step == Step.RAISE:
+            st.approach_left += c.descend_px
+            if y_place is not None and st.approach_left <= c.approach_px:
+                move = self._servo_to(q, hand, y_place + offset - np.array([0.0, st.approach_left, 0.0]))
+                st.wait = c.servo_ticks
+                return [move] if move is not None else None
+        # the hand has opened (and risen): the move is done
         outcome = MoveOutcome.NOT_PUT if st.put_failed else MoveOutcome.PLACED
         out = [self._move_done(request, outcome, st.put_failed or "")]
-        st.requests, st.put_failed, st.target = st.requests[1:], None, None
+        if outcome == MoveOutcome.PLACED:  # the next map sees where it landed
+            st.last_put = [request.object, list(request.place), st.map_generation]
+        st.requests, st.put_failed, st.target, st.put_gaze = st.requests[1:], None, None, None
         st.trial, st.attempt = st.trial + 1, 0
         # the blocks have moved: a new map for the next move (none after the last: the eyes are then the
         # watcher's, and a replay's first move asks for its own)
         return out + (self._remap("moved") if st.requests else []) + self._end_trial()
+
+    def _put_gaze(self, request: MoveRequest) -> list[float]:
+        """The gaze the put-down goes to: the request's, or (``put_correction``, with misses seen) the gaze that
+        fixates the place less the median miss (:func:`skills.put_down.aim`)."""
+        st, c = self.state, self.config
+        if not c.put_correction or not st.put_misses:
+            return list(request.place_gaze)
+        aimed = pd.aim(request.place, st.put_misses)
+        try:
+            gaze = fixating_gaze(aimed, c.head.baseline, eye_offset=c.head.eye_offset)
+        except ValueError:
+            return list(request.place_gaze)
+        log.info("grasper: move %d.%d: the put-down aimed at (%.3f, %.3f) m for the place (%.3f, %.3f) (the median of "
+                 "%d misses)", request.sequence, request.move, aimed[0], aimed[1], request.place[0], request.place[1],
+                 len(st.put_misses))
+        return list(gaze)
 
     def _release(self) -> Outputs:
         st, c = self.state, self.config
@@ -789,15 +873,17 @@ class Grasper(Actor):
         st.ramp, st.ramp_k = [q.tolist(), posture.tolist()], 0
         return self._ramp_step()
 
-    def _ramp_step(self) -> Outputs:
-        """One tick of the reach's ramp: ``k / reach_ramp_ticks`` of the way; at its end the arm settles."""
+    def _ramp_step(self, ticks: int | None = None, then_wait: int | None = None) -> Outputs:
+        """One tick of a joint-space ramp, ``k / ticks`` of the way (the reach's: ``reach_ramp_ticks``; the
+        carry's: ``carry_ramp_ticks``); at its end the arm settles ``then_wait`` ticks (``settle_ticks``)."""
         st, c = self.state, self.config
         assert st.ramp is not None
+        ticks = c.reach_ramp_ticks if ticks is None else ticks
         st.ramp_k += 1
-        a = min(1.0, st.ramp_k / c.reach_ramp_ticks)
+        a = min(1.0, st.ramp_k / ticks)
         start, end = (np.asarray(v) for v in st.ramp)
-        if st.ramp_k >= c.reach_ramp_ticks:
-            st.ramp, st.wait = None, c.settle_ticks
+        if st.ramp_k >= ticks:
+            st.ramp, st.wait = None, c.settle_ticks if then_wait is None else then_wait
         else:
             st.wait = 1
         return [self._move(start + a * (end - start))]

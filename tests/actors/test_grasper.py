@@ -672,10 +672,14 @@ def test_an_object_gone_after_a_failed_attempt_ends_the_trial_and_the_caregiver_
     assert (actor.state.trial, actor.state.attempt, actor.state.step) == (1, 0, Step.WAIT)
 
 
-def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_answers() -> None:
+@pytest.mark.parametrize(("carry_ramp", "raise_after"), [(0, False), (6, True)])
+def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_answers(carry_ramp: int,
+                                                                                        raise_after: bool) -> None:
     """``on_request`` (the program-level replay): a move request makes the map anew, the block is taken as in a
-    trial, then carried with the eyes on the place's gaze, servoed above it, lowered to the touch's height and let
-    go there; the answer is ``placed`` and the block rests at the place (the image centre of the place's gaze)."""
+    trial, then carried with the eyes on the place's gaze (in one command, or along a ramp: ``carry_ramp_ticks``),
+    servoed above it, lowered to the touch's height and let go there (and with ``raise_after_put`` the open hand
+    servoed back up the way down); the answer is ``placed`` and the block rests at the place (the image centre of
+    the place's gaze)."""
     from actors.grasper import SHAPES
     from schemas.program import MOVE_DONE_KEY, MoveOutcome, MoveRequest
     from schemas.world import REMAP_KEY
@@ -685,7 +689,8 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
     actor = Grasper(GrasperConfig(on_request=True, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
                                   grasp_types=["power"], close_ticks=3, lift_iterations=12, carry_ticks=3,
                                   release_ticks=3, lift_rad={"arm_4": 0.25}, grasp_lift_rad=None,
-                                  shapes={"power": toy_power, "precision": SHAPES["precision"]}))
+                                  shapes={"power": toy_power, "precision": SHAPES["precision"]},
+                                  carry_ramp_ticks=carry_ramp, raise_after_put=raise_after))
     obj, obj_gaze = ready(actor)
     place_gaze = gaze_of(np.array([-0.45, -0.35, -0.6, -1.05]))  # within the toy arm's reach, 5-10 cm away
     request = MoveRequest(sequence=2, move=0, object="red", place=(0.47, -0.3, -0.5),
@@ -698,6 +703,7 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
     held_gaze = obj_gaze
     obj_world = obj_gaze.copy()  # where the block is, as a gaze that fixates it
     grasped, closed, answers, remaps = None, False, [], 0
+    arm, carry_from = [], None  # the arm's commands; which of them was the carry's first
     for tick in range(1200):
         hand = features(gaze_of(q), held_gaze)
         hand_gaze = gaze_of(q)
@@ -715,12 +721,19 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
         frame = frame.model_copy(update={"blobs": frame.blobs.model_copy(update={"camera": (F, F, 160.0, 120.0)})})
         for key, msg in actor.on_clock(tick, frame) or []:
             if key == COMMAND_KEY:
+                q_before = q
                 q, shut = obey(msg, q)
                 closed = closed if shut is None else shut
+                if "arm_1" in msg.names:
+                    arm.append((q_before, q))
             elif key == GAZE_GOAL_KEY and msg.hold:
                 held_gaze = np.array([msg.pan, msg.tilt, msg.vergence])
+                if carry_from is None and np.allclose(held_gaze, place_gaze):
+                    carry_from = len(arm)
             elif key == MOVE_DONE_KEY:
                 answers.append(msg)
+                if len(answers) == 1:
+                    hand_at_answer = features(gaze_of(q), place_gaze)
             elif key == REMAP_KEY:
                 remaps += 1
                 actor.on_near_space(NearSpaceMap(tick=tick, objects=[], complete=True,
@@ -729,11 +742,27 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
             break
     first, second = answers
     assert (first.move, first.object, first.outcome) == (0, "red", MoveOutcome.PLACED), first.reason
+    # the carry: one command from where the lift left the arm, or the same way in carry_ramp equal steps
+    start = arm[carry_from][0]
+    if carry_ramp:
+        end = arm[carry_from + carry_ramp - 1][1]
+        steps = [arm[carry_from + k][1] for k in range(carry_ramp)]
+        np.testing.assert_allclose(steps, [start + (k + 1) / carry_ramp * (end - start) for k in range(carry_ramp)],
+                                   atol=1e-9)
+        assert np.linalg.norm(end - start) > 0.1
+    else:
+        assert np.linalg.norm(arm[carry_from][1] - start) > 0.1
     # the block let go over the place: at the place gaze's image centre, to within the servo's tolerance and the
     # lowering's last steps
     at = features(obj_world, place_gaze)
     assert abs(at[0] - 160.0) < 6.0 and abs(at[2]) < 6.0
     assert abs(at[1] - (120.0 + GrasperConfig().lower_beyond_px)) < 8.0
+    # answered with the hand down at the block, or risen back to approach_px above it
+    approach = GrasperConfig().approach_px
+    if raise_after:
+        assert hand_at_answer[1] < at[1] - 0.7 * approach, hand_at_answer
+    else:
+        assert hand_at_answer[1] > at[1] - 0.5 * approach  # (the toy hand touches 12 px above the block)
     # the second block is not in the map made after the first move: answered at once, nothing taken
     assert (second.move, second.object, second.outcome) == (1, "blue", MoveOutcome.NOT_FOUND)
     assert remaps >= 1 and actor.state.requests == []
@@ -746,3 +775,70 @@ def test_a_move_request_without_on_request_is_ignored_with_a_warning(caplog) -> 
     assert actor.on_move(MoveRequest(sequence=1, move=0, object="red", place=(0.4, -0.3, -0.5),
                                      place_gaze=(0.5, -1.0, 0.07))) is None
     assert actor.state.requests == [] and "not configured on_request" in caplog.text
+
+
+def test_a_put_down_seen_off_its_place_in_the_next_map_moves_the_aim_of_the_next_put_downs() -> None:
+    """``put_correction`` (skills.put_down): the first map made after a put-down sees the block; its miss (the
+    block's position less the place) goes into the state, and the next carry's gaze fixates the place less the
+    median miss. A block seen far off was pushed (no miss); a new replay forgets the block put down."""
+    from schemas.program import MoveRequest
+    from skills.arm_features import fixating_gaze
+    from skills.put_down import aim
+
+    actor = Grasper(GrasperConfig(on_request=True))
+    for m in learned_maps():
+        actor.on_model(m)
+    st = actor.state
+    place = (0.47, -0.36, -0.25)
+    head = GrasperConfig().head
+    gaze = fixating_gaze(place, head.baseline, eye_offset=head.eye_offset)
+    request = MoveRequest(sequence=3, move=1, object="yellow", place=place, place_gaze=gaze)
+
+    def carry_gaze() -> tuple[float, float, float]:
+        st.requests = [request]
+        goal = next(msg for key, msg in actor._carry(np.zeros(4)) if key == GAZE_GOAL_KEY)
+        return goal.pan, goal.tilt, goal.vergence
+
+    assert carry_gaze() == pytest.approx(gaze)  # no miss seen yet: the request's own gaze
+
+    def seen_at(xyz, generation: int) -> NearSpaceMap:
+        # the near-space map's head base: y right, z down (skills.put_down.task_frame)
+        obj = NearSpaceObject(id="yellow", colour="yellow", pan=0.0, tilt=0.0, vergence=0.1, distance_m=0.5,
+                              head_xyz=(xyz[0], -xyz[1], -xyz[2]), last_seen_tick=0, within_reach=True)
+        return NearSpaceMap(tick=0, objects=[obj], complete=True, generation=generation)
+
+    st.last_put = ["yellow", list(place), 0]
+    actor.on_near_space(seen_at((0.497, -0.378, -0.25), 0))  # the map the put-down was made in: not after it
+    assert st.put_misses == [] and st.last_put is not None
+    actor.on_near_space(seen_at((0.497, -0.378, -0.25), 1))
+    assert st.put_misses == [pytest.approx([0.027, -0.018])] and st.last_put is None
+    actor.on_near_space(seen_at((0.52, -0.40, -0.25), 2))  # nothing put down since: no second miss
+    assert len(st.put_misses) == 1
+    aimed = aim(place, st.put_misses)
+    assert carry_gaze() == pytest.approx(fixating_gaze(aimed, head.baseline, eye_offset=head.eye_offset))
+    assert carry_gaze() != pytest.approx(gaze)
+
+    st.last_put = ["yellow", list(place), 2]
+    actor.on_near_space(seen_at((0.60, -0.36, -0.25), 3))  # 13 cm off: pushed after it was let go
+    assert len(st.put_misses) == 1 and st.last_put is None
+    st.last_put = ["yellow", list(place), 3]
+    actor.on_move(request.model_copy(update={"sequence": 4, "move": 0}))  # the next task: the blocks put back
+    assert st.last_put is None
+    assert Grasper(GrasperConfig(on_request=True, put_correction=False)).config.put_correction is False
+
+
+def test_a_block_mapped_beyond_reach_is_not_found_and_the_answer_says_so() -> None:
+    from schemas.program import MOVE_DONE_KEY, MoveOutcome, MoveRequest
+
+    actor = Grasper(GrasperConfig(on_request=True))
+    far = NearSpaceObject(id="blue", colour="blue", pan=0.6, tilt=-0.8, vergence=0.05, distance_m=0.83,
+                          head_xyz=(0.52, 0.46, 0.52), last_seen_tick=0, within_reach=False)
+    request = MoveRequest(sequence=1, move=1, object="blue", place=(0.47, -0.36, -0.5), place_gaze=(0.6, -0.8, 0.05))
+    actor.state.requests = [request]
+    actor.state.near_space = NearSpaceMap(tick=0, objects=[far], complete=True)
+    (key, done), = actor._next_move()
+    assert key == MOVE_DONE_KEY and done.outcome == MoveOutcome.NOT_FOUND
+    assert done.reason == "in the near-space map 0.83 m away, beyond reach"
+    actor.state.requests = [request.model_copy(update={"object": "red"})]
+    (_, done), = actor._next_move()
+    assert done.reason == "not in the near-space map"
