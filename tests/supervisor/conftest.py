@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -95,6 +96,11 @@ class Run:
             raise AssertionError(f"the supervisor did not stop within {timeout_s:g} s of {signal.Signals(sig).name}"
                                  f"\n--- its output:\n{self.output[-3000:]}\n{self.log_tails()}") from None
         self.output += out
+        if "shutdown did not finish within" in out:
+            # the supervisor's watchdog ended a stuck shutdown (supervisor.Supervisor._watch_shutdown): not this
+            # test's subject, but said with the stacks it dumped, so that the hang can be found
+            dump = out[out.index("shutdown did not finish"):][-4000:]
+            warnings.warn(f"the supervisor's shutdown watchdog fired:\n{dump}", stacklevel=2)
         return self.output
 
     def log_tails(self, lines: int = 8) -> str:
