@@ -156,6 +156,12 @@ class GrasperConfig(ActorConfig):
     oriented_precision: bool = Field(True, description="the precision grip approached with the orienting task "
                                                        "(ORIENTED_PRECISION; False: the marker's approach of "
                                                        "SHAPES['precision'], which lifted 0 of 17 in fig-3.2)")
+    stall_iterations: int = Field(0, ge=0, description="the two-point approach stalled (the grip point's error not "
+                                                       "1 px below its best for this many iterations, unaligned): "
+                                                       "the hand is raised by the lift primitive and the two "
+                                                       "points' Jacobian probed anew, at most max_stalls times "
+                                                       "(0: never)")
+    max_stalls: int = Field(1, ge=0, description="... per attempt")
     oriented_iterations: int = Field(120, ge=1, description="approach_iterations of the two-point approach (its "
                                                           "probe and alignment take some)")
     orient_weights: list[float] | None = Field(default_factory=lambda: [1.0, 1.0, 3.0, 1.0, 1.0, 1.0],
@@ -457,6 +463,10 @@ class GrasperState(ActorState):
     the least motion), and with the grip point aligned over its target (then it descends): why it found no touch."""
     approach_error: float | None = None
     """... and the grip point's last distance from its target [px, with the feature weights]."""
+    approach_best: list[float] | None = None
+    """... its best so far and the iteration it was reached at (``stall_iterations``)."""
+    stalls: int = 0
+    """... and how often it stalled and was raised and probed anew in this attempt."""
     object_seen: list[float] | None = None
     """The object's stereo features from its most complete view in this trial (the two-point approach's)."""
     object_area: float = 0.0
@@ -663,6 +673,10 @@ class Grasper(Actor):
         request = st.requests[0]
         if request.object not in self._objects():
             st.requests = st.requests[1:]
+            # an attempt failed and left the block out of the map: that move's trial is over, and the next move's
+            # grasp gets all its attempts (it got only the last one)
+            if st.attempt:
+                st.trial, st.attempt = st.trial + 1, 0
             mapped = next((o for o in st.near_space.objects if o.colour == request.object), None) \
                 if st.near_space is not None else None
             # in the map but beyond the reach (the farthest hand fixation seen, and the fingers' margin): a block
@@ -971,7 +985,7 @@ class Grasper(Actor):
             st.descent, st.probe_k, st.probe_y, st.probe_J = self.config.descend_from, -1, None, None
             st.point_region, st.point_last = None, None  # a fresh Jacobian each trial, from the probe
             st.touched, st.unseen, st.q_prev, st.close_k, st.hand_hold = 0, 0, None, 0, None
-            st.approach_counts, st.approach_error = [0, 0, 0], None
+            st.approach_counts, st.approach_error, st.approach_best, st.stalls = [0, 0, 0], None, None, 0
             st.tick_closed = None
             return out
         if self.config.grasp:  # no grasp without the hand at the object: a failed trial, not a failed grasp
@@ -1106,7 +1120,9 @@ class Grasper(Actor):
         unseen, still, aligned = st.approach_counts
         error = "unseen" if st.approach_error is None else f"{st.approach_error:.1f} px"
         return (f": {st.descent:.2f} of the way down, the grip point {error} from its target; of {st.iterations - 1} "
-                f"iterations, {unseen} with a hand point unseen, {still} with no step, {aligned} aligned")
+                f"iterations, {unseen} with a hand point unseen, {still} with no step, {aligned} aligned"
+                + (f"; raised and probed anew {st.stalls} time{'s' if st.stalls > 1 else ''} after stalling"
+                   if st.stalls else ""))
 
     def _point_target(self, y_obj: np.ndarray, descent: float | None = None) -> np.ndarray:
         """Both points' targets ``(6,)`` [px], the grip point's then the marker's: ``descent`` (default: the
@@ -1118,6 +1134,33 @@ class Grasper(Actor):
         return np.concatenate([y_obj + (1.0 - a) * up.at(obj.pan, obj.tilt) + a * down.at(obj.pan, obj.tilt)
                                for up, down in ((shape.point_above, shape.point_touch),
                                                 (shape.marker_above, shape.marker_touch))])
+
+    def _stalled(self) -> bool:
+        """The two-point approach has not brought the grip point 1 px nearer its target for ``stall_iterations``
+        and is not aligned: a finger held against the block or the table (the probe's Jacobian then is not that of
+        a free hand, and the servo turns the arm while the points stay put)."""
+        st, c = self.state, self.config
+        if not c.stall_iterations or st.approach_error is None or st.stalls >= c.max_stalls:
+            return False
+        if st.approach_error <= c.align_px:
+            st.approach_best = None
+            return False
+        if st.approach_best is None or st.approach_error < st.approach_best[0] - 1.0:
+            st.approach_best = [st.approach_error, float(st.iterations)]
+            return False
+        return st.iterations - st.approach_best[1] >= c.stall_iterations
+
+    def _unstall(self, q: np.ndarray) -> Outputs:
+        """Stalled: the hand up by the lift primitive (clear of what holds it), the descent back to its start, and
+        the two points' Jacobian probed anew from there."""
+        st, c = self.state, self.config
+        st.stalls += 1
+        log.info("grasper: trial %d (%s): the two-point approach stalled %.1f px from its target for %d iterations; "
+                 "raised, probed anew", st.trial, st.object, st.approach_error, c.stall_iterations)
+        st.descent, st.probe_k, st.probe_y, st.probe_J = c.descend_from, -1, None, None
+        st.point_region, st.point_last, st.approach_best = None, None, None
+        st.wait = c.settle_ticks
+        return [self._move_approach(np.concatenate([self._raised(q[:len(c.joints)]), q[len(c.joints):]]))]
 
     def _probe(self, q: np.ndarray, y: np.ndarray | None) -> Outputs:
         """One exploratory move: joint ``probe_k`` by ``probe_rad``; the change of both points' features gives
@@ -1235,6 +1278,8 @@ class Grasper(Actor):
                     counts[0] += 1
                 else:
                     st.approach_error = float(np.linalg.norm(w * (target[:3] - both[:3])))
+                if both is not None and self._stalled():
+                    return self._unstall(qx)
                 if both is not None and st.approach_error is not None and st.approach_error <= c.align_px:
                     counts[2] += 1
                     st.descent = min(st.descent + 1.0 / c.descend_steps, c.descend_beyond)

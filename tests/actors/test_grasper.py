@@ -386,6 +386,45 @@ def test_an_oriented_approach_that_finds_no_touch_says_why_in_its_verdict(monkey
     assert f"{unseen} with a hand point unseen, {still} with no step, 0 aligned" in trial.reason
 
 
+def test_a_stalled_oriented_approach_is_raised_and_probed_anew_once(monkeypatch) -> None:
+    """``stall_iterations``: the grip point held 25 px from its target (a finger against the block holds the
+    hand) for that many iterations: the hand is raised by the lift primitive, the descent starts again and the two
+    points' Jacobian is probed anew, ``max_stalls`` times; the verdict says so."""
+    from schemas.grasp import TRIAL_KEY
+
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, servo_ticks=1,
+                                  settle_ticks=1, orient_joints=[], oriented_iterations=40, stall_iterations=6,
+                                  max_stalls=1))
+    obj, _ = ready(actor)
+    actor.state.object = obj.id
+    q = np.array([-0.6, -0.4, -0.8, -1.1])
+    actor.state.servo = lj.init_state(actor._params(), actor._first_jacobian(q)).to_dict()
+    actor._finish(0, lj.replace(lj.LocalJacobiansState.from_dict(actor.state.servo), outcome="converged"))
+    y_obj = np.array([160.0, 120.0, 0.0])
+    actor.state.object_y = y_obj.tolist()
+    far = actor._point_target(y_obj).copy()
+    far[:3] += [25.0, 0.0, 0.0]
+    monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: far[:3])
+    verdicts, arm, probes = [], [], []
+    for t in range(1, 120):
+        js = JointState(tick=t, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+        out = actor.on_clock(t, GrasperFrame(tick=t, joints=js, blobs=blobs(t, far[3:], y_obj))) or []
+        probes.append(actor.state.probe_k)
+        arm += [np.array([dict(zip(m.names, m.values, strict=True))[j] for j in JOINTS])
+                for k, m in out if k == COMMAND_KEY and "arm_1" in m.names]
+        verdicts += [m for k, m in out if k == TRIAL_KEY]
+        if verdicts:
+            break
+    (trial,) = verdicts
+    assert actor.state.stalls == 1
+    raised = q + np.array([actor.config.lift_rad.get(j, 0.0) for j in JOINTS])
+    assert any(np.allclose(a, raised) for a in arm)  # the lift primitive from where the hand was held
+    n = len(actor._approach_joints())
+    restarts = [i for i in range(1, len(probes)) if probes[i] < probes[i - 1]]
+    assert len(restarts) == 1 and max(probes) == n  # probed at the start and once more after the stall
+    assert trial.reason.endswith("; raised and probed anew 1 time after stalling")
+
+
 def test_the_oriented_approach_keeps_the_most_complete_view_and_ignores_touches_far_above(monkeypatch) -> None:
     """The hand coming over a small object hides part of it: the object's features are taken from its largest
     blob since the gaze hold; a finger touching the table long before the planned touch does not close the hand."""
@@ -840,5 +879,7 @@ def test_a_block_mapped_beyond_reach_is_not_found_and_the_answer_says_so() -> No
     assert key == MOVE_DONE_KEY and done.outcome == MoveOutcome.NOT_FOUND
     assert done.reason == "in the near-space map 0.83 m away, beyond reach"
     actor.state.requests = [request.model_copy(update={"object": "red"})]
+    actor.state.attempt, actor.state.trial = 1, 4  # its first attempt failed and the fresh map lacks the block
     (_, done), = actor._next_move()
     assert done.reason == "not in the near-space map"
+    assert (actor.state.attempt, actor.state.trial) == (0, 5)  # the next move's grasp starts at its first attempt
