@@ -252,6 +252,9 @@ class GrasperConfig(ActorConfig):
                                                 "go (CARRY, PUT, LOWER, RELEASE), answering on grasper/moved; "
                                                 "``trials`` is then not used")
     carry_ticks: int = Field(40, ge=1, description="the carry's move to above the place, open loop [ticks]")
+    carry_keep_lift: bool = Field(False, description="the carry keeps the lift joints at least as far lifted as the "
+                                                     "lift after the grasp left them (its target's otherwise as "
+                                                     "above the place): across at the lift's height")
     carry_ramp_ticks: int = Field(0, ge=0, description="the carry goes along a joint-space ramp of this many ticks "
                                                        "(then carry_ticks to settle), not one position command "
                                                        "(0): a block held at its top swings less")
@@ -709,11 +712,27 @@ class Grasper(Actor):
         pan, tilt, vergence = st.put_gaze = self._put_gaze(st.requests[0])
         st.step, st.wait, st.target, st.put_failed = Step.CARRY, c.carry_ticks, None, None
         above = self._raised(self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence)))
+        if c.carry_keep_lift:
+            above = self._kept_lift(q, above)
         gaze = (GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=vergence))
         if c.carry_ramp_ticks == 0:
             return [gaze, self._move(above)]
         st.ramp, st.ramp_k = [q.tolist(), above.tolist()], 0
         return [gaze, *self._ramp_step(c.carry_ramp_ticks, c.carry_ticks)]
+
+    def _kept_lift(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """``target`` with each lift joint (the after-grasp lift's: ``grasp_lift_rad`` or ``lift_rad``) at least as
+        far in its lift's direction as at ``q``: the carry goes across as high as the lift left the block (the
+        posture above the place, raised, had the elbow 0.25 rad less flexed than the lift, and the carry's way there
+        came down onto the neighbour between)."""
+        c = self.config
+        lift = c.grasp_lift_rad if c.grasp_lift_rad is not None else c.lift_rad
+        out = np.array(target, float)
+        for k, j in enumerate(c.joints):
+            sign = np.sign(lift.get(j, 0.0))
+            if sign != 0.0:
+                out[k] = sign * max(sign * out[k], sign * q[k])
+        return out
 
     def _put_step(self, tick: int, q: np.ndarray, frame: GrasperFrame) -> Outputs:
         """CARRY -> PUT (Table 3.1's servo of the marker to above the place, the touch's offset kept) -> LOWER

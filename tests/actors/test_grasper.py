@@ -729,7 +729,8 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
                                   grasp_types=["power"], close_ticks=3, lift_iterations=12, carry_ticks=3,
                                   release_ticks=3, lift_rad={"arm_4": 0.25}, grasp_lift_rad=None,
                                   shapes={"power": toy_power, "precision": SHAPES["precision"]},
-                                  carry_ramp_ticks=carry_ramp, raise_after_put=raise_after))
+                                  carry_ramp_ticks=carry_ramp, raise_after_put=raise_after,
+                                  carry_keep_lift=raise_after))
     obj, obj_gaze = ready(actor)
     place_gaze = gaze_of(np.array([-0.45, -0.35, -0.6, -1.05]))  # within the toy arm's reach, 5-10 cm away
     request = MoveRequest(sequence=2, move=0, object="red", place=(0.47, -0.3, -0.5),
@@ -883,3 +884,15 @@ def test_a_block_mapped_beyond_reach_is_not_found_and_the_answer_says_so() -> No
     (_, done), = actor._next_move()
     assert done.reason == "not in the near-space map"
     assert (actor.state.attempt, actor.state.trial) == (0, 5)  # the next move's grasp starts at its first attempt
+
+
+def test_the_carry_keeps_the_lift_joints_as_far_lifted_as_the_grasps_lift_left_them() -> None:
+    """``carry_keep_lift``: the carry's target keeps each lift joint at least as far in its lift's direction as
+    where the arm is (the elbow, flexed to its limit by the lift, stays there; the shoulder, flexed further at the
+    target, goes there); the other joints are the target's."""
+    actor = Grasper(GrasperConfig(grasp_lift_rad={"arm_4": -0.4, "arm_1": -0.15}))
+    q = np.array([-0.675, -0.696, -0.752, -1.57])  # (arm_1..arm_4: a replay's lifted block, from its recording)
+    target = np.array([-0.683, -0.718, -0.746, -1.323])
+    np.testing.assert_allclose(actor._kept_lift(q, target), [-0.683, -0.718, -0.746, -1.57])
+    lower = np.array([-0.60, -0.718, -0.746, -1.60])
+    np.testing.assert_allclose(actor._kept_lift(q, lower), [-0.675, -0.718, -0.746, -1.60])
