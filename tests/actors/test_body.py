@@ -698,15 +698,23 @@ def test_a_body_configured_for_another_scene_builds_it_and_its_clock_goes_on(rea
 @pytest.mark.integration
 @pytest.mark.sim
 def test_baltazar_run_body_config_records_both_eyes(tmp_path) -> None:
-    """`baltazar run` with the shipped body config (smaller images, a few seconds): the body moves, the
-    recording verifies and holds both eyes' images and the 3D scene."""
+    """`baltazar run` with the shipped body config (smaller images): the body moves, the recording verifies and
+    holds both eyes' images and the 3D scene. Stopped once both eyes have published 15 images (seen over the
+    router), not after a wall-clock time: on a loaded machine the actors' start-up and the first renders took more
+    than 20 s, and the recording then held no eye image."""
     import re
     import subprocess
     import sys
+    import threading
+    import time
     import tomllib
     from pathlib import Path
 
-    from tests.supervisor.conftest import free_port
+    import zenoh
+
+    from runtime.zenoh_config import client_config
+    from schemas.body import EYE_KEYS
+    from tests.supervisor.conftest import Run, free_port
 
     repo = Path(__file__).resolve().parents[2]
     rerun_cli = Path(sys.executable).with_name("rerun")
@@ -714,17 +722,46 @@ def test_baltazar_run_body_config_records_both_eyes(tmp_path) -> None:
     cfg = tomllib.loads(shipped)
     assert cfg["actors"]["body"]["config"]["demo_motion"] is True
     assert cfg["actors"]["body"]["config"]["clock"] == "lockstep"
+    port = free_port()
     text = (shipped.replace('out_dir = "recordings"', f'out_dir = "{tmp_path}"')
-            .replace("port = 7447", f"port = {free_port()}")
+            .replace("port = 7447", f"port = {port}")
             .replace("width = 320", "width = 80").replace("height = 240", "height = 60"))
     config = tmp_path / "body.toml"
     config.write_text(text)
-    # 20 s of wall-clock (lockstep ticks as fast as the machine allows): on a loaded machine the actors' start-up
-    # and the first renders took most of 8 s, and the recording then held no eye image
-    cmd = [sys.executable, "-m", "supervisor.cli", "run", "--config", str(config), "--duration", "20",
-           "--run-id", "bodyrun"]
-    r = subprocess.run(cmd, cwd=repo, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stdout + r.stderr
+    run = Run(config, port, "--duration", "600", "--run-id", "bodyrun")
+    seen = {eye: 0 for eye in EYE_KEYS}
+    lock = threading.Lock()
+
+    def counter(eye: str):
+        def on(sample: zenoh.Sample) -> None:
+            with lock:
+                seen[eye] += 1
+        return on
+
+    session = None
+    try:
+        deadline = time.monotonic() + 300
+        while session is None and time.monotonic() < deadline:  # the router is the supervisor's: up once it runs
+            try:
+                session = zenoh.open(client_config([run.endpoint]))
+            except zenoh.ZError:
+                time.sleep(0.5)
+        assert session is not None, "no router"
+        for eye, key in EYE_KEYS.items():
+            session.declare_subscriber(key, counter(eye))
+        while time.monotonic() < deadline:
+            with lock:
+                if min(seen.values()) >= 15:
+                    break
+            assert run.proc.poll() is None, run.stop()
+            time.sleep(0.2)
+        else:
+            raise AssertionError(f"the eyes published {seen} images in 300 s")
+    finally:
+        if session is not None:
+            session.close()
+        out = run.stop()
+    assert run.proc.returncode == 0, out[-3000:]
     rrd = tmp_path / "bodyrun.rrd"
     verify = subprocess.run([str(rerun_cli), "rrd", "verify", str(rrd)], capture_output=True, text=True,
                             timeout=60)
