@@ -499,14 +499,14 @@ class GrasperState(ActorState):
     requests: list[MoveRequest] = []
     """With ``on_request``: the moves asked for and not yet done, the first being made."""
     put_failed: str | None = None
+    """Why the put-down did not get over the place (the hand lets go where it is)."""
     put_gaze: list[float] | None = None
     """The gaze of this put-down's place: the request's, or that of the place less the misses so far (pan, tilt,
     vergence) [rad]."""
     last_put: list[Any] | None = None
     """The last block put down and not yet seen again: [colour, place (3,) [m], the map generation then]."""
     put_misses: list[list[float]] = []
-    """Where the put-downs landed, less their places (N x 2, head base x, y) [m] (skills.put_down)."""
-    """Why the put-down did not get over the place (the hand lets go where it is)."""
+    """Where the put-downs landed, less their places (N x 2, the places' frame: x, y) [m] (skills.put_down)."""
     touch_offset: list[float] | None = None
     """The marker's stereo features minus the object's when the hand touched it [px]: where the marker is when
     the held block rests on the table below it (the put-down's target, over the place)."""
@@ -705,9 +705,11 @@ class Grasper(Actor):
         return np.array([blobs.camera[2], blobs.camera[3], 0.0])
 
     def _carry(self, q: np.ndarray) -> list[tuple[str, Message]]:
-        """Held and lifted: the eyes to the place's gaze ("foveate on position k", section 4.3.3) and the arm, in
-        one position command, to the arm-head map's posture above the place raised by the lift primitive (the held
-        block clear of the others); the hand stays closed."""
+        """Held and lifted: the eyes to the place's gaze ("foveate on position k", section 4.3.3; with
+        ``put_correction``, the place less the misses seen) and the arm, in one position command or along a ramp
+        (``carry_ramp_ticks``), to the arm-head map's posture above the place raised by the lift primitive (with
+        ``carry_keep_lift`` no lower than the lift left it: the held block clear of the others); the hand stays
+        closed."""
         st, c = self.state, self.config
         pan, tilt, vergence = st.put_gaze = self._put_gaze(st.requests[0])
         st.step, st.wait, st.target, st.put_failed = Step.CARRY, c.carry_ticks, None, None
