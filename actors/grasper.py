@@ -778,17 +778,13 @@ class Grasper(Actor):
             st.approach_left -= c.descend_px
             if y_place is None or st.approach_left < -c.lower_beyond_px:
                 return self._release()
-            move = self._servo_to(q, hand, y_place + offset - np.array([0.0, st.approach_left, 0.0]))
-            st.wait = c.servo_ticks
-            return [move] if move is not None else None
+            return self._servo_over_place(q, hand, y_place, offset)
         if st.step == Step.RELEASE and c.raise_after_put and not st.put_failed:
             st.step = Step.RAISE  # the hand has opened: back up the way it came down, then the retreat
         if st.step == Step.RAISE:
             st.approach_left += c.descend_px
             if y_place is not None and st.approach_left <= c.approach_px:
-                move = self._servo_to(q, hand, y_place + offset - np.array([0.0, st.approach_left, 0.0]))
-                st.wait = c.servo_ticks
-                return [move] if move is not None else None
+                return self._servo_over_place(q, hand, y_place, offset)
         # the hand has opened (and risen): the move is done
         outcome = MoveOutcome.NOT_PUT if st.put_failed else MoveOutcome.PLACED
         out = [self._move_done(request, outcome, st.put_failed or "")]
@@ -799,6 +795,14 @@ class Grasper(Actor):
         # the blocks have moved: a new map for the next move (none after the last: the eyes are then the
         # watcher's, and a replay's first move asks for its own)
         return out + (self._remap("moved") if st.requests else []) + self._end_trial()
+
+    def _servo_over_place(self, q: np.ndarray, hand: np.ndarray | None, y_place: np.ndarray,
+                          offset: np.ndarray) -> Outputs:
+        """One servo step of the marker to ``approach_left`` above the place, the touch's offset kept (the
+        put-down's LOWER and RAISE); no step this tick when it is there."""
+        move = self._servo_to(q, hand, y_place + offset - np.array([0.0, self.state.approach_left, 0.0]))
+        self.state.wait = self.config.servo_ticks
+        return [move] if move is not None else None
 
     def _put_gaze(self, request: MoveRequest) -> list[float]:
         """The gaze the put-down goes to: the request's, or (``put_correction``, with misses seen) the gaze that
@@ -1159,7 +1163,8 @@ class Grasper(Actor):
     def _stalled(self) -> bool:
         """The two-point approach has not brought the grip point 1 px nearer its target for ``stall_iterations``
         and is not aligned: a finger held against the block or the table (the probe's Jacobian then is not that of
-        a free hand, and the servo turns the arm while the points stay put)."""
+        a free hand, and the servo turns the arm while the points stay put). Keeps the best error so far, and
+        when it came."""
         st, c = self.state, self.config
         if not c.stall_iterations or st.approach_error is None or st.stalls >= c.max_stalls:
             return False

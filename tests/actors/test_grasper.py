@@ -351,14 +351,10 @@ def test_the_oriented_precision_approach_probes_its_jacobian_then_descends_only_
     assert touch[1] > above[1] + 3.0  # the way down is down in the image
 
 
-def test_an_oriented_approach_that_finds_no_touch_says_why_in_its_verdict(monkeypatch) -> None:
-    """The two-point approach's verdict "no touch" names how far down it got, the grip point's last distance
-    from its target, and its iterations with a hand point unseen, with no step and aligned: what a replay's
-    failed grasp is diagnosed from (the recording's images are JPEG, in which the hand's colour test fails)."""
-    from schemas.grasp import TRIAL_KEY
-
-    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, servo_ticks=1,
-                                  orient_joints=[], oriented_iterations=12))
+def _held_beside_its_target(actor: Grasper) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``actor`` (a precision grip's two-point approach) at the start of its approach over an object at the image
+    centre: the arm joints, the object's features, and both hand points' features with the grip point 25 px beside
+    its target (the tests keep the hand there)."""
     obj, _ = ready(actor)
     actor.state.object = obj.id
     q = np.array([-0.6, -0.4, -0.8, -1.1])
@@ -367,7 +363,19 @@ def test_an_oriented_approach_that_finds_no_touch_says_why_in_its_verdict(monkey
     y_obj = np.array([160.0, 120.0, 0.0])
     actor.state.object_y = y_obj.tolist()
     far = actor._point_target(y_obj).copy()
-    far[:3] += [25.0, 0.0, 0.0]  # the grip point 25 px beside its target, and the hand never moves
+    far[:3] += [25.0, 0.0, 0.0]
+    return q, y_obj, far
+
+
+def test_an_oriented_approach_that_finds_no_touch_says_why_in_its_verdict(monkeypatch) -> None:
+    """The two-point approach's verdict "no touch" names how far down it got, the grip point's last distance
+    from its target, and its iterations with a hand point unseen, with no step and aligned: what a replay's
+    failed grasp is diagnosed from (the recording's images are JPEG, in which the hand's colour test fails)."""
+    from schemas.grasp import TRIAL_KEY
+
+    actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, servo_ticks=1,
+                                  orient_joints=[], oriented_iterations=12))
+    q, y_obj, far = _held_beside_its_target(actor)
     views = iter([None] * 3 + [far[:3]] * 100)  # a hand point unseen in the first three iterations
     monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: next(views))
     verdicts = []
@@ -395,15 +403,7 @@ def test_a_stalled_oriented_approach_is_raised_and_probed_anew_once(monkeypatch)
     actor = Grasper(GrasperConfig(grasp=True, grasp_types=["precision"], oriented_precision=True, servo_ticks=1,
                                   settle_ticks=1, orient_joints=[], oriented_iterations=40, stall_iterations=6,
                                   max_stalls=1))
-    obj, _ = ready(actor)
-    actor.state.object = obj.id
-    q = np.array([-0.6, -0.4, -0.8, -1.1])
-    actor.state.servo = lj.init_state(actor._params(), actor._first_jacobian(q)).to_dict()
-    actor._finish(0, lj.replace(lj.LocalJacobiansState.from_dict(actor.state.servo), outcome="converged"))
-    y_obj = np.array([160.0, 120.0, 0.0])
-    actor.state.object_y = y_obj.tolist()
-    far = actor._point_target(y_obj).copy()
-    far[:3] += [25.0, 0.0, 0.0]
+    q, y_obj, far = _held_beside_its_target(actor)
     monkeypatch.setattr(Grasper, "_hand_point", lambda self, frame: far[:3])
     verdicts, arm, probes = [], [], []
     for t in range(1, 120):
