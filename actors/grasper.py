@@ -261,6 +261,10 @@ class GrasperConfig(ActorConfig):
     lower_beyond_px: float = Field(4.0, ge=0.0, description="the put-down lowers the hand this far below where it "
                                                             "touched the block on the table [px], pressing it "
                                                             "down before letting go")
+    lower_settle_iterations: int = Field(0, ge=0, description="at the lowest target the put-down's servo goes on "
+                                                              "until the marker is there (within tolerance_px) or "
+                                                              "this many iterations have passed; 0: the hand opens "
+                                                              "at once, wherever it got to")
     release_ticks: int = Field(20, ge=1, description="ticks for the hand to open at the place")
     raise_after_put: bool = Field(False, description="once the hand has opened, servo it back up the way it was "
                                                      "lowered (descend_px per iteration, to approach_px above the "
@@ -439,6 +443,8 @@ class GrasperState(ActorState):
     errors: list[float] = []
     target: list[float] | None = None
     approach_left: float = 0.0
+    lower_settle: int = 0
+    """Iterations of the put-down's servo at its lowest target so far (``lower_settle_iterations``)."""
     descent: float = 0.0
     """With an approach point other than the marker: how far down the way from above to the touch (0 .. 1, and
     from ``descend_from`` below 0 to ``descend_beyond`` above 1)."""
@@ -775,10 +781,7 @@ class Grasper(Actor):
                 return self._release()
             st.step, st.approach_left = Step.LOWER, c.approach_px
         if st.step == Step.LOWER:
-            st.approach_left -= c.descend_px
-            if y_place is None or st.approach_left < -c.lower_beyond_px:
-                return self._release()
-            return self._servo_over_place(q, hand, y_place, offset)
+            return self._lower(q, hand, y_place, offset)
         if st.step == Step.RELEASE and c.raise_after_put and not st.put_failed:
             st.step = Step.RAISE  # the hand has opened: back up the way it came down, then the retreat
         if st.step == Step.RAISE:
@@ -795,6 +798,35 @@ class Grasper(Actor):
         # the blocks have moved: a new map for the next move (none after the last: the eyes are then the
         # watcher's, and a replay's first move asks for its own)
         return out + (self._remap("moved") if st.requests else []) + self._end_trial()
+
+    def _lower(self, q: np.ndarray, hand: np.ndarray | None, y_place: np.ndarray | None,
+               offset: np.ndarray) -> Outputs:
+        """One iteration of the put-down's LOWER: the target ``descend_px`` lower, to ``lower_beyond_px`` below the
+        touch's height; there (``lower_settle_iterations``) the servo goes on until the marker has come down to it
+        or the iterations are spent, then the hand opens. (Opened when the target got there, the hand had not
+        always followed: at the table's far right the servo's steps are short, and in a 20-task run blocks let go
+        4-5 cm above the table toppled, or hung in the open fingers and went off the table's edge with them.)"""
+        st, c = self.state, self.config
+        bottom = -c.lower_beyond_px
+        if y_place is None:
+            return self._release()
+        if c.lower_settle_iterations == 0:
+            st.approach_left -= c.descend_px
+            if st.approach_left < bottom:
+                return self._release()
+            return self._servo_over_place(q, hand, y_place, offset)
+        if st.approach_left > bottom:
+            st.approach_left, st.lower_settle = max(st.approach_left - c.descend_px, bottom), 0
+            return self._servo_over_place(q, hand, y_place, offset)
+        st.lower_settle += 1
+        step = self._servo_over_place(q, hand, y_place, offset)
+        if step is not None and st.lower_settle <= c.lower_settle_iterations:
+            return step
+        request = st.requests[0]
+        above = np.nan if hand is None else float(y_place[1] + offset[1] - bottom - hand[1])
+        log.info("grasper: move %d.%d: letting go after %d iterations at the lowest target, the marker %.1f px "
+                 "above it", request.sequence, request.move, st.lower_settle, above)
+        return self._release()
 
     def _servo_over_place(self, q: np.ndarray, hand: np.ndarray | None, y_place: np.ndarray,
                           offset: np.ndarray) -> Outputs:

@@ -5,6 +5,7 @@ hand marker's stereo features to the object's plus the approach offset."""
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -711,39 +712,44 @@ def test_an_object_gone_after_a_failed_attempt_ends_the_trial_and_the_caregiver_
     assert (actor.state.trial, actor.state.attempt, actor.state.step) == (1, 0, Step.WAIT)
 
 
-@pytest.mark.parametrize(("carry_ramp", "raise_after"), [(0, False), (6, True)])
-def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_answers(carry_ramp: int,
-                                                                                        raise_after: bool) -> None:
-    """``on_request`` (the program-level replay): a move request makes the map anew, the block is taken as in a
-    trial, then carried with the eyes on the place's gaze (in one command, or along a ramp: ``carry_ramp_ticks``),
-    servoed above it, lowered to the touch's height and let go there (and with ``raise_after_put`` the open hand
-    servoed back up the way down); the answer is ``placed`` and the block rests at the place (the image centre of
-    the place's gaze)."""
+def _toy_replayer(**update) -> Grasper:
+    """A replaying grasper for the toy world (a power grip with no offset, short waits)."""
     from actors.grasper import SHAPES
-    from schemas.program import MOVE_DONE_KEY, MoveOutcome, MoveRequest
+
+    toy_power = SHAPES["power"].model_copy(update={"offset_px": (0.0, 0.0, 0.0)})
+    return Grasper(GrasperConfig(**{**dict(on_request=True, settle_ticks=2, servo_ticks=1, max_iterations=60,
+                                           grasp=True, grasp_types=["power"], close_ticks=3, lift_iterations=12,
+                                           carry_ticks=3, release_ticks=3, lift_rad={"arm_4": 0.25},
+                                           grasp_lift_rad=None,
+                                           shapes={"power": toy_power, "precision": SHAPES["precision"]}),
+                                    **update}))
+
+
+def _replay_in_the_toy_world(actor: Grasper, moves: int = 2, put_gain: float = 1.0) -> SimpleNamespace:
+    """Replay ``moves`` moves (red to a place 5-10 cm away; then blue, which no map holds) in the toy world: the
+    block touched within 12 px above it, held by a closed hand, left where the hand opens. ``put_gain``: the
+    fraction of each commanded step the arm makes once the eyes hold the place (a sluggish arm, as at the table's
+    far right). Returns the arm's commands (before, after), which was the carry's first, the answers, the block's
+    features at the place's gaze at the end, and the hand's when the hand opened and at the first answer."""
+    from schemas.program import MOVE_DONE_KEY, MoveRequest
     from schemas.world import REMAP_KEY
 
     sensors = ["thumb", "index", "middle", "ring", "little", "palm"]
-    toy_power = SHAPES["power"].model_copy(update={"offset_px": (0.0, 0.0, 0.0)})
-    actor = Grasper(GrasperConfig(on_request=True, settle_ticks=2, servo_ticks=1, max_iterations=60, grasp=True,
-                                  grasp_types=["power"], close_ticks=3, lift_iterations=12, carry_ticks=3,
-                                  release_ticks=3, lift_rad={"arm_4": 0.25}, grasp_lift_rad=None,
-                                  shapes={"power": toy_power, "precision": SHAPES["precision"]},
-                                  carry_ramp_ticks=carry_ramp, raise_after_put=raise_after,
-                                  carry_keep_lift=raise_after))
     obj, obj_gaze = ready(actor)
     place_gaze = gaze_of(np.array([-0.45, -0.35, -0.6, -1.05]))  # within the toy arm's reach, 5-10 cm away
     request = MoveRequest(sequence=2, move=0, object="red", place=(0.47, -0.3, -0.5),
                           place_gaze=tuple(float(x) for x in place_gaze))
     (key, remap), = actor.on_move(request)
     assert key == REMAP_KEY  # the blocks were put back: a fresh map for the replay's first move
-    assert actor.on_move(request.model_copy(update={"move": 1, "object": "blue"})) is None  # queued
+    if moves > 1:
+        assert actor.on_move(request.model_copy(update={"move": 1, "object": "blue"})) is None  # queued
     actor.on_near_space(NearSpaceMap(tick=0, objects=[obj], complete=True, generation=actor.state.map_generation))
     q = np.array([-0.617, -0.488, -0.84, -1.523])
     held_gaze = obj_gaze
     obj_world = obj_gaze.copy()  # where the block is, as a gaze that fixates it
     grasped, closed, answers, remaps = None, False, [], 0
     arm, carry_from = [], None  # the arm's commands; which of them was the carry's first
+    out = SimpleNamespace(hand_at_open=None, hand_at_answer=None)
     for tick in range(1200):
         hand = features(gaze_of(q), held_gaze)
         hand_gaze = gaze_of(q)
@@ -763,6 +769,10 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
             if key == COMMAND_KEY:
                 q_before = q
                 q, shut = obey(msg, q)
+                if carry_from is not None and out.hand_at_open is None and actor.state.step != Step.CARRY:
+                    q = q_before + put_gain * (q - q_before)
+                if shut is False and closed and out.hand_at_open is None:
+                    out.hand_at_open = features(gaze_of(q), place_gaze)
                 closed = closed if shut is None else shut
                 if "arm_1" in msg.names:
                     arm.append((q_before, q))
@@ -773,14 +783,32 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
             elif key == MOVE_DONE_KEY:
                 answers.append(msg)
                 if len(answers) == 1:
-                    hand_at_answer = features(gaze_of(q), place_gaze)
+                    out.hand_at_answer = features(gaze_of(q), place_gaze)
             elif key == REMAP_KEY:
                 remaps += 1
                 actor.on_near_space(NearSpaceMap(tick=tick, objects=[], complete=True,
                                                  generation=actor.state.map_generation))
-        if len(answers) == 2:
+        if len(answers) == moves:
             break
-    first, second = answers
+    out.arm, out.carry_from, out.answers, out.remaps = arm, carry_from, answers, remaps
+    out.at = features(obj_world, place_gaze)
+    return out
+
+
+@pytest.mark.parametrize(("carry_ramp", "raise_after"), [(0, False), (6, True)])
+def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_answers(carry_ramp: int,
+                                                                                        raise_after: bool) -> None:
+    """``on_request`` (the program-level replay): a move request makes the map anew, the block is taken as in a
+    trial, then carried with the eyes on the place's gaze (in one command, or along a ramp: ``carry_ramp_ticks``),
+    servoed above it, lowered to the touch's height and let go there (and with ``raise_after_put`` the open hand
+    servoed back up the way down); the answer is ``placed`` and the block rests at the place (the image centre of
+    the place's gaze)."""
+    from schemas.program import MoveOutcome
+
+    actor = _toy_replayer(carry_ramp_ticks=carry_ramp, raise_after_put=raise_after, carry_keep_lift=raise_after)
+    run = _replay_in_the_toy_world(actor)
+    arm, carry_from = run.arm, run.carry_from
+    first, second = run.answers
     assert (first.move, first.object, first.outcome) == (0, "red", MoveOutcome.PLACED), first.reason
     # the carry: one command from where the lift left the arm, or the same way in carry_ramp equal steps
     start = arm[carry_from][0]
@@ -794,18 +822,41 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
         assert np.linalg.norm(arm[carry_from][1] - start) > 0.1
     # the block let go over the place: at the place gaze's image centre, to within the servo's tolerance and the
     # lowering's last steps
-    at = features(obj_world, place_gaze)
+    at = run.at
     assert abs(at[0] - 160.0) < 6.0 and abs(at[2]) < 6.0
     assert abs(at[1] - (120.0 + GrasperConfig().lower_beyond_px)) < 8.0
     # answered with the hand down at the block, or risen back to approach_px above it
     approach = GrasperConfig().approach_px
     if raise_after:
-        assert hand_at_answer[1] < at[1] - 0.7 * approach, hand_at_answer
+        assert run.hand_at_answer[1] < at[1] - 0.7 * approach, run.hand_at_answer
     else:
-        assert hand_at_answer[1] > at[1] - 0.5 * approach  # (the toy hand touches 12 px above the block)
+        assert run.hand_at_answer[1] > at[1] - 0.5 * approach  # (the toy hand touches 12 px above the block)
     # the second block is not in the map made after the first move: answered at once, nothing taken
     assert (second.move, second.object, second.outcome) == (1, "blue", MoveOutcome.NOT_FOUND)
-    assert remaps >= 1 and actor.state.requests == []
+    assert run.remaps >= 1 and actor.state.requests == []
+
+
+def test_with_lower_settle_iterations_a_sluggish_arm_lets_go_only_once_the_hand_is_down(caplog) -> None:
+    """An arm that makes a quarter of each commanded step once over the place: lowered ``descend_px`` per iteration
+    and let go when the target is at its lowest, the hand is still well above it; with ``lower_settle_iterations``
+    the servo goes on at the lowest target, and the hand opens within the servo's tolerance of it."""
+    import logging
+
+    from schemas.program import MoveOutcome
+
+    heights = {}
+    for settle in (0, 40):
+        caplog.clear()
+        actor = _toy_replayer(lower_settle_iterations=settle)
+        with caplog.at_level(logging.INFO):
+            run = _replay_in_the_toy_world(actor, moves=1, put_gain=0.25)
+        assert run.answers[0].outcome == MoveOutcome.PLACED, run.answers[0].reason
+        # the lowest target's v: the place's centre, the touch's offset, lower_beyond_px down
+        bottom = 120.0 + actor.state.touch_offset[1] + actor.config.lower_beyond_px
+        heights[settle] = bottom - run.hand_at_open[1]  # [px] above the lowest target (v grows downwards)
+        assert ("letting go after" in caplog.text) == (settle > 0)
+    assert heights[0] > 2 * GrasperConfig().tolerance_px, heights
+    assert abs(heights[40]) < GrasperConfig().tolerance_px + 1.0, heights
 
 
 def test_a_move_request_without_on_request_is_ignored_with_a_warning(caplog) -> None:
