@@ -258,6 +258,13 @@ class GrasperConfig(ActorConfig):
     carry_ramp_ticks: int = Field(0, ge=0, description="the carry goes along a joint-space ramp of this many ticks "
                                                        "(then carry_ticks to settle), not one position command "
                                                        "(0): a block held at its top swings less")
+    carry_arch_rad: dict[str, float] = Field(default_factory=dict, description="joint offsets the carry's ramp "
+                                                                            "adds in sin(pi a) (a: the way along, "
+                                                                            "0 .. 1): higher in its middle, over "
+                                                                            "the blocks between [rad]")
+    put_ramp_ticks: int = Field(0, ge=0, description="the way from above the place, raised, down to the put-down "
+                                                     "servo's start goes along a ramp of this many ticks, not one "
+                                                     "position command (0)")
     lower_beyond_px: float = Field(4.0, ge=0.0, description="the put-down lowers the hand this far below where it "
                                                             "touched the block on the table [px], pressing it "
                                                             "down before letting go")
@@ -452,6 +459,8 @@ class GrasperState(ActorState):
     """The open-loop reach's ramp (``reach_ramp_ticks``): the joints it started from and the posture it goes to."""
     ramp_k: int = 0
     """... and the ticks of it done."""
+    ramp_arch: list[float] | None = None
+    """The carry's arch (``carry_arch_rad``, per joint) [rad], added to its ramp in sin(pi a)."""
     lift_y0: list[float] | None = None
     """The two-point lift: both points' features when it began [px] (6,)."""
     lift_q: list[float] | None = None
@@ -714,8 +723,8 @@ class Grasper(Actor):
         """Held and lifted: the eyes to the place's gaze ("foveate on position k", section 4.3.3; with
         ``put_correction``, the place less the misses seen) and the arm, in one position command or along a ramp
         (``carry_ramp_ticks``), to the arm-head map's posture above the place raised by the lift primitive (with
-        ``carry_keep_lift`` no lower than the lift left it: the held block clear of the others); the hand stays
-        closed."""
+        ``carry_keep_lift`` no lower than the lift left it: the held block clear of the others; ``carry_arch_rad``
+        raises the ramp's middle); the hand stays closed."""
         st, c = self.state, self.config
         pan, tilt, vergence = st.put_gaze = self._put_gaze(st.requests[0])
         st.step, st.wait, st.target, st.put_failed = Step.CARRY, c.carry_ticks, None, None
@@ -726,6 +735,7 @@ class Grasper(Actor):
         if c.carry_ramp_ticks == 0:
             return [gaze, self._move(above)]
         st.ramp, st.ramp_k = [q.tolist(), above.tolist()], 0
+        st.ramp_arch = [c.carry_arch_rad.get(j, 0.0) for j in c.joints] if c.carry_arch_rad else None
         return [gaze, *self._ramp_step(c.carry_ramp_ticks, c.carry_ticks)]
 
     def _kept_lift(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -757,7 +767,13 @@ class Grasper(Actor):
         if st.step == Step.CARRY:
             pan, tilt, vergence = st.put_gaze or request.place_gaze
             st.step, st.wait = Step.PUT, c.settle_ticks
-            return [self._move(self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence)))]
+            start = self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence))
+            if c.put_ramp_ticks == 0:
+                return [self._move(start)]
+            st.ramp, st.ramp_k, st.ramp_arch = [q.tolist(), start.tolist()], 0, None
+            return self._ramp_step(c.put_ramp_ticks)
+        if st.step == Step.PUT and st.ramp is not None:
+            return self._ramp_step(c.put_ramp_ticks)
         if st.step == Step.PUT:
             if st.target is None:
                 if y_place is None:
@@ -946,18 +962,22 @@ class Grasper(Actor):
 
     def _ramp_step(self, ticks: int | None = None, then_wait: int | None = None) -> Outputs:
         """One tick of a joint-space ramp, ``k / ticks`` of the way (the reach's: ``reach_ramp_ticks``; the
-        carry's: ``carry_ramp_ticks``); at its end the arm settles ``then_wait`` ticks (``settle_ticks``)."""
+        carry's: ``carry_ramp_ticks``, with its arch ``carry_arch_rad``; the put-down's: ``put_ramp_ticks``); at its
+        end the arm settles ``then_wait`` ticks (``settle_ticks``)."""
         st, c = self.state, self.config
         assert st.ramp is not None
         ticks = c.reach_ramp_ticks if ticks is None else ticks
         st.ramp_k += 1
         a = min(1.0, st.ramp_k / ticks)
         start, end = (np.asarray(v) for v in st.ramp)
+        target = start + a * (end - start)
+        if st.ramp_arch is not None:  # the carry's arch: none at either end
+            target = target + math.sin(math.pi * a) * np.asarray(st.ramp_arch)
         if st.ramp_k >= ticks:
-            st.ramp, st.wait = None, c.settle_ticks if then_wait is None else then_wait
+            st.ramp, st.ramp_arch, st.wait = None, None, c.settle_ticks if then_wait is None else then_wait
         else:
             st.wait = 1
-        return [self._move(start + a * (end - start))]
+        return [self._move(target)]
 
     def _first_jacobian(self, q: np.ndarray) -> np.ndarray:
         """``dy/dq`` (3 x n) from the learned head_arm map: gaze per joint, in pixels."""

@@ -795,31 +795,45 @@ def _replay_in_the_toy_world(actor: Grasper, moves: int = 2, put_gain: float = 1
     return out
 
 
-@pytest.mark.parametrize(("carry_ramp", "raise_after"), [(0, False), (6, True)])
-def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_answers(carry_ramp: int,
-                                                                                        raise_after: bool) -> None:
+@pytest.mark.parametrize(("carry_ramp", "raise_after", "arch", "put_ramp"),
+                         [(0, False, 0.0, 0), (6, True, 0.0, 0), (6, True, 0.2, 4)])
+def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_answers(
+        carry_ramp: int, raise_after: bool, arch: float, put_ramp: int) -> None:
     """``on_request`` (the program-level replay): a move request makes the map anew, the block is taken as in a
-    trial, then carried with the eyes on the place's gaze (in one command, or along a ramp: ``carry_ramp_ticks``),
-    servoed above it, lowered to the touch's height and let go there (and with ``raise_after_put`` the open hand
+    trial, then carried with the eyes on the place's gaze (in one command, or along a ramp: ``carry_ramp_ticks``,
+    arched by ``carry_arch_rad``), servoed above it (from the posture above it, in one command or along a ramp:
+    ``put_ramp_ticks``), lowered to the touch's height and let go there (and with ``raise_after_put`` the open hand
     servoed back up the way down); the answer is ``placed`` and the block rests at the place (the image centre of
     the place's gaze)."""
     from schemas.program import MoveOutcome
 
-    actor = _toy_replayer(carry_ramp_ticks=carry_ramp, raise_after_put=raise_after, carry_keep_lift=raise_after)
+    actor = _toy_replayer(carry_ramp_ticks=carry_ramp, raise_after_put=raise_after, carry_keep_lift=raise_after,
+                          carry_arch_rad={"arm_3": arch} if arch else {}, put_ramp_ticks=put_ramp)
     run = _replay_in_the_toy_world(actor)
     arm, carry_from = run.arm, run.carry_from
     first, second = run.answers
     assert (first.move, first.object, first.outcome) == (0, "red", MoveOutcome.PLACED), first.reason
-    # the carry: one command from where the lift left the arm, or the same way in carry_ramp equal steps
+    # the carry: one command from where the lift left the arm, or the same way in carry_ramp steps, equal ones
+    # plus the arch in sin(pi k / carry_ramp) (none at either end)
     start = arm[carry_from][0]
     if carry_ramp:
         end = arm[carry_from + carry_ramp - 1][1]
         steps = [arm[carry_from + k][1] for k in range(carry_ramp)]
-        np.testing.assert_allclose(steps, [start + (k + 1) / carry_ramp * (end - start) for k in range(carry_ramp)],
-                                   atol=1e-9)
+        bump = np.array([0.0, 0.0, arch, 0.0])
+        np.testing.assert_allclose(steps, [start + (k + 1) / carry_ramp * (end - start)
+                                           + np.sin(np.pi * (k + 1) / carry_ramp) * bump
+                                           for k in range(carry_ramp)], atol=1e-9)
         assert np.linalg.norm(end - start) > 0.1
     else:
-        assert np.linalg.norm(arm[carry_from][1] - start) > 0.1
+        end = arm[carry_from][1]
+        assert np.linalg.norm(end - start) > 0.1
+    # then down to the put-down servo's start: one command, or put_ramp equal steps from the carry's end
+    after = carry_from + max(carry_ramp, 1)
+    if put_ramp:
+        down = [arm[after + k][1] for k in range(put_ramp)]
+        np.testing.assert_allclose(down, [end + (k + 1) / put_ramp * (down[-1] - end) for k in range(put_ramp)],
+                                   atol=1e-9)
+        assert np.linalg.norm(down[-1] - end) > 0.01
     # the block let go over the place: at the place gaze's image centre, to within the servo's tolerance and the
     # lowering's last steps
     at = run.at
