@@ -108,6 +108,17 @@ log = logging.getLogger(__name__)
 COMMAND_KEY = command_key("grasper")
 
 
+class PutHeight(StrEnum):
+    """The height a replay's put-down lets its block go at (the places' frame, :mod:`skills.task_view`)."""
+
+    PLACE = "place"
+    """The place's own, as the demonstration's block was seen coming to rest."""
+    GRASPED = "grasped"
+    """The height the near-space map saw the block resting at before its grasp: the table's, under every place.
+    (The demonstration's rest heights were 8-9 cm too high for one move in six of a 20-task run, all to one place,
+    and every such put-down failed: the block let go in the air toppled, or was pushed off.)"""
+
+
 class GrasperConfig(ActorConfig):
     joints: list[str] = Field(default_factory=lambda: ["arm_1", "arm_2", "arm_3", "arm_4"])
     rest: dict[str, float] = Field(
@@ -280,6 +291,8 @@ class GrasperConfig(ActorConfig):
     put_correction: bool = Field(True, description="aim each put-down at the place less the median miss of the "
                                                    "put-downs before it, seen in the next move's near-space map "
                                                    "(skills.put_down)")
+    put_height: PutHeight = Field(PutHeight.PLACE, description="the height the put-down aims at: the place's "
+                                                               "or the grasped block's resting height")
     put_miss_max_m: float = Field(0.06, gt=0, description="a block seen farther than this from where it was put "
                                                           "down was pushed after: no miss [m]")
     head: HeadGeometry = Field(default_factory=HeadGeometry, description="the innate head model that fixates a "
@@ -853,19 +866,24 @@ class Grasper(Actor):
         return [move] if move is not None else None
 
     def _put_gaze(self, request: MoveRequest) -> list[float]:
-        """The gaze the put-down goes to: the request's, or (``put_correction``, with misses seen) the gaze that
-        fixates the place less the median miss (:func:`skills.put_down.aim`)."""
+        """The gaze the put-down goes to: the request's, or the gaze that fixates the place less the median miss
+        (``put_correction``, with misses seen: :func:`skills.put_down.aim`) at the height ``put_height`` says (the
+        grasped block's: where the map saw it resting before the grasp, in the places' frame)."""
         st, c = self.state, self.config
-        if not c.put_correction or not st.put_misses:
+        place = list(request.place)
+        if c.put_height == PutHeight.GRASPED:
+            place[2] = pd.task_frame(self._map_object().head_xyz)[2]
+        corrected = c.put_correction and bool(st.put_misses)
+        if not corrected and place == list(request.place):
             return list(request.place_gaze)
-        aimed = pd.aim(request.place, st.put_misses)
+        aimed = pd.aim(place, st.put_misses if corrected else [])
         try:
             gaze = fixating_gaze(aimed, c.head.baseline, eye_offset=c.head.eye_offset)
         except ValueError:
             return list(request.place_gaze)
-        log.info("grasper: move %d.%d: the put-down aimed at (%.3f, %.3f) m for the place (%.3f, %.3f) (the median of "
-                 "%d misses)", request.sequence, request.move, aimed[0], aimed[1], request.place[0], request.place[1],
-                 len(st.put_misses))
+        log.info("grasper: move %d.%d: the put-down aimed at (%.3f, %.3f, %.3f) m for the place (%.3f, %.3f, %.3f) "
+                 "(the median of %d misses)", request.sequence, request.move, *aimed, *request.place,
+                 len(st.put_misses) if corrected else 0)
         return list(gaze)
 
     def _release(self) -> Outputs:

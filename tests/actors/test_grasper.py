@@ -932,6 +932,37 @@ def test_a_put_down_seen_off_its_place_in_the_next_map_moves_the_aim_of_the_next
     assert Grasper(GrasperConfig(on_request=True, put_correction=False)).config.put_correction is False
 
 
+def test_with_put_height_grasped_the_put_down_aims_at_the_height_the_block_rested_at_before_its_grasp() -> None:
+    """``put_height = "grasped"``: the demonstration's rest height of the place (here 9 cm above the table, as seen
+    for one move in six of a 20-task run) is replaced by the height the near-space map saw the grasped block resting
+    at (the places' frame: z up); the place's x and y stay. With ``place`` the request's own gaze is kept."""
+    from actors.grasper import PutHeight
+    from schemas.program import MoveRequest
+    from skills.arm_features import fixating_gaze
+
+    head = GrasperConfig().head
+    place = (0.454, -0.28, -0.436)  # the demonstration's place, seen 9 cm too high
+    request = MoveRequest(sequence=2, move=2, object="yellow", place=place,
+                          place_gaze=fixating_gaze(place, head.baseline, eye_offset=head.eye_offset))
+    # the block where the map saw it before the grasp: head base (y right, z down), 0.526 m below the head base
+    obj = NearSpaceObject(id="yellow", colour="yellow", pan=0.6, tilt=-0.8, vergence=0.1, distance_m=0.6,
+                          head_xyz=(0.466, 0.446, 0.526), last_seen_tick=0, within_reach=True)
+
+    def carry_gaze(put_height: PutHeight) -> tuple[float, float, float]:
+        actor = Grasper(GrasperConfig(on_request=True, put_height=put_height))
+        for m in learned_maps():
+            actor.on_model(m)
+        actor.state.requests, actor.state.object = [request], "yellow"
+        actor.state.near_space = NearSpaceMap(tick=0, objects=[obj], complete=True)
+        goal = next(msg for key, msg in actor._carry(np.zeros(4)) if key == GAZE_GOAL_KEY)
+        return goal.pan, goal.tilt, goal.vergence
+
+    assert carry_gaze(PutHeight.PLACE) == pytest.approx(request.place_gaze)
+    on_table = fixating_gaze((0.454, -0.28, -0.526), head.baseline, eye_offset=head.eye_offset)
+    assert carry_gaze(PutHeight.GRASPED) == pytest.approx(on_table)
+    assert carry_gaze(PutHeight.GRASPED)[1] < request.place_gaze[1] - 0.05  # looks lower: the table, not the air
+
+
 def test_a_block_mapped_beyond_reach_is_not_found_and_the_answer_says_so() -> None:
     from schemas.program import MOVE_DONE_KEY, MoveOutcome, MoveRequest
 
