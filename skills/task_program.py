@@ -568,6 +568,10 @@ def _step_rest(tr: ObjectTrack, t: float, p: Vec | None, h: Vec | None,
 def _step_grasped(tr: ObjectTrack, t: float, p: Vec | None, h: Vec | None,
                   cfg: TrackerConfig) -> tuple[ObjectTrack, TaskEvent | None]:
     if p is None:
+        # unseen, it may move: the static window starts again at its next sight (a window over the gap took the
+        # hand's pause at the top of its lift and the block's first sight where it was set down, 13 cm apart over 2 s,
+        # for "static", and put the release in the air where the hand had paused)
+        tr = replace(tr, history=(), still_since=None, still_sum=None, still_count=0)
         if h is not None and tr.offset is not None:
             return replace(tr, position=_add(h, tr.offset)), None  # the moving model: it has the hand's velocity
         return tr, None

@@ -485,3 +485,39 @@ def test_carried_hidden_and_seen_again_only_after_the_hand_let_go_is_released():
         events += evs
     assert [e.kind for e in events] == [EventKind.RELEASE]
     assert np.linalg.norm(np.subtract(events[0].position, b)) < 0.005
+
+
+def test_a_pause_at_the_top_of_the_lift_and_the_first_sight_after_a_hidden_carry_are_no_still_window():
+    # Seen only while the hand pauses at the top of its lift (static, the hand holding it), then hidden for the 2 s
+    # carry, then seen where it was set down, 13 cm away and lower, with the hand withdrawn: over the gap the two
+    # sights move at 0.07 m/s, under rest_velocity. The release is where it was set down (the offline probe of a
+    # program run's task found it in the air where the hand had paused: the replay let the block go there).
+    state = new_state(["A"])
+    a, t = np.array((0.47, -0.27, -0.52)), 0.0
+    hand_off = np.array((0.02, -0.03, 0.04))  # within occlusion_radius: hidden under it, it is grasped
+    for _k in range(20):  # at rest, the hand away
+        t += DT
+        state, _ = update(state, Frame(t, tuple(a + (0.0, -0.3, 0.1)), {"A": tuple(a)}))
+    lift = a + (0.0, 0.0, 0.12)
+    for k in range(10):  # the hand comes, takes it and lifts it: hidden under the hand
+        t += DT
+        state, _ = update(state, Frame(t, tuple(a + hand_off + (lift - a) * (k + 1) / 10), {"A": None}))
+    assert state.track("A").mode is ObjectState.GRASPED
+    for _k in range(8):  # the pause at the top of the lift: seen, static, the hand holding it
+        t += DT
+        state, evs = update(state, Frame(t, tuple(lift + hand_off), {"A": tuple(lift)}))
+        assert not evs
+    b = np.array((0.47, -0.19, -0.52))  # where it is set down
+    for k in range(60):  # carried hidden for 2 s
+        t += DT
+        h = lift + (b + (0, 0, 0.12) - lift) * (k + 1) / 60 + hand_off
+        state, evs = update(state, Frame(t, tuple(h), {"A": None}))
+        assert not evs
+    events = []
+    for _k in range(10):  # seen again at b, the hand withdrawn 17 cm above it
+        t += DT
+        state, evs = update(state, Frame(t, tuple(b + (0.0, -0.03, 0.17)), {"A": tuple(b)}))
+        events += evs
+    assert [e.kind for e in events] == [EventKind.RELEASE]
+    assert np.linalg.norm(np.subtract(events[0].position, b)) < 0.005
+    assert events[0].time > t - 10 * DT  # marked at its first sight there, not at the pause
