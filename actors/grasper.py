@@ -273,6 +273,9 @@ class GrasperConfig(ActorConfig):
                                                                             "adds in sin(pi a) (a: the way along, "
                                                                             "0 .. 1): higher in its middle, over "
                                                                             "the blocks between [rad]")
+    carry_block_over: bool = Field(False, description="the carry's posture and the put-down's start are the "
+                                                      "arm-head map's at the gaze of the place plus the touch's "
+                                                      "offset: the held block over the place, not the marker")
     put_ramp_ticks: int = Field(0, ge=0, description="the way from above the place, raised, down to the put-down "
                                                      "servo's start goes along a ramp of this many ticks, not one "
                                                      "position command (0)")
@@ -741,7 +744,7 @@ class Grasper(Actor):
         st, c = self.state, self.config
         pan, tilt, vergence = st.put_gaze = self._put_gaze(st.requests[0])
         st.step, st.wait, st.target, st.put_failed = Step.CARRY, c.carry_ticks, None, None
-        above = self._raised(self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence)))
+        above = self._raised(self._posture_above(q, c.approach_px, gaze=self._marker_gaze((pan, tilt, vergence))))
         if c.carry_keep_lift:
             above = self._kept_lift(q, above)
         gaze = (GAZE_GOAL_KEY, GazeGoal(hold=True, pan=pan, tilt=tilt, vergence=vergence))
@@ -750,6 +753,19 @@ class Grasper(Actor):
         st.ramp, st.ramp_k = [q.tolist(), above.tolist()], 0
         st.ramp_arch = [c.carry_arch_rad.get(j, 0.0) for j in c.joints] if c.carry_arch_rad else None
         return [gaze, *self._ramp_step(c.carry_ramp_ticks, c.carry_ticks)]
+
+    def _marker_gaze(self, gaze: tuple[float, float, float]) -> tuple[float, float, float]:
+        """With ``carry_block_over``: the gaze of where the marker is when the held block is at ``gaze``'s point,
+        the touch's offset (marker less block, [px]) turned into gaze angles as the first Jacobian's scales have it
+        (pan to u: fx; tilt to -v: fx; vergence to disparity: 2 fx); else ``gaze``. (The grip holds the block 7 cm
+        ahead and 7 cm to the left of the palm: with the marker over the place, the block hung over the neighbour
+        on its left, and the way down put it onto that block.)"""
+        c, offset = self.config, self.state.touch_offset
+        if not c.carry_block_over or offset is None:
+            return gaze
+        pan, tilt, vergence = gaze
+        du, dv, dd = offset
+        return pan + math.atan(du / c.fx), tilt - math.atan(dv / c.fx), vergence + dd / (2.0 * c.fx)
 
     def _kept_lift(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
         """``target`` with each lift joint (the after-grasp lift's: ``grasp_lift_rad`` or ``lift_rad``) at least as
@@ -780,7 +796,7 @@ class Grasper(Actor):
         if st.step == Step.CARRY:
             pan, tilt, vergence = st.put_gaze or request.place_gaze
             st.step, st.wait = Step.PUT, c.settle_ticks
-            start = self._posture_above(q, c.approach_px, gaze=(pan, tilt, vergence))
+            start = self._posture_above(q, c.approach_px, gaze=self._marker_gaze((pan, tilt, vergence)))
             if c.put_ramp_ticks == 0:
                 return [self._move(start)]
             st.ramp, st.ramp_k, st.ramp_arch = [q.tolist(), start.tolist()], 0, None

@@ -795,10 +795,10 @@ def _replay_in_the_toy_world(actor: Grasper, moves: int = 2, put_gain: float = 1
     return out
 
 
-@pytest.mark.parametrize(("carry_ramp", "raise_after", "arch", "put_ramp"),
-                         [(0, False, 0.0, 0), (6, True, 0.0, 0), (6, True, 0.2, 4)])
+@pytest.mark.parametrize(("carry_ramp", "raise_after", "arch", "put_ramp", "block_over"),
+                         [(0, False, 0.0, 0, False), (6, True, 0.0, 0, False), (6, True, 0.2, 4, True)])
 def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_answers(
-        carry_ramp: int, raise_after: bool, arch: float, put_ramp: int) -> None:
+        carry_ramp: int, raise_after: bool, arch: float, put_ramp: int, block_over: bool) -> None:
     """``on_request`` (the program-level replay): a move request makes the map anew, the block is taken as in a
     trial, then carried with the eyes on the place's gaze (in one command, or along a ramp: ``carry_ramp_ticks``,
     arched by ``carry_arch_rad``), servoed above it (from the posture above it, in one command or along a ramp:
@@ -808,7 +808,8 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
     from schemas.program import MoveOutcome
 
     actor = _toy_replayer(carry_ramp_ticks=carry_ramp, raise_after_put=raise_after, carry_keep_lift=raise_after,
-                          carry_arch_rad={"arm_3": arch} if arch else {}, put_ramp_ticks=put_ramp)
+                          carry_arch_rad={"arm_3": arch} if arch else {}, put_ramp_ticks=put_ramp,
+                          carry_block_over=block_over)
     run = _replay_in_the_toy_world(actor)
     arm, carry_from = run.arm, run.carry_from
     first, second = run.answers
@@ -848,6 +849,35 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
     # the second block is not in the map made after the first move: answered at once, nothing taken
     assert (second.move, second.object, second.outcome) == (1, "blue", MoveOutcome.NOT_FOUND)
     assert run.remaps >= 1 and actor.state.requests == []
+
+
+def test_with_carry_block_over_the_carry_aims_the_marker_at_the_place_plus_the_touchs_offset() -> None:
+    """``carry_block_over``: the carry's posture is the arm-head map's at the gaze of where the marker is when the
+    block is over the place: the place's gaze shifted by the touch's offset (u by fx per rad of pan, v by -fx per
+    rad of tilt, disparity by 2 fx per rad of vergence); in the toy world (features linear in the gaze) the
+    marker then sits at the place's image centre plus that offset. Without the option, or with no touch yet, the
+    place's own gaze."""
+    from schemas.program import MoveRequest
+
+    place_gaze = gaze_of(np.array([-0.45, -0.35, -0.6, -1.05]))
+    request = MoveRequest(sequence=1, move=0, object="red", place=(0.47, -0.3, -0.5),
+                          place_gaze=tuple(float(x) for x in place_gaze))
+    offset = np.array([18.0, -14.0, 4.0])
+
+    def carried(block_over: bool, touch: np.ndarray | None) -> np.ndarray:
+        actor = Grasper(GrasperConfig(on_request=True, grasp=True, carry_block_over=block_over,
+                                      lift_rad={"arm_4": 0.0}, put_correction=False))
+        ready(actor)
+        actor.state.requests = [request]
+        actor.state.touch_offset = None if touch is None else touch.tolist()
+        (_, cmd), = [(k, m) for k, m in actor._carry(np.array([-0.6, -0.45, -0.7, -1.2])) if k == COMMAND_KEY]
+        q, _ = obey(cmd, np.zeros(4))
+        approach = np.array([0.0, actor.config.approach_px, 0.0])
+        return features(gaze_of(q), place_gaze) + approach  # the marker's, less the approach above the point
+
+    np.testing.assert_allclose(carried(False, offset), [160.0, 120.0, 0.0], atol=3.0)
+    np.testing.assert_allclose(carried(True, None), [160.0, 120.0, 0.0], atol=3.0)
+    np.testing.assert_allclose(carried(True, offset), np.array([160.0, 120.0, 0.0]) + offset, atol=3.0)
 
 
 def test_with_lower_settle_iterations_a_sluggish_arm_lets_go_only_once_the_hand_is_down(caplog) -> None:
