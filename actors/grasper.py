@@ -115,8 +115,8 @@ class PutHeight(StrEnum):
     """The place's own, as the demonstration's block was seen coming to rest."""
     GRASPED = "grasped"
     """The height the near-space map saw the block resting at before its grasp: the table's, under every place.
-    (The demonstration's rest heights were 8-9 cm too high for one move in six of a 20-task run, all to one place,
-    and every such put-down failed: the block let go in the air toppled, or was pushed off.)"""
+    (The demonstration's rest heights are 1-3 cm off, and were 8-9 cm too high for one move in six of a 20-task run,
+    where the segmentation had put the release in the air: every such put-down failed.)"""
 
 
 class GrasperConfig(ActorConfig):
@@ -276,6 +276,12 @@ class GrasperConfig(ActorConfig):
     carry_block_over: bool = Field(False, description="the carry's posture and the put-down's start are the "
                                                       "arm-head map's at the gaze of the place plus the touch's "
                                                       "offset: the held block over the place, not the marker")
+    put_approach_px: float | None = Field(None, gt=0, description="the put-down's servo brings the marker this "
+                                                                  "far above the place plus the touch's offset "
+                                                                  "from where the carry left the arm (no open-loop "
+                                                                  "posture first), and the lowering starts there "
+                                                                  "[px]; None: approach_px, from the arm-head "
+                                                                  "map's posture that far above")
     put_ramp_ticks: int = Field(0, ge=0, description="the way from above the place, raised, down to the put-down "
                                                      "servo's start goes along a ramp of this many ticks, not one "
                                                      "position command (0)")
@@ -796,6 +802,10 @@ class Grasper(Actor):
         if st.step == Step.CARRY:
             pan, tilt, vergence = st.put_gaze or request.place_gaze
             st.step, st.wait = Step.PUT, c.settle_ticks
+            if c.put_approach_px is not None:
+                # servoed from the carry's height: an open-loop posture 5 cm above the place, a few cm off as the
+                # arm-head map's are, put the held block onto its neighbour's edge (their gaps are 3.5 cm)
+                return None
             start = self._posture_above(q, c.approach_px, gaze=self._marker_gaze((pan, tilt, vergence)))
             if c.put_ramp_ticks == 0:
                 return [self._move(start)]
@@ -807,7 +817,7 @@ class Grasper(Actor):
             if st.target is None:
                 if y_place is None:
                     return None
-                st.target = (y_place + offset - np.array([0.0, c.approach_px, 0.0])).tolist()
+                st.target = (y_place + offset - np.array([0.0, self._put_approach(), 0.0])).tolist()
                 st.errors = []
                 assert st.servo is not None
                 st.servo = lj.start(lj.LocalJacobiansState.from_dict(st.servo)).to_dict()
@@ -824,7 +834,7 @@ class Grasper(Actor):
                 log.warning("grasper: move %d.%d: %s; letting go where the hand is", request.sequence, request.move,
                             st.put_failed)
                 return self._release()
-            st.step, st.approach_left = Step.LOWER, c.approach_px
+            st.step, st.approach_left = Step.LOWER, self._put_approach()
         if st.step == Step.LOWER:
             return self._lower(q, hand, y_place, offset)
         if st.step == Step.RELEASE and c.raise_after_put and not st.put_failed:
@@ -843,6 +853,11 @@ class Grasper(Actor):
         # the blocks have moved: a new map for the next move (none after the last: the eyes are then the
         # watcher's, and a replay's first move asks for its own)
         return out + (self._remap("moved") if st.requests else []) + self._end_trial()
+
+    def _put_approach(self) -> float:
+        """How far above the place the put-down's servo brings the marker first [px]."""
+        c = self.config
+        return c.approach_px if c.put_approach_px is None else c.put_approach_px
 
     def _lower(self, q: np.ndarray, hand: np.ndarray | None, y_place: np.ndarray | None,
                offset: np.ndarray) -> Outputs:

@@ -795,10 +795,12 @@ def _replay_in_the_toy_world(actor: Grasper, moves: int = 2, put_gain: float = 1
     return out
 
 
-@pytest.mark.parametrize(("carry_ramp", "raise_after", "arch", "put_ramp", "block_over"),
-                         [(0, False, 0.0, 0, False), (6, True, 0.0, 0, False), (6, True, 0.2, 4, True)])
+@pytest.mark.parametrize(("carry_ramp", "raise_after", "arch", "put_ramp", "block_over", "put_approach"),
+                         [(0, False, 0.0, 0, False, None), (6, True, 0.0, 0, False, None),
+                          (6, True, 0.2, 4, True, None), (6, True, 0.2, 0, False, 40.0)])
 def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_answers(
-        carry_ramp: int, raise_after: bool, arch: float, put_ramp: int, block_over: bool) -> None:
+        carry_ramp: int, raise_after: bool, arch: float, put_ramp: int, block_over: bool,
+        put_approach: float | None) -> None:
     """``on_request`` (the program-level replay): a move request makes the map anew, the block is taken as in a
     trial, then carried with the eyes on the place's gaze (in one command, or along a ramp: ``carry_ramp_ticks``,
     arched by ``carry_arch_rad``), servoed above it (from the posture above it, in one command or along a ramp:
@@ -809,7 +811,7 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
 
     actor = _toy_replayer(carry_ramp_ticks=carry_ramp, raise_after_put=raise_after, carry_keep_lift=raise_after,
                           carry_arch_rad={"arm_3": arch} if arch else {}, put_ramp_ticks=put_ramp,
-                          carry_block_over=block_over)
+                          carry_block_over=block_over, put_approach_px=put_approach)
     run = _replay_in_the_toy_world(actor)
     arm, carry_from = run.arm, run.carry_from
     first, second = run.answers
@@ -828,8 +830,11 @@ def test_a_replay_move_takes_the_block_carries_it_to_the_place_puts_it_down_and_
     else:
         end = arm[carry_from][1]
         assert np.linalg.norm(end - start) > 0.1
-    # then down to the put-down servo's start: one command, or put_ramp equal steps from the carry's end
+    # then down to the put-down servo's start: one command, or put_ramp equal steps from the carry's end; with
+    # put_approach_px none: the servo's first step starts from the carry's end, short (K) and not down onto the place
     after = carry_from + max(carry_ramp, 1)
+    if put_approach is not None:
+        assert np.allclose(arm[after][0], end) and np.linalg.norm(arm[after][1] - end) <= actor.config.step_rad + 1e-9
     if put_ramp:
         down = [arm[after + k][1] for k in range(put_ramp)]
         np.testing.assert_allclose(down, [end + (k + 1) / put_ramp * (down[-1] - end) for k in range(put_ramp)],
