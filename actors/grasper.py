@@ -115,7 +115,7 @@ class PutHeight(StrEnum):
     """The place's own, as the demonstration's block was seen coming to rest."""
     GRASPED = "grasped"
     """The height the near-space map saw the block resting at before its grasp: the table's, under every place.
-    (The demonstration's rest heights are 1-3 cm off, and were 8-9 cm too high for one move in six of a 20-task run,
+    (The demonstration's rest heights are 1-3 cm off, and were 8-9 cm too high for one move in five of a 20-task run,
     where the segmentation had put the release in the air: every such put-down failed.)"""
 
 

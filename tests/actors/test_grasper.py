@@ -969,7 +969,7 @@ def test_a_put_down_seen_off_its_place_in_the_next_map_moves_the_aim_of_the_next
 
 def test_with_put_height_grasped_the_put_down_aims_at_the_height_the_block_rested_at_before_its_grasp() -> None:
     """``put_height = "grasped"``: the demonstration's rest height of the place (here 9 cm above the table, as seen
-    for one move in six of a 20-task run) is replaced by the height the near-space map saw the grasped block resting
+    for one move in five of a 20-task run) is replaced by the height the near-space map saw the grasped block resting
     at (the places' frame: z up); the place's x and y stay. With ``place`` the request's own gaze is kept."""
     from actors.grasper import PutHeight
     from schemas.program import MoveRequest
