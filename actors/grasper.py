@@ -828,8 +828,14 @@ class Grasper(Actor):
                 st.wait = c.servo_ticks
                 return [self._move(q + servo.command)]
             # singular: the error left lies along what the 10 % truncation drops (depth, mostly), where the
-            # lowering's own steps go on; unreachable or lost: the hand is not over the place
-            if servo.outcome not in ("converged", "singular"):
+            # lowering's own steps go on; unreachable or lost: the hand is not over the place, but from
+            # put_approach_px above it an unreachable target is most often too high for the arm there: the
+            # lowering's targets come within reach (let go at that height, the block fell 11 cm and rolled 8-10 cm)
+            if servo.outcome == "unreachable" and c.put_approach_px is not None:
+                log.info("grasper: move %d.%d: the servo over the place did not get %.0f px above it (%.1f px off); "
+                         "lowering from where the hand is", request.sequence, request.move, c.put_approach_px,
+                         servo.error)
+            elif servo.outcome not in ("converged", "singular"):
                 st.put_failed = f"servo over the place {servo.outcome}"
                 log.warning("grasper: move %d.%d: %s; letting go where the hand is", request.sequence, request.move,
                             st.put_failed)

@@ -885,6 +885,25 @@ def test_with_carry_block_over_the_carry_aims_the_marker_at_the_place_plus_the_t
     np.testing.assert_allclose(carried(True, offset), np.array([160.0, 120.0, 0.0]) + offset, atol=3.0)
 
 
+def test_from_put_approach_px_an_unreachable_servo_over_the_place_lowers_from_there_not_letting_go(caplog) -> None:
+    """With ``put_approach_px``, a servo that does not get that far above the place in ``max_iterations`` (here an
+    arm that makes a twentieth of each step once over the place) goes on to the lowering from where the hand is,
+    and the move is placed; without it the hand lets go where it is (``not_put``)."""
+    import logging
+
+    from schemas.program import MoveOutcome
+
+    outcomes = {}
+    for put_approach in (None, 40.0):
+        caplog.clear()
+        actor = _toy_replayer(put_approach_px=put_approach, lower_settle_iterations=10, max_iterations=20)
+        with caplog.at_level(logging.INFO):
+            run = _replay_in_the_toy_world(actor, moves=1, put_gain=0.05)
+        outcomes[put_approach] = run.answers[0].outcome
+        assert ("lowering from where the hand is" in caplog.text) == (put_approach is not None)
+    assert outcomes == {None: MoveOutcome.NOT_PUT, 40.0: MoveOutcome.PLACED}
+
+
 def test_with_lower_settle_iterations_a_sluggish_arm_lets_go_only_once_the_hand_is_down(caplog) -> None:
     """An arm that makes a quarter of each commanded step once over the place: lowered ``descend_px`` per iteration
     and let go when the target is at its lowest, the hand is still well above it; with ``lower_settle_iterations``
