@@ -830,7 +830,7 @@ class Grasper(Actor):
             # singular: the error left lies along what the 10 % truncation drops (depth, mostly), where the
             # lowering's own steps go on; unreachable or lost: the hand is not over the place, but from
             # put_approach_px above it an unreachable target is most often too high for the arm there: the
-            # lowering's targets come within reach (let go at that height, the block fell 11 cm and rolled 8-10 cm)
+            # lowering's targets come within reach (let go at that height, the block fell 11 cm and landed 5-10 cm off)
             if servo.outcome == "unreachable" and c.put_approach_px is not None:
                 log.info("grasper: move %d.%d: the servo over the place did not get %.0f px above it (%.1f px off); "
                          "lowering from where the hand is", request.sequence, request.move, c.put_approach_px,
