@@ -817,7 +817,7 @@ class Grasper(Actor):
             if st.target is None:
                 if y_place is None:
                     return None
-                st.target = (y_place + offset - np.array([0.0, self._put_approach(), 0.0])).tolist()
+                st.target = self._above(y_place, offset, self._put_approach()).tolist()
                 st.errors = []
                 assert st.servo is not None
                 st.servo = lj.start(lj.LocalJacobiansState.from_dict(st.servo)).to_dict()
@@ -889,7 +889,7 @@ class Grasper(Actor):
         if step is not None and st.lower_settle <= c.lower_settle_iterations:
             return step
         request = st.requests[0]
-        above = np.nan if hand is None else float(y_place[1] + offset[1] - bottom - hand[1])
+        above = np.nan if hand is None else float(self._above(y_place, offset, bottom)[1] - hand[1])
         log.info("grasper: move %d.%d: letting go after %d iterations at the lowest target, the marker %.1f px "
                  "above it", request.sequence, request.move, st.lower_settle, above)
         return self._release()
@@ -898,9 +898,15 @@ class Grasper(Actor):
                           offset: np.ndarray) -> Outputs:
         """One servo step of the marker to ``approach_left`` above the place, the touch's offset kept (the
         put-down's LOWER and RAISE); no step this tick when it is there."""
-        move = self._servo_to(q, hand, y_place + offset - np.array([0.0, self.state.approach_left, 0.0]))
+        move = self._servo_to(q, hand, self._above(y_place, offset, self.state.approach_left))
         self.state.wait = self.config.servo_ticks
         return [move] if move is not None else None
+
+    @staticmethod
+    def _above(y: np.ndarray, offset: np.ndarray, px: float) -> np.ndarray:
+        """The marker's stereo target ``px`` above the point ``y`` (the place or the object), ``offset`` kept [px];
+        v grows downwards."""
+        return y + offset - np.array([0.0, px, 0.0])
 
     def _put_gaze(self, request: MoveRequest) -> list[float]:
         """The gaze the put-down goes to: the request's, or the gaze that fixates the place less the median miss
@@ -1065,7 +1071,7 @@ class Grasper(Actor):
         if c.grasp and shape.two_point:  # the marker where the two-point approach starts
             return self._point_target(y_obj, c.descend_from)[3:]
         offset = np.asarray(shape.offset_px) if c.grasp else np.zeros(3)
-        return y_obj + offset - np.array([0.0, c.approach_px, 0.0])
+        return self._above(y_obj, offset, c.approach_px)
 
     def _start_servo(self, tick: int, q: np.ndarray, blobs: BlobFeatures | None) -> Outputs:
         st, c = self.state, self.config
@@ -1397,7 +1403,7 @@ class Grasper(Actor):
             if not shape.two_point:
                 st.approach_left -= c.descend_px
                 offset = np.asarray(shape.offset_px)
-                move = self._servo_to(q, hand, y_obj + offset - np.array([0.0, st.approach_left, 0.0]))
+                move = self._servo_to(q, hand, self._above(y_obj, offset, st.approach_left))
             else:  # approaching and orienting (section 3.1.3): aligned over the object first, then straight down
                 qx, both = self._two_point_seen(frame)
                 if st.probe_k < len(qx):  # the two points' Jacobian: one small move per joint
