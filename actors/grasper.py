@@ -94,6 +94,7 @@ from schemas.world import (
     RemapRequest,
 )
 from skills import grasp_outcome as go
+from skills import joint_limits as jl
 from skills import local_jacobians as lj
 from skills import lwr
 from skills import put_down as pd
@@ -254,6 +255,16 @@ class GrasperConfig(ActorConfig):
     place_first: bool = Field(False, description="the caregiver places the objects anew before the first trial "
                                                  "(stage 2 after stage 1's babbling, which may have moved them)")
     block_ticks: int = Field(15, ge=1, description="a joint clamped at its limit sits out the servo this long")
+    joint_ranges: dict[str, tuple[float, float]] = Field(
+        default_factory=lambda: {"arm_1": (-0.785, 2.356), "arm_2": (-1.920, 0.175), "arm_3": (-1.571, 0.0),
+                                 "arm_4": (-1.571, 0.0), "arm_5": (-1.571, 1.571), "arm_6": (-0.785, 0.785)},
+        description="the arm's joint ranges [rad] (thesis Table A.2), which the robot knows as the babbler does; "
+                    "for limit_margin_rad")
+    limit_margin_rad: float | None = Field(None, ge=0.0, description="joint-limit avoidance (skills.joint_limits, "
+                                           "not in the thesis): a joint within this of its range's end is moved "
+                                           "back in the servo's null space, in the reach, the marker's servo and "
+                                           "the two-point approach (None: off, the thesis' servo)")
+    limit_gain: float = Field(0.5, ge=0.0, description="... a fraction of the way back per iteration")
     view_every: int = Field(5, ge=1, description="while holding, keep the left eye's hand view every this many ticks")
     view_size: tuple[int, int] = Field((32, 32), description="the hand views' crop size [px]")
     hand_motors: list[str] = Field(default_factory=lambda: ["m_index", "m_thumb_rot", "m_thumb_close", "m_fingers"])
@@ -822,7 +833,7 @@ class Grasper(Actor):
                 assert st.servo is not None
                 st.servo = lj.start(lj.LocalJacobiansState.from_dict(st.servo)).to_dict()
             servo = lj.step(lj.LocalJacobiansState.from_dict(st.servo), q, hand, np.asarray(st.target),
-                            blocked=self._blocked())
+                            blocked=self._blocked(), avoid=self._avoid(c.joints))
             st.servo = servo.to_dict()
             if servo.outcome == "running":
                 st.wait = c.servo_ticks
@@ -1096,7 +1107,8 @@ class Grasper(Actor):
         y_star = np.asarray(st.target) if st.target is not None else None
         if y_star is None:  # the object was not seen at the start: nothing to servo to
             y = None
-        servo = lj.step(servo, q, y, y_star if y_star is not None else np.zeros(3), blocked=self._blocked())
+        servo = lj.step(servo, q, y, y_star if y_star is not None else np.zeros(3), blocked=self._blocked(),
+                        avoid=self._avoid(c.joints))
         if y is not None and y_star is not None and servo.outcome != "running":
             log.info("grasper: at the end y* - y = %s px", np.round(y_star - y, 1).tolist())
         st.servo = servo.to_dict()
@@ -1202,6 +1214,14 @@ class Grasper(Actor):
         return ORIENTED_PRECISION if kind == "precision" and self.config.oriented_precision else \
             self.config.shapes[kind]
 
+    def _avoid(self, joints: list[str]) -> jl.LimitAvoidance | None:
+        """The joint-limit avoidance for ``joints`` (None: off, or a joint with no range)."""
+        c = self.config
+        if c.limit_margin_rad is None or not set(joints) <= set(c.joint_ranges):
+            return None
+        lower, upper = np.array([c.joint_ranges[j] for j in joints]).T
+        return jl.LimitAvoidance(lower, upper, c.limit_margin_rad, c.limit_gain)
+
     def _blocked(self, joints: list[str] | None = None) -> np.ndarray:
         return np.array([self.state.blocked.get(j, 0) > 0 for j in (joints or self.config.joints)])
 
@@ -1221,7 +1241,7 @@ class Grasper(Actor):
         assert st.servo is not None
         servo = lj.LocalJacobiansState.from_dict(st.servo)
         # one-step episodes: the regions and Jacobians carry on
-        servo = lj.step(lj.start(servo), q, y, y_star, blocked=self._blocked())
+        servo = lj.step(lj.start(servo), q, y, y_star, blocked=self._blocked(), avoid=self._avoid(self.config.joints))
         st.servo = servo.to_dict()
         return self._move(q + servo.command) if servo.outcome == "running" else None
 
@@ -1242,9 +1262,13 @@ class Grasper(Actor):
         st.point_region = region.to_dict()
         w = None if c.orient_weights is None else np.asarray(c.orient_weights, dtype=float)
         rest = np.array([c.orient_rest.get(j, np.nan) for j in self._approach_joints()])
+        posture = (q - rest) if c.orient_rest else None
+        avoid = self._avoid(self._approach_joints())
+        if avoid is not None:  # a joint near its range's end: back to the margin's edge, before any rest
+            back = avoid.request(q)
+            posture = np.where(back != 0.0, -back, np.full(q.size, np.nan) if posture is None else posture)
         dq = orienting_step(region.J, y, y_star, 3, c.step_rad, free=~self._blocked(self._approach_joints()),
-                            weights=w, posture_error=(q - rest) if c.orient_rest else None,
-                            posture_gain=c.orient_rest_gain)
+                            weights=w, posture_error=posture, posture_gain=c.orient_rest_gain)
         if not np.linalg.norm(dq) >= params.min_motion:
             st.point_last = None
             return None

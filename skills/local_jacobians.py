@@ -70,6 +70,7 @@ from typing import Any
 import numpy as np
 
 from skills.jacobian import DEFAULT_MIN_MOTION
+from skills.joint_limits import LimitAvoidance
 from skills.servo import PINV_REL, pinv
 
 __all__ = [
@@ -467,7 +468,8 @@ def start(state: LocalJacobiansState) -> LocalJacobiansState:
 
 
 def step(
-    state: LocalJacobiansState, theta: Any, y: Any, y_star: Any, x: Any = None, blocked: Any = None
+    state: LocalJacobiansState, theta: Any, y: Any, y_star: Any, x: Any = None, blocked: Any = None,
+    avoid: LimitAvoidance | None = None,
 ) -> LocalJacobiansState:
     """One iteration of Table 3.1 on the observation ``(theta, y)``; the new state's ``command`` is the joint
     displacement to apply next (zeros unless ``outcome == "running"``).
@@ -481,6 +483,9 @@ def step(
         blocked: ``(n,)`` bool, joints that cannot move now (at a joint limit: the body clamped their command);
             their columns are left out of the inversion, so the other joints do the step (not in the thesis; as
             :func:`skills.servo.without_joints` for the section 2.4 servo). Default: none.
+        avoid: joint-limit avoidance (:mod:`skills.joint_limits`), added to the step in the null space of the
+            region's Jacobian (all joints: a blocked joint may move back inside its range). Default: none (the
+            thesis).
 
     Order: the region used for the previous command is updated with the measured ``(theta - last_theta,
     y - last_y)`` (steps 3-4); then the stop test (step 5), the iteration limit, region choice (step 1) and the
@@ -529,6 +534,8 @@ def step(
     base = replace(base, regions=regions, n_created=state.n_created + int(created))
     if not np.linalg.norm(dtheta) >= p.min_motion:
         return replace(base, outcome="singular")
+    if avoid is not None:
+        dtheta = dtheta + avoid.step(regions[i].J, theta, p.K, p.rel, p.weights)
     return replace(base, command=dtheta, outcome="running", active=i, last_theta=theta, last_y=y,
                    iteration=state.iteration + 1)
 
@@ -546,8 +553,8 @@ class LocalJacobianServo:
         return start(state)
 
     def step(self, state: LocalJacobiansState, theta: Any, y: Any, y_star: Any, x: Any = None,
-             blocked: Any = None) -> LocalJacobiansState:
-        return step(state, theta, y, y_star, x, blocked)
+             blocked: Any = None, avoid: LimitAvoidance | None = None) -> LocalJacobiansState:
+        return step(state, theta, y, y_star, x, blocked, avoid)
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> LocalJacobiansState:

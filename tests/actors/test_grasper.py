@@ -256,6 +256,49 @@ def test_a_joint_the_body_clamped_sits_out_the_servo_for_a_while() -> None:
     assert actor.state.trial == 1
 
 
+def _first_servo_step(actor: Grasper) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The reach in the linear toy world (an open loop that misses) to the servo's first command: the joints
+    then, the command's displacement and the Jacobian the servo inverted."""
+    _, obj_gaze = ready(actor)
+    q = np.array([-0.617, -0.488, -0.84, -1.523])
+    for tick in range(200):
+        js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+        frame = GrasperFrame(tick=tick, joints=js,
+                             blobs=blobs(tick, features(gaze_of(q), obj_gaze), features(obj_gaze, obj_gaze)))
+        reaching = actor.state.step in (Step.VIA, Step.REST)
+        for key, msg in actor.on_clock(tick, frame) or []:
+            if key == COMMAND_KEY and "arm_1" in msg.names:
+                new = np.array([dict(zip(msg.names, msg.values, strict=True))[j] for j in JOINTS])
+                if actor.state.step == Step.SERVO:
+                    servo = lj.LocalJacobiansState.from_dict(actor.state.servo)
+                    assert servo.active is not None
+                    return q, new - q, servo.regions[servo.active].J
+                q = new + (np.array([0.0, 0.25, 0.0, 0.3]) if reaching else 0.0)
+    raise AssertionError("no servo step")
+
+
+def test_the_reach_moves_a_joint_near_its_range_end_back_in_the_servos_null_space() -> None:
+    """arm_1's lower limit put at -0.5 rad, the reach's arm_1 just above it: with a margin of 0.15 the servo's
+    step is the plain one plus a move that raises arm_1 and leaves the hand's features where they were (to first
+    order, with the servo's own Jacobian); off the band it is the plain step."""
+    ranges = {**GrasperConfig().joint_ranges, "arm_1": (-0.5, 2.356)}
+    common = dict(trials=1, settle_ticks=2, servo_ticks=1, joint_ranges=ranges)
+    q, plain, J = _first_servo_step(Grasper(GrasperConfig(**common)))
+    q_a, avoid, J_a = _first_servo_step(Grasper(GrasperConfig(**common, limit_margin_rad=0.15)))
+    np.testing.assert_allclose(q_a, q)
+    np.testing.assert_allclose(J_a, J)
+    assert -0.5 < q[0] < -0.35  # in the band: the case the avoidance is for
+    extra = avoid - plain
+    assert extra[0] > 0.002
+    # (the inversion's truncation leaves the weakest direction in the null space too: not exactly zero) a tenth of
+    # what arm_1 alone moved as far would do
+    assert np.linalg.norm(J @ extra) < 0.1 * np.linalg.norm(J[:, 0]) * np.linalg.norm(extra)
+    # the robot's own range (arm_1 from -0.785): no joint within the margin, the plain step
+    _, far, _ = _first_servo_step(Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1,
+                                                        limit_margin_rad=0.15)))
+    np.testing.assert_allclose(far, plain)
+
+
 @pytest.mark.parametrize("oriented", [False, True])
 def test_a_precision_grip_backs_off_ramps_and_holds_once_thumb_and_index_touch(oriented: bool) -> None:
     from actors.grasper import ORIENTED_PRECISION, SHAPES
