@@ -832,8 +832,10 @@ class Grasper(Actor):
                 st.errors = []
                 assert st.servo is not None
                 st.servo = lj.start(lj.LocalJacobiansState.from_dict(st.servo)).to_dict()
+            # (no joint-limit avoidance while holding the block: its null-space motion turns the hand about the
+            # marker, and with it the block held 7 cm away; in a 6-task run the put-downs landed 6 cm off with it)
             servo = lj.step(lj.LocalJacobiansState.from_dict(st.servo), q, hand, np.asarray(st.target),
-                            blocked=self._blocked(), avoid=self._avoid(c.joints))
+                            blocked=self._blocked())
             st.servo = servo.to_dict()
             if servo.outcome == "running":
                 st.wait = c.servo_ticks
@@ -909,7 +911,7 @@ class Grasper(Actor):
                           offset: np.ndarray) -> Outputs:
         """One servo step of the marker to ``approach_left`` above the place, the touch's offset kept (the
         put-down's LOWER and RAISE); no step this tick when it is there."""
-        move = self._servo_to(q, hand, self._above(y_place, offset, self.state.approach_left))
+        move = self._servo_to(q, hand, self._above(y_place, offset, self.state.approach_left), avoid=False)
         self.state.wait = self.config.servo_ticks
         return [move] if move is not None else None
 
@@ -1235,13 +1237,16 @@ class Grasper(Actor):
         n = len(self.config.joints)
         return self._move(qx[:n], dict(zip(self._approach_joints()[n:], qx[n:].tolist(), strict=True)))
 
-    def _servo_to(self, q: np.ndarray, y: np.ndarray | None, y_star: np.ndarray) -> tuple[str, Message] | None:
-        """One Table 3.1 step towards ``y_star`` with the regions learned so far (no stop test)."""
+    def _servo_to(self, q: np.ndarray, y: np.ndarray | None, y_star: np.ndarray,
+                  avoid: bool = True) -> tuple[str, Message] | None:
+        """One Table 3.1 step towards ``y_star`` with the regions learned so far (no stop test); ``avoid``: with the
+        joint-limit avoidance, where configured."""
         st = self.state
         assert st.servo is not None
         servo = lj.LocalJacobiansState.from_dict(st.servo)
         # one-step episodes: the regions and Jacobians carry on
-        servo = lj.step(lj.start(servo), q, y, y_star, blocked=self._blocked(), avoid=self._avoid(self.config.joints))
+        servo = lj.step(lj.start(servo), q, y, y_star, blocked=self._blocked(),
+                        avoid=self._avoid(self.config.joints) if avoid else None)
         st.servo = servo.to_dict()
         return self._move(q + servo.command) if servo.outcome == "running" else None
 
