@@ -120,6 +120,17 @@ class PutHeight(StrEnum):
     where the segmentation had put the release in the air: every such put-down failed.)"""
 
 
+class PutOffset(StrEnum):
+    """Where the put-down aims the hand marker: at the place plus which offset of the marker from the block."""
+
+    TOUCH = "touch"
+    """The offset seen at the touch, before the lift (the hand's turn then)."""
+    HELD = "held"
+    """The offset seen while holding the block over the place, refreshed with every sight of it in both eyes (the
+    touch's until then): a hand turned since the touch (the grip slipped, or the servo's redundancy moved) carries
+    the block, 7 cm from the marker, elsewhere."""
+
+
 class GrasperConfig(ActorConfig):
     joints: list[str] = Field(default_factory=lambda: ["arm_1", "arm_2", "arm_3", "arm_4"])
     rest: dict[str, float] = Field(
@@ -313,6 +324,9 @@ class GrasperConfig(ActorConfig):
                                                    "(skills.put_down)")
     put_height: PutHeight = Field(PutHeight.PLACE, description="the height the put-down aims at: the place's "
                                                                "or the grasped block's resting height")
+    put_offset: PutOffset = Field(PutOffset.TOUCH, description="the marker's offset from the block the put-down "
+                                                               "keeps: the touch's, or the held block's")
+    put_offset_smoothing: float = Field(0.5, gt=0.0, le=1.0, description="... held: the weight of each new sight")
     put_miss_max_m: float = Field(0.06, gt=0, description="a block seen farther than this from where it was put "
                                                           "down was pushed after: no miss [m]")
     head: HeadGeometry = Field(default_factory=HeadGeometry, description="the innate head model that fixates a "
@@ -558,6 +572,8 @@ class GrasperState(ActorState):
     touch_offset: list[float] | None = None
     """The marker's stereo features minus the object's when the hand touched it [px]: where the marker is when
     the held block rests on the table below it (the put-down's target, over the place)."""
+    held_offset: list[float] | None = None
+    """The marker's offset from the held block, as last seen over the place (``put_offset`` held) [px]."""
     """The lift's senses per tick: touch, the object's and the hand's blob per eye (for skills.grasp_outcome)."""
 
 
@@ -806,8 +822,8 @@ class Grasper(Actor):
         st, c = self.state, self.config
         request = st.requests[0]
         y_place = self._place_features(frame.blobs)
-        offset = np.asarray(st.touch_offset if st.touch_offset is not None else self._shape().offset_px)
         hand = _features(frame.blobs, c.hand_colour)
+        offset = self._put_offset(hand, frame.blobs)
         if st.step == Step.CARRY and st.ramp is not None:
             return self._ramp_step(c.carry_ramp_ticks, c.carry_ticks)
         if st.step == Step.CARRY:
@@ -868,10 +884,26 @@ class Grasper(Actor):
         if outcome == MoveOutcome.PLACED:  # the next map sees where it landed
             st.last_put = [request.object, list(request.place), st.map_generation]
         st.requests, st.put_failed, st.target, st.put_gaze = st.requests[1:], None, None, None
+        st.held_offset = None
         st.trial, st.attempt = st.trial + 1, 0
         # the blocks have moved: a new map for the next move (none after the last: the eyes are then the
         # watcher's, and a replay's first move asks for its own)
         return out + (self._remap("moved") if st.requests else []) + self._end_trial()
+
+    def _put_offset(self, hand: np.ndarray | None, blobs: BlobFeatures | None) -> np.ndarray:
+        """The marker's offset from the block the put-down keeps ``(3,)`` [px] (``put_offset``): the touch's, or,
+        from the servo over the place until the hand opens, the held block's, smoothed."""
+        st, c = self.state, self.config
+        touch = np.asarray(st.touch_offset if st.touch_offset is not None else self._shape().offset_px)
+        if c.put_offset != PutOffset.HELD:
+            return touch
+        if st.step in (Step.PUT, Step.LOWER) and hand is not None:
+            block = _features(blobs, st.requests[0].object)
+            if block is not None:
+                seen = hand - block
+                old = seen if st.held_offset is None else np.asarray(st.held_offset)
+                st.held_offset = (old + c.put_offset_smoothing * (seen - old)).tolist()
+        return touch if st.held_offset is None else np.asarray(st.held_offset)
 
     def _put_approach(self) -> float:
         """How far above the place the put-down's servo brings the marker first [px]."""

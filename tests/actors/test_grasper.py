@@ -768,11 +768,13 @@ def _toy_replayer(**update) -> Grasper:
                                     **update}))
 
 
-def _replay_in_the_toy_world(actor: Grasper, moves: int = 2, put_gain: float = 1.0) -> SimpleNamespace:
+def _replay_in_the_toy_world(actor: Grasper, moves: int = 2, put_gain: float = 1.0,
+                             slip: np.ndarray | None = None) -> SimpleNamespace:
     """Replay ``moves`` moves (red to a place 5-10 cm away; then blue, which no map holds) in the toy world: the
     block touched within 12 px above it, held by a closed hand, left where the hand opens. ``put_gain``: the
     fraction of each commanded step the arm makes once the eyes hold the place (a sluggish arm, as at the table's
-    far right). Returns the arm's commands (before, after), which was the carry's first, the answers, the block's
+    far right). ``slip``: where the held block shifts in the hand once the carry starts (a gaze offset [rad]).
+    Returns the arm's commands (before, after), which was the carry's first, the answers, the block's
     features at the place's gaze at the end, and the hand's when the hand opened and at the first answer."""
     from schemas.program import MOVE_DONE_KEY, MoveRequest
     from schemas.world import REMAP_KEY
@@ -792,11 +794,13 @@ def _replay_in_the_toy_world(actor: Grasper, moves: int = 2, put_gain: float = 1
     obj_world = obj_gaze.copy()  # where the block is, as a gaze that fixates it
     grasped, closed, answers, remaps = None, False, [], 0
     arm, carry_from = [], None  # the arm's commands; which of them was the carry's first
-    out = SimpleNamespace(hand_at_open=None, hand_at_answer=None)
+    out = SimpleNamespace(hand_at_open=None, hand_at_answer=None, slipped=False)
     for tick in range(1200):
         hand = features(gaze_of(q), held_gaze)
         hand_gaze = gaze_of(q)
         if grasped is not None:
+            if slip is not None and carry_from is not None and not out.slipped:
+                grasped, out.slipped = grasped + slip, True
             obj_world = hand_gaze + grasped  # held: it moves with the hand
         if not closed and grasped is not None:
             grasped = None  # let go: it stays where it is
@@ -836,6 +840,26 @@ def _replay_in_the_toy_world(actor: Grasper, moves: int = 2, put_gain: float = 1
     out.arm, out.carry_from, out.answers, out.remaps = arm, carry_from, answers, remaps
     out.at = features(obj_world, place_gaze)
     return out
+
+
+@pytest.mark.parametrize("put_offset", ["touch", "held"])
+def test_the_held_offset_puts_down_a_block_that_slipped_in_the_hand_where_the_touch_offset_misses(
+        put_offset: str) -> None:
+    """The block shifts in the hand once the carry starts (12.5 px in the image). With the touch's offset the
+    put-down lets it go that far from the place; with the held block's (``put_offset = "held"``, refreshed over the
+    place) at the place, as without a slip."""
+    from schemas.program import MoveOutcome
+
+    slip = np.array([0.06, 0.0, 0.0])  # a gaze offset [rad]: F * 0.06 = 12.5 px in the image's u
+    actor = _toy_replayer(raise_after_put=True, carry_keep_lift=True, put_approach_px=40.0, put_offset=put_offset)
+    run = _replay_in_the_toy_world(actor, moves=1, slip=slip)
+    assert run.slipped and run.answers[0].outcome == MoveOutcome.PLACED
+    miss = abs(run.at[0] - 160.0)
+    if put_offset == "held":
+        assert miss < 6.0  # the servo's tolerance and the lowering's last steps
+        assert actor.state.held_offset is None  # forgotten once the move is answered
+    else:
+        assert abs(miss - F * slip[0]) < 6.0 and miss > 6.0
 
 
 @pytest.mark.parametrize(("carry_ramp", "raise_after", "arch", "put_ramp", "block_over", "put_approach"),
