@@ -1302,8 +1302,7 @@ class Grasper(Actor):
         posture = (q - rest) if c.orient_rest else None
         avoid = self._avoid(self._approach_joints())
         if avoid is not None:  # a joint near its range's end: back to the margin's edge, before any rest
-            back = avoid.request(q)
-            posture = np.where(back != 0.0, -back, np.full(q.size, np.nan) if posture is None else posture)
+            posture = jl.with_limits(posture, avoid.request(q))
         dq = orienting_step(region.J, y, y_star, 3, c.step_rad, free=~self._blocked(self._approach_joints()),
                             weights=w, posture_error=posture, posture_gain=c.orient_rest_gain)
         if not np.linalg.norm(dq) >= params.min_motion:

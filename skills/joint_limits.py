@@ -54,6 +54,18 @@ def avoidance_step(J: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.nd
     return step * (K / norm) if norm > K else step
 
 
+def with_limits(posture_error: np.ndarray | None, request: np.ndarray) -> np.ndarray:
+    """A posture task's error ``q - q_rest`` ``(n,)`` [rad] (NaN: a joint with no rest; None: no posture task) with
+    the joints the avoidance asks to move (:func:`limit_request`, non-zero) taken out of the rest and asked back to
+    the margin's edge instead (their error ``-request``): for the two-point approach's third task
+    (:func:`skills.orienting.orienting_step`'s ``posture_error``)."""
+    request = np.asarray(request, dtype=float).reshape(-1)
+    rest = np.full(request.size, np.nan) if posture_error is None else np.asarray(posture_error, dtype=float)
+    if rest.shape != request.shape:
+        raise ValueError("posture_error and request must agree")
+    return np.where(request != 0.0, -request, rest)
+
+
 class LimitAvoidance:
     """The avoidance's settings, a small gain object (as :class:`skills.servo.Gain`): per joint ``lower`` and
     ``upper`` [rad] (the body's ranges), the band ``margin`` [rad] and the ``gain`` (a fraction of the request per

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from skills.joint_limits import LimitAvoidance, avoidance_step, limit_request, null_space_projector
+from skills.joint_limits import LimitAvoidance, avoidance_step, limit_request, null_space_projector, with_limits
 from skills.local_jacobians import init_state, step
 from tests.skills.test_local_jacobians import Q0, Q_GOAL, W3, features, params, rough, true_jacobian
 
@@ -65,6 +65,15 @@ def test_the_servo_converges_as_fast_and_ends_farther_from_the_limit():
     assert q_plain[0] < lower[0] + 0.15  # the case the avoidance is for
     assert q_avoided[0] > q_plain[0] + 0.03
     assert np.linalg.norm(features(q_avoided) - features(Q_GOAL)) < 1.0  # E: the same target reached
+
+
+def test_a_joint_near_its_limit_leaves_the_rest_posture_for_the_margin():
+    rest = np.array([np.nan, 0.2, -0.1])  # joint 0 has no rest
+    request = np.array([0.05, 0.0, -0.03])  # joints 0 and 2 near a limit
+    np.testing.assert_allclose(with_limits(rest, request), [-0.05, 0.2, 0.03])
+    np.testing.assert_allclose(with_limits(None, request), [-0.05, np.nan, 0.03])
+    with pytest.raises(ValueError):
+        with_limits(rest[:2], request)
 
 
 def test_bad_settings_are_refused():
