@@ -126,9 +126,9 @@ class PutOffset(StrEnum):
     TOUCH = "touch"
     """The offset seen at the touch, before the lift (the hand's turn then)."""
     HELD = "held"
-    """The offset seen while holding the block over the place, refreshed with every sight of it in both eyes (the
-    touch's until then): a hand turned since the touch (the grip slipped, or the servo's redundancy moved) carries
-    the block, 7 cm from the marker, elsewhere."""
+    """The offset seen while holding the block over the place, refreshed with every sight of it in both eyes in
+    the servo there and kept through the lowering (the touch's until then): a hand turned since the touch (the
+    grip slipped, or the servo's redundancy moved) carries the block, 7 cm from the marker, elsewhere."""
 
 
 class GrasperConfig(ActorConfig):
@@ -891,13 +891,16 @@ class Grasper(Actor):
         return out + (self._remap("moved") if st.requests else []) + self._end_trial()
 
     def _put_offset(self, hand: np.ndarray | None, blobs: BlobFeatures | None) -> np.ndarray:
-        """The marker's offset from the block the put-down keeps ``(3,)`` [px] (``put_offset``): the touch's, or,
-        from the servo over the place until the hand opens, the held block's, smoothed."""
+        """The marker's offset from the block the put-down keeps ``(3,)`` [px] (``put_offset``): the touch's, or
+        the held block's, seen in the servo over the place (smoothed) and kept from there until the hand opens."""
         st, c = self.state, self.config
         touch = np.asarray(st.touch_offset if st.touch_offset is not None else self._shape().offset_px)
         if c.put_offset != PutOffset.HELD:
             return touch
-        if st.step in (Step.PUT, Step.LOWER) and hand is not None:
+        # (refreshed in the servo over the place only: in the lowering, a block that meets the table stops while
+        # the hand goes on, and the offset seen then would take the hand further down onto it; in a dev run it
+        # threw a block off the table)
+        if st.step == Step.PUT and hand is not None:
             block = _features(blobs, st.requests[0].object)
             if block is not None:
                 seen = hand - block
