@@ -156,6 +156,9 @@ class GrasperConfig(ActorConfig):
                                                        "models stall at 3-6 px near the arm's limits)")
     region_spacing_rad: float = Field(0.1745, gt=0, description="between region centres (thesis: 10 deg)")
     max_iterations: int = Field(80, ge=1)
+    reach_accept_px: float | None = Field(None, gt=0, description="a reach whose servo ends unreachable within this "
+                                          "of its target [px] goes on to the grasp's approach, which servoes the "
+                                          "hand on from there (ours; None: only within tolerance_px, Table 3.1's E)")
     weights: list[float] | None = Field([1.0, 1.0, 3.0], description="feature weights for the inversion (the "
                                         "disparity row is weak: without, the truncation drops depth)")
     fx: float = Field(207.8, gt=0, description="the eyes' focal length [px], for the first Jacobian")
@@ -1167,7 +1170,13 @@ class Grasper(Actor):
                  st.object, servo.outcome, servo.iteration, st.open_loop_error,
                  [round(e, 1) for e in st.errors[::10]])
         out: list[tuple[str, Message]] = [(REACH_KEY, trial)]
-        if self.config.grasp and servo.outcome == "converged":
+        c = self.config
+        near = (servo.outcome == "unreachable" and c.reach_accept_px is not None
+                and math.isfinite(servo.error) and servo.error <= c.reach_accept_px)
+        if near:
+            log.info("grasper: trial %d (%s): %.1f px from the target after %d iterations, within %.0f px: on to the "
+                     "approach", st.trial, st.object, servo.error, servo.iteration, c.reach_accept_px)
+        if self.config.grasp and (servo.outcome == "converged" or near):
             st.step, st.approach_left, st.iterations, st.lift = Step.APPROACH, self.config.approach_px, 0, []
             st.descent, st.probe_k, st.probe_y, st.probe_J = self.config.descend_from, -1, None, None
             st.point_region, st.point_last = None, None  # a fresh Jacobian each trial, from the probe

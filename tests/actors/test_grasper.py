@@ -299,6 +299,41 @@ def test_the_reach_moves_a_joint_near_its_range_end_back_in_the_servos_null_spac
     np.testing.assert_allclose(far, plain)
 
 
+@pytest.mark.parametrize("accept", [None, 60.0])
+def test_a_reach_that_stalls_near_its_target_goes_on_to_the_approach_with_reach_accept_px(accept: float | None) -> None:
+    """Two servo iterations, a tolerance of 0.5 px: the reach ends unreachable a few px off. Without
+    ``reach_accept_px`` that is a failed trial (no grasp without the hand at the object); within it the approach
+    starts from there."""
+    from schemas.grasp import TRIAL_KEY
+
+    actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=2, tolerance_px=0.5,
+                                  grasp=True, grasp_types=["power"], reach_accept_px=accept))
+    _, obj_gaze = ready(actor)
+    q = np.array([-0.617, -0.488, -0.84, -1.523])
+    reach, trials = None, []
+    for tick in range(200):
+        js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
+        frame = GrasperFrame(tick=tick, joints=js,
+                             blobs=blobs(tick, features(gaze_of(q), obj_gaze), features(obj_gaze, obj_gaze)))
+        reaching = actor.state.step in (Step.VIA, Step.REST)
+        for key, msg in actor.on_clock(tick, frame) or []:
+            if key == COMMAND_KEY and "arm_1" in msg.names:
+                q = np.array([dict(zip(msg.names, msg.values, strict=True))[j] for j in JOINTS])
+                q = q + (np.array([0.0, 0.25, 0.0, 0.3]) if reaching else 0.0)
+            elif key == REACH_KEY:
+                reach = msg
+            elif key == TRIAL_KEY:
+                trials.append(msg)
+        if reach is not None:
+            break
+    assert reach is not None and reach.outcome == "unreachable"
+    assert 0.5 < reach.error_px[-1] < 60.0
+    if accept is None:
+        assert [t.reason for t in trials] == ["reach unreachable"] and actor.state.step != Step.APPROACH
+    else:
+        assert trials == [] and actor.state.step == Step.APPROACH
+
+
 @pytest.mark.parametrize("oriented", [False, True])
 def test_a_precision_grip_backs_off_ramps_and_holds_once_thumb_and_index_touch(oriented: bool) -> None:
     from actors.grasper import ORIENTED_PRECISION, SHAPES
