@@ -547,6 +547,7 @@ class GrasperState(ActorState):
     hand_hold: dict[str, float] | None = None
     """The hand motor targets held once ``hold_on`` touched."""
     lift: list[dict[str, Any]] = []
+    """The lift's senses per tick: touch, the object's and the hand's blob per eye (for skills.grasp_outcome)."""
     tick_closed: int | None = None
     lift_from: list[float] | None = None
     """The arm joints when the hand closed [rad]: the lift primitive starts there."""
@@ -577,7 +578,6 @@ class GrasperState(ActorState):
     the held block rests on the table below it (the put-down's target, over the place)."""
     held_offset: list[float] | None = None
     """The marker's offset from the held block, as last seen over the place (``put_offset`` held) [px]."""
-    """The lift's senses per tick: touch, the object's and the hand's blob per eye (for skills.grasp_outcome)."""
 
 
 class GrasperFrame(TickFrame):
