@@ -256,9 +256,9 @@ def test_a_joint_the_body_clamped_sits_out_the_servo_for_a_while() -> None:
     assert actor.state.trial == 1
 
 
-def _first_servo_step(actor: Grasper) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The reach in the linear toy world (an open loop that misses) to the servo's first command: the joints
-    then, the command's displacement and the Jacobian the servo inverted."""
+def _toy_reach(actor: Grasper):
+    """The reach in the linear toy world, its open loop missing by (0, 0.25, 0, 0.3) rad: yields ``(tick, key,
+    msg, q)`` for each of the actor's outputs (``q``: the joints it was given), then obeys the arm's commands."""
     _, obj_gaze = ready(actor)
     q = np.array([-0.617, -0.488, -0.84, -1.523])
     for tick in range(200):
@@ -267,13 +267,21 @@ def _first_servo_step(actor: Grasper) -> tuple[np.ndarray, np.ndarray, np.ndarra
                              blobs=blobs(tick, features(gaze_of(q), obj_gaze), features(obj_gaze, obj_gaze)))
         reaching = actor.state.step in (Step.VIA, Step.REST)
         for key, msg in actor.on_clock(tick, frame) or []:
+            yield tick, key, msg, q
             if key == COMMAND_KEY and "arm_1" in msg.names:
-                new = np.array([dict(zip(msg.names, msg.values, strict=True))[j] for j in JOINTS])
-                if actor.state.step == Step.SERVO:
-                    servo = lj.LocalJacobiansState.from_dict(actor.state.servo)
-                    assert servo.active is not None
-                    return q, new - q, servo.regions[servo.active].J
-                q = new + (np.array([0.0, 0.25, 0.0, 0.3]) if reaching else 0.0)
+                q = np.array([dict(zip(msg.names, msg.values, strict=True))[j] for j in JOINTS])
+                q = q + (np.array([0.0, 0.25, 0.0, 0.3]) if reaching else 0.0)
+
+
+def _first_servo_step(actor: Grasper) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_toy_reach` to the servo's first command: the joints then, the command's displacement and the
+    Jacobian the servo inverted."""
+    for _, key, msg, q in _toy_reach(actor):
+        if key == COMMAND_KEY and "arm_1" in msg.names and actor.state.step == Step.SERVO:
+            servo = lj.LocalJacobiansState.from_dict(actor.state.servo)
+            assert servo.active is not None
+            new = np.array([dict(zip(msg.names, msg.values, strict=True))[j] for j in JOINTS])
+            return q, new - q, servo.regions[servo.active].J
     raise AssertionError("no servo step")
 
 
@@ -308,24 +316,14 @@ def test_a_reach_that_stalls_near_its_target_goes_on_to_the_approach_with_reach_
 
     actor = Grasper(GrasperConfig(trials=1, settle_ticks=2, servo_ticks=1, max_iterations=2, tolerance_px=0.5,
                                   grasp=True, grasp_types=["power"], reach_accept_px=accept))
-    _, obj_gaze = ready(actor)
-    q = np.array([-0.617, -0.488, -0.84, -1.523])
-    reach, trials = None, []
-    for tick in range(200):
-        js = JointState(tick=tick, names=JOINTS, q=NDArray.from_numpy(q), dq=NDArray.from_numpy(np.zeros(4)))
-        frame = GrasperFrame(tick=tick, joints=js,
-                             blobs=blobs(tick, features(gaze_of(q), obj_gaze), features(obj_gaze, obj_gaze)))
-        reaching = actor.state.step in (Step.VIA, Step.REST)
-        for key, msg in actor.on_clock(tick, frame) or []:
-            if key == COMMAND_KEY and "arm_1" in msg.names:
-                q = np.array([dict(zip(msg.names, msg.values, strict=True))[j] for j in JOINTS])
-                q = q + (np.array([0.0, 0.25, 0.0, 0.3]) if reaching else 0.0)
-            elif key == REACH_KEY:
-                reach = msg
-            elif key == TRIAL_KEY:
-                trials.append(msg)
-        if reach is not None:
-            break
+    reach, trials, reach_tick = None, [], None
+    for tick, key, msg, _ in _toy_reach(actor):
+        if reach_tick is not None and tick > reach_tick:
+            break  # (the trial's verdict comes in the reach's tick)
+        if key == REACH_KEY:
+            reach, reach_tick = msg, tick
+        elif key == TRIAL_KEY:
+            trials.append(msg)
     assert reach is not None and reach.outcome == "unreachable"
     assert 0.5 < reach.error_px[-1] < 60.0
     if accept is None:
